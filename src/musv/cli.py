@@ -1,0 +1,131 @@
+"""Command line: ``musv run``, ``musv validate``, ``musv reproduce``.
+
+Thin: it parses arguments, calls the library and prints. A user's mistake (a
+malformed scenario, a missing file) is reported in one line naming the file and
+the field, with exit status 2 and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from musv import __version__
+from musv.exceptions import MusvError, MusvWarning
+from musv.metrics import compute_metrics
+from musv.paper import SNAPSHOT_EVERY, reproduce
+from musv.plots import plot_paths, plot_speed, save
+from musv.scenario import METHODS, load_scenario
+from musv.simulate import simulate
+
+
+class _Progress:
+    """A one-line progress indicator on stderr, refreshed at most every 0.2 s."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, t: float, t_max: float) -> None:
+        now = time.monotonic()
+        if not self.tty or now - self.last < 0.2:
+            return
+        self.last = now
+        sys.stderr.write(f"\r{self.label}: t = {t:7.0f} s (limit {t_max:.0f} s)")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.method:
+        scenario = scenario.with_method(args.method)
+    method = scenario.guidance.method
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-{method}"
+    progress = _Progress(f"{scenario.name} ({method.upper()})")
+    log = simulate(scenario, progress=progress)
+    progress.close()
+    out.mkdir(parents=True, exist_ok=True)
+    log.save(out)
+    m = compute_metrics(log)
+    m.save(out / "metrics.json")
+    save(plot_paths(log, formation_every=SNAPSHOT_EVERY[method]), str(out / "paths.png"))
+    save(plot_speed(log), str(out / "speed-usv1.png"))
+    state = "interrupted" if log.interrupted else ("arrived" if log.completed else "time limit")
+    print(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
+    print(f"  sailing time          {m.sailing_time_s:.0f} s")
+    print(f"  max expected speed    {m.max_expected_speed_mps:.3f} m/s")
+    print(f"  closest vessels       {m.min_inter_vessel_distance_m:.2f} m "
+          f"(USV{m.min_inter_vessel_pair[0] if m.min_inter_vessel_pair else '-'}"
+          f"-USV{m.min_inter_vessel_pair[1] if m.min_inter_vessel_pair else '-'})")
+    print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
+    print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
+    print(f"results in {out}/")
+    return 130 if log.interrupted else 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    s = load_scenario(args.scenario)
+    print(f"{args.scenario}: ok: {s.name}, {s.n_vessels} vessels, {len(s.obstacles)} obstacles, "
+          f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.priority)}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    reproduce(out=args.out, scenarios_dir=args.scenarios)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``musv``."""
+    parser = argparse.ArgumentParser(
+        prog="musv", description="Formation guidance of multiple USVs with NSB / ANSB.")
+    parser.add_argument("--version", action="version", version=f"musv {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate one scenario file")
+    run.add_argument("scenario", help="scenario file (TOML)")
+    run.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
+    run.add_argument("--out", help="output folder (default results/<name>-<method>/)")
+    run.set_defaults(func=_cmd_run)
+
+    val = sub.add_parser("validate", help="check a scenario file without running it")
+    val.add_argument("scenario", help="scenario file (TOML)")
+    val.set_defaults(func=_cmd_validate)
+
+    rep = sub.add_parser("reproduce", help="reproduce the paper's Table 3 and figures")
+    rep.add_argument("--out", default="results/paper", help="output folder (default results/paper/)")
+    rep.add_argument("--scenarios", help="folder of paper scenario files (default: the bundled ones)")
+    rep.set_defaults(func=_cmd_reproduce)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``musv`` command."""
+    args = build_parser().parse_args(argv)
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        label = "warning" if issubclass(category, MusvWarning) else category.__name__
+        print(f"musv: {label}: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            return int(args.func(args))
+        except MusvError as exc:
+            print(f"musv: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("musv: interrupted; results written so far are kept", file=sys.stderr)
+            return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

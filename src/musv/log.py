@@ -1,0 +1,120 @@
+"""SimLog: the per-step record of a run, in arrays, with readable files on disk.
+
+Sample ``k`` holds the fleet at ``time[k]`` and the plan the guidance computed
+from that state (applied over the following step). Arrays are shaped
+(T steps, N vessels, ...) and (T, N, L levels, ...) for per-level data.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from musv.geometry import FloatArray
+
+
+@dataclass(frozen=True)
+class SimLog:
+    """Everything logged by one run.
+
+    Attributes:
+        scenario: name of the scenario; ``method``: "ansb" or "nsb".
+        vessel_names: N names; ``labels``: L stack-level names, highest first.
+        time: (T,) [s].
+        positions: (T, N, 2) [m].
+        velocity: (T, N, 2) [m/s] planned (fused, bounded) velocity.
+        unbounded_velocity: (T, N, 2) [m/s] fused velocity before the bound.
+        heading: (T, N) [rad] expected heading.
+        task_velocity: (T, N, L, 2) [m/s] each level's own velocity (eq. 8).
+        contribution: (T, N, L, 2) [m/s] each level's share of ``velocity``.
+        active: (T, N, L) bool.
+        arrived: (T, N) bool, sticky once a vessel has reached its goal.
+        goals: (N, 2) [m]; target: (2,) [m].
+        obstacles: (M, 3) [m] centre x, centre y, radius; ``obstacle_safe``: (M,) [m].
+        v_max: (N,) [m/s]; slot_offsets: (N, 2) [m].
+        completed: every vessel arrived before ``max_time``.
+        interrupted: the run was stopped by the user; the log holds what was done.
+    """
+
+    scenario: str
+    method: str
+    vessel_names: tuple[str, ...]
+    labels: tuple[str, ...]
+    time: FloatArray
+    positions: FloatArray
+    velocity: FloatArray
+    unbounded_velocity: FloatArray
+    heading: FloatArray
+    task_velocity: FloatArray
+    contribution: FloatArray
+    active: np.ndarray
+    arrived: np.ndarray
+    goals: FloatArray
+    target: FloatArray
+    obstacles: FloatArray
+    obstacle_safe: FloatArray
+    v_max: FloatArray
+    slot_offsets: FloatArray
+    dt: float
+    completed: bool
+    interrupted: bool = False
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        """T, the number of logged samples."""
+        return int(self.time.shape[0])
+
+    @property
+    def speed(self) -> FloatArray:
+        """(T, N) [m/s] planned speed."""
+        return np.linalg.norm(self.velocity, axis=-1)
+
+    def arrival_times(self) -> FloatArray:
+        """(N,) [s] first time each vessel was at its goal; NaN if never."""
+        hit = self.arrived.any(axis=0)
+        first = np.argmax(self.arrived, axis=0)
+        return np.where(hit, self.time[first], np.nan)
+
+    def save(self, directory: str | Path) -> None:
+        """Write ``log.npz`` (every array) and ``log.csv`` (one row per step and vessel)."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        header = {k: v for k, v in self.__dict__.items() if not isinstance(v, np.ndarray)}
+        np.savez_compressed(out / "log.npz", header=json.dumps(header, default=list), **arrays)
+        self.write_csv(out / "log.csv")
+
+    def write_csv(self, path: str | Path) -> None:
+        """One row per (step, vessel): position, planned velocity, heading, active levels."""
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["time_s", "vessel", "x_m", "y_m", "vx_mps", "vy_mps", "speed_mps",
+                        "heading_deg", "arrived", "active_levels"])
+            speed = self.speed
+            for k in range(self.n_steps):
+                for i, name in enumerate(self.vessel_names):
+                    levels = ";".join(lab for lab, a in zip(self.labels, self.active[k, i],
+                                                            strict=True) if a)
+                    w.writerow([
+                        f"{self.time[k]:.3f}", name,
+                        f"{self.positions[k, i, 0]:.4f}", f"{self.positions[k, i, 1]:.4f}",
+                        f"{self.velocity[k, i, 0]:.5f}", f"{self.velocity[k, i, 1]:.5f}",
+                        f"{speed[k, i]:.5f}", f"{np.degrees(self.heading[k, i]):.3f}",
+                        int(self.arrived[k, i]), levels,
+                    ])
+
+    @classmethod
+    def load(cls, directory: str | Path) -> SimLog:
+        """Read a log written by :meth:`save`."""
+        with np.load(Path(directory) / "log.npz") as data:
+            header = json.loads(str(data["header"]))
+            arrays = {k: data[k] for k in data.files if k != "header"}
+        header["vessel_names"] = tuple(header["vessel_names"])
+        header["labels"] = tuple(header["labels"])
+        return cls(**header, **arrays)

@@ -1,0 +1,182 @@
+"""Numbers a user compares runs by, computed from a :class:`~musv.log.SimLog`.
+
+Distances between logged samples are taken on the straight segment each vessel
+sails during a step (the kinematic model moves in straight lines), so a
+closest approach that happens between two samples is not missed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from musv.geometry import FloatArray
+from musv.log import SimLog
+
+#: A planned speed above ``v_max`` by more than this counts as a bound violation [m/s].
+SPEED_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Summary of one run. Times [s], distances [m], speeds [m/s]; NaN where undefined.
+
+    Attributes:
+        sailing_time_s: time at which the last vessel reached its goal.
+        arrival_times_s: per vessel, first time at its goal.
+        max_expected_speed_mps: largest planned speed of any vessel.
+        usv1_max_expected_speed_mps: largest planned speed of vessel 1 (the
+            paper's speed figures show USV 1).
+        max_unbounded_speed_mps: largest fused speed before the speed bound.
+        speed_bound_violations: samples where a planned speed exceeds its v_max.
+        min_inter_vessel_distance_m: closest approach of any two vessels, with
+            its time and pair (1-based vessel numbers).
+        min_obstacle_clearance_m: closest approach to an obstacle's boundary
+            (negative inside), with its time, vessel and obstacle (1-based).
+        formation_rms_error_m: RMS over time and vessels of the distance to
+            the desired formation point ``c + delta_f,d``.
+        final_formation_error_m: the largest such distance at the end.
+        path_length_m: per vessel.
+    """
+
+    scenario: str
+    method: str
+    completed: bool
+    interrupted: bool
+    steps: int
+    sailing_time_s: float
+    arrival_times_s: list[float]
+    max_expected_speed_mps: float
+    usv1_max_expected_speed_mps: float
+    max_unbounded_speed_mps: float
+    speed_bound_violations: int
+    min_inter_vessel_distance_m: float
+    min_inter_vessel_time_s: float
+    min_inter_vessel_pair: list[int]
+    min_obstacle_clearance_m: float
+    min_obstacle_clearance_time_s: float
+    min_obstacle_clearance_vessel: int
+    min_obstacle_clearance_obstacle: int
+    formation_rms_error_m: float
+    final_formation_error_m: float
+    path_length_m: list[float]
+
+    def to_dict(self) -> dict:
+        """Plain dict with NaN written as ``None`` (valid JSON)."""
+        return json_safe(asdict(self))
+
+    def save(self, path: str | Path) -> None:
+        """Write as JSON."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+
+def json_safe(value):
+    """``value`` with NaN as ``None`` and NumPy scalars as Python numbers, for JSON."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return None if math.isnan(value) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Closest approach to the origin of points moving straight from ``rel_start`` to ``rel_end``.
+
+    Args:
+        rel_start, rel_end: (..., 2) relative positions at the ends of a step.
+
+    Returns:
+        ``(distance, tau)``: (...) the minimum distance and where in the step
+        it occurs (0 at the start, 1 at the end).
+    """
+    d = rel_end - rel_start
+    dd = np.sum(d * d, axis=-1)
+    tau = np.where(dd > 0, -np.sum(rel_start * d, axis=-1) / np.where(dd > 0, dd, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, 1.0)
+    closest = rel_start + tau[..., None] * d
+    return np.sqrt(np.sum(closest * closest, axis=-1)), tau
+
+
+def formation_errors(log: SimLog) -> FloatArray:
+    """(T, N) [m] each vessel's distance to its desired formation point (eq. 17)."""
+    centre = log.positions.mean(axis=1, keepdims=True)
+    return np.linalg.norm(log.positions - centre - log.slot_offsets, axis=-1)
+
+
+def inter_vessel_distances(log: SimLog) -> FloatArray:
+    """(T, N, N) [m] distances between vessels at the logged samples."""
+    p = log.positions
+    return np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+
+
+def _closest_pair(log: SimLog) -> tuple[float, float, list[int]]:
+    p = log.positions
+    n = p.shape[1]
+    if n < 2:
+        return math.nan, math.nan, []
+    i, j = np.triu_indices(n, 1)
+    rel = p[:, i] - p[:, j]  # (T, P, 2)
+    if rel.shape[0] == 1:
+        dist, tau = np.linalg.norm(rel, axis=-1), np.zeros(rel.shape[:2])
+    else:
+        dist, tau = segment_min_distance(rel[:-1], rel[1:])
+    k, q = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    t = log.time[k] + tau[k, q] * log.dt
+    return float(dist[k, q]), float(t), [int(i[q]) + 1, int(j[q]) + 1]
+
+
+def _closest_obstacle(log: SimLog) -> tuple[float, float, int, int]:
+    if log.obstacles.shape[0] == 0:
+        return math.nan, math.nan, 0, 0
+    p = log.positions
+    centres = log.obstacles[:, :2]
+    rel = p[:, :, None, :] - centres[None, None, :, :]  # (T, N, M, 2)
+    if rel.shape[0] == 1:
+        dist, tau = np.linalg.norm(rel, axis=-1), np.zeros(rel.shape[:3])
+    else:
+        dist, tau = segment_min_distance(rel[:-1], rel[1:])
+    clearance = dist - log.obstacles[None, None, :, 2]
+    k, v, o = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
+    return float(clearance[k, v, o]), float(log.time[k] + tau[k, v, o] * log.dt), int(v) + 1, int(o) + 1
+
+
+def compute_metrics(log: SimLog) -> Metrics:
+    """All :class:`Metrics` of ``log``."""
+    speed = log.speed
+    arrivals = log.arrival_times()
+    sailing = float(np.max(arrivals)) if np.all(np.isfinite(arrivals)) else math.nan
+    ferr = formation_errors(log)
+    dist, dist_t, pair = _closest_pair(log)
+    clear, clear_t, clear_v, clear_o = _closest_obstacle(log)
+    steps = np.linalg.norm(np.diff(log.positions, axis=0), axis=-1)
+    return Metrics(
+        scenario=log.scenario,
+        method=log.method,
+        completed=log.completed,
+        interrupted=log.interrupted,
+        steps=log.n_steps,
+        sailing_time_s=sailing,
+        arrival_times_s=[float(a) for a in arrivals],
+        max_expected_speed_mps=float(speed.max()),
+        usv1_max_expected_speed_mps=float(speed[:, 0].max()),
+        max_unbounded_speed_mps=float(np.linalg.norm(log.unbounded_velocity, axis=-1).max()),
+        speed_bound_violations=int(np.sum(speed > log.v_max[None, :] + SPEED_TOL)),
+        min_inter_vessel_distance_m=dist,
+        min_inter_vessel_time_s=dist_t,
+        min_inter_vessel_pair=pair,
+        min_obstacle_clearance_m=clear,
+        min_obstacle_clearance_time_s=clear_t,
+        min_obstacle_clearance_vessel=clear_v,
+        min_obstacle_clearance_obstacle=clear_o,
+        formation_rms_error_m=float(np.sqrt(np.mean(ferr * ferr))),
+        final_formation_error_m=float(ferr[-1].max()),
+        path_length_m=[float(x) for x in steps.sum(axis=0)],
+    )

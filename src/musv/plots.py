@@ -1,0 +1,95 @@
+"""Figures in the style of the paper: planned paths with formation snapshots, and speeds.
+
+Axes follow the paper's figures: ``x`` to the right, ``y`` up, equal scale
+(``y`` is to starboard of the initial course, so the picture is the fleet seen
+from below; the numbers read as in the paper). Every function takes an
+optional ``ax`` and returns the matplotlib ``Figure``; nothing is shown.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; never open a window from the library
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from musv.log import SimLog  # noqa: E402
+
+COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
+           "tab:red", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+
+
+def _axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return ax.figure, ax
+    fig, ax = plt.subplots(figsize=size, layout="constrained")
+    return fig, ax
+
+
+def formation_order(slot_offsets: np.ndarray) -> np.ndarray:
+    """Vessel indices ordered around the formation centre, to draw its outline."""
+    return np.argsort(np.arctan2(slot_offsets[:, 1], slot_offsets[:, 0]))
+
+
+def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None,
+               title: str | None = None) -> Figure:
+    """Planned paths, the formation every ``formation_every`` samples, obstacles and target.
+
+    As Figs. 7, 9, 11, 13, 15 and 17 of the paper: each vessel's path in
+    colour, the formation as a dotted black polygon at regular intervals, the
+    obstacle (filled) with its safe distance (dashed), and the target.
+    """
+    fig, ax = _axes(ax, (8.0, 5.5))
+    p = log.positions
+    order = formation_order(log.slot_offsets)
+    loop = np.append(order, order[0])
+    for k in range(0, log.n_steps, max(1, formation_every)):
+        ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1)
+    ax.plot(p[-1, loop, 0], p[-1, loop, 1], ":", color="black", lw=0.7, zorder=1)
+    for i, name in enumerate(log.vessel_names):
+        c = COLOURS[i % len(COLOURS)]
+        ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=name, zorder=2)
+        ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
+    for (cx, cy, r), d in zip(log.obstacles, log.obstacle_safe, strict=True):
+        ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0))
+        ax.add_patch(Circle((cx, cy), d, fill=False, ls="--", color="0.35", lw=0.8, zorder=0))
+    ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    every = f"formation every {formation_every} iterations"
+    ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})")
+    return fig
+
+
+def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,
+               title: str | None = None) -> Figure:
+    """Planned (expected) speed of one vessel against time, with its ``v_max`` line.
+
+    As Figs. 8, 10, 12, 14, 16 and 18 of the paper (USV 1 by default).
+    """
+    fig, ax = _axes(ax, (7.0, 3.6))
+    ax.plot(log.time, log.speed[:, vessel], "-", color="tab:blue", lw=1.2, label="expected speed")
+    ax.axhline(log.v_max[vessel], ls="--", color="red", lw=1.0, label="maximum speed")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_xlim(log.time[0], max(log.time[-1], log.time[0] + log.dt))
+    ax.set_ylim(0.0, 1.15 * max(float(log.speed[:, vessel].max()), float(log.v_max[vessel])))
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    name = log.vessel_names[vessel]
+    ax.set_title(title or f"{log.scenario}: expected speed of {name} ({log.method.upper()})")
+    return fig
+
+
+def save(fig: Figure, path: str) -> None:
+    """Write ``fig`` to ``path`` (format from the suffix) and release it."""
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

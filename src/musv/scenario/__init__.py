@@ -1,0 +1,24 @@
+"""Scenario files: TOML in, a frozen validated :class:`Scenario` out."""
+
+from musv.scenario.load import load_scenario, parse_scenario
+from musv.scenario.schema import (
+    METHODS,
+    FormationSpec,
+    GuidanceSpec,
+    ObstacleSpec,
+    Scenario,
+    SimulationSpec,
+    VesselSpec,
+)
+
+__all__ = [
+    "METHODS",
+    "FormationSpec",
+    "GuidanceSpec",
+    "ObstacleSpec",
+    "Scenario",
+    "SimulationSpec",
+    "VesselSpec",
+    "load_scenario",
+    "parse_scenario",
+]

@@ -1,0 +1,349 @@
+"""Read a scenario from TOML into a validated :class:`~musv.scenario.schema.Scenario`.
+
+Every problem is reported as a :class:`~musv.exceptions.ScenarioError` naming
+the file, the field (its dotted TOML path) and what was expected; unknown keys
+are refused with the closest valid key suggested. The format is described in
+``docs/scenario-format.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import typing
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from musv.exceptions import MusvWarning, ScenarioError
+from musv.formations import SHAPES
+from musv.nsb.fusion import PROJECTIONS
+from musv.scenario.schema import (
+    METHODS,
+    FormationSpec,
+    GuidanceSpec,
+    ObstacleSpec,
+    Scenario,
+    SimulationSpec,
+    VesselSpec,
+)
+from musv.tasks import TASK_TYPES
+
+TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
+             "obstacles", "reference")
+MODELS = ("kinematic",)
+
+
+class _Reader:
+    """Typed access to a TOML table that knows where it is, for error messages."""
+
+    def __init__(self, table: Mapping[str, Any], path: str, source: str | None) -> None:
+        self.table = table
+        self.path = path
+        self.source = source
+        self.used: set[str] = set()
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, message: str) -> ScenarioError:
+        return ScenarioError(self.field(key), message, source=self.source)
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str, default: Any = ..., *, expected: str = "a value") -> Any:
+        self.used.add(key)
+        if key not in self.table:
+            if default is ...:
+                raise self.error(key, f"missing; expected {expected}")
+            return default
+        return self.table[key]
+
+    def number(
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        low: float | None = None,
+        high: float | None = None,
+        low_open: bool = False,
+    ) -> float:
+        bounds = _bounds_text(low, high, low_open)
+        value = self.raw(key, default, expected=f"a number{bounds}")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"expected a number{bounds}, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"expected a finite number, got {value!r}")
+        if low is not None and (value <= low if low_open else value < low):
+            raise self.error(key, f"expected a number{bounds}, got {value:g}")
+        if high is not None and value > high:
+            raise self.error(key, f"expected a number{bounds}, got {value:g}")
+        return value
+
+    def text(self, key: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
+        expected = f"one of {_quoted(choices)}" if choices else "a string"
+        value = self.raw(key, default, expected=expected)
+        if not isinstance(value, str):
+            raise self.error(key, f"expected {expected}, got {value!r}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"expected {expected}, got {value!r}{_suggest(value, choices)}")
+        return value
+
+    def flag(self, key: str, default: Any = ...) -> bool:
+        value = self.raw(key, default, expected="true or false")
+        if not isinstance(value, bool):
+            raise self.error(key, f"expected true or false, got {value!r}")
+        return value
+
+    def point(self, key: str, default: Any = ...) -> tuple[float, float]:
+        value = self.raw(key, default, expected="a pair of numbers [x, y] in metres")
+        ok = (
+            isinstance(value, list | tuple)
+            and len(value) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in value)
+            and all(math.isfinite(float(c)) for c in value)
+        )
+        if not ok:
+            raise self.error(key, f"expected a pair of numbers [x, y] in metres, got {value!r}")
+        return (float(value[0]), float(value[1]))
+
+    def sub(self, key: str, *, required: bool = False) -> _Reader:
+        self.used.add(key)
+        if key not in self.table:
+            if required:
+                raise self.error(key, "missing table")
+            return _Reader({}, self.field(key), self.source)
+        value = self.table[key]
+        if not isinstance(value, Mapping):
+            raise self.error(key, f"expected a table, got {value!r}")
+        return _Reader(value, self.field(key), self.source)
+
+    def tables(self, key: str, *, required: bool = False) -> list[_Reader]:
+        self.used.add(key)
+        if key not in self.table:
+            if required:
+                raise self.error(key, "missing; expected one or more [[" + self.field(key) + "]] tables")
+            return []
+        value = self.table[key]
+        if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
+            raise self.error(key, "expected an array of tables ([[" + self.field(key) + "]])")
+        return [_Reader(v, f"{self.field(key)}[{i}]", self.source) for i, v in enumerate(value)]
+
+    def finish(self, allowed: tuple[str, ...] | None = None) -> None:
+        """Refuse keys that were never read (typos, misplaced settings)."""
+        valid = tuple(allowed) if allowed is not None else tuple(sorted(self.used))
+        for key in self.table:
+            if key not in valid:
+                hint = _suggest(key, valid)
+                known = f"; valid keys here: {_quoted(valid)}" if not hint and valid else ""
+                raise self.error(key, f"unknown key{hint}{known}")
+
+
+def _quoted(items: tuple[str, ...] | None) -> str:
+    return ", ".join(repr(i) for i in items or ())
+
+
+def _suggest(word: str, choices: tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(word, choices, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _bounds_text(low: float | None, high: float | None, low_open: bool) -> str:
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if low_open else '>='} {low:g}")
+    if high is not None:
+        parts.append(f"<= {high:g}")
+    return f" {' and '.join(parts)}" if parts else ""
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file.
+
+    Raises:
+        ScenarioError: the file is missing, is not TOML, or a field is wrong;
+            the message names the file and the field.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("(file)", "no such file", source=source) from None
+    except OSError as exc:
+        raise ScenarioError("(file)", f"cannot be read: {exc.strerror}", source=source) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("(syntax)", f"not valid TOML: {exc}", source=source) from None
+    return parse_scenario(data, source=source)
+
+
+def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Scenario:
+    """Validate an already-parsed TOML document (a dict) into a :class:`Scenario`."""
+    root = _Reader(data, "", source)
+    meta = root.sub("scenario")
+    name = meta.text("name", Path(source).stem if source else "scenario")
+    description = meta.text("description", "")
+    meta.finish()
+
+    sim = _simulation(root.sub("simulation"))
+    mission = root.sub("mission", required=True)
+    target = mission.point("target_m")
+    mission.finish()
+
+    fleet = root.sub("fleet")
+    default_vmax = fleet.number("v_max_mps", 1.5, low=0.0, low_open=True)
+    fleet.finish()
+    vessel_tables = root.tables("vessel", required=True)
+    vessels = tuple(_vessel(v, i, default_vmax) for i, v in enumerate(vessel_tables))
+    obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
+    formation = _formation(root.sub("formation"), len(vessels))
+    guidance = _guidance(root.sub("guidance"))
+    reference = _reference(root.sub("reference"))
+    root.finish(TOP_LEVEL)
+
+    scenario = Scenario(
+        name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
+        guidance=guidance, simulation=sim, description=description, source=source,
+        reference=reference,
+    )
+    _check_geometry(scenario, source)
+    return scenario
+
+
+def _simulation(r: _Reader) -> SimulationSpec:
+    spec = SimulationSpec(
+        model=r.text("model", "kinematic", choices=MODELS),
+        dt=r.number("dt_s", 1.0, low=0.0, low_open=True),
+        max_time=r.number("max_time_s", 20000.0, low=0.0, low_open=True),
+        arrival_tolerance=r.number("arrival_tolerance_m", 3.0, low=0.0, low_open=True),
+    )
+    r.finish()
+    if spec.max_time < spec.dt:
+        raise r.error("max_time_s", f"expected at least one step (>= dt_s = {spec.dt:g}), "
+                      f"got {spec.max_time:g}")
+    return spec
+
+
+def _vessel(r: _Reader, index: int, default_vmax: float) -> VesselSpec:
+    spec = VesselSpec(
+        name=r.text("name", f"USV{index + 1}"),
+        position=r.point("position_m"),
+        heading=math.radians(r.number("heading_deg", 0.0)),
+        v_max=r.number("v_max_mps", default_vmax, low=0.0, low_open=True),
+    )
+    r.finish()
+    return spec
+
+
+def _obstacle(r: _Reader) -> ObstacleSpec:
+    spec = ObstacleSpec(
+        centre=r.point("centre_m"),
+        radius=r.number("radius_m", low=0.0, low_open=True),
+        influence_radius=r.number("influence_radius_m", 0.0, low=0.0),
+    )
+    r.finish()
+    return spec
+
+
+def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
+    shapes = (*SHAPES, "custom")
+    shape = r.text("shape", "polygon", choices=shapes)
+    size = r.number("size_m", 15.0, low=0.0, low_open=True)
+    orientation = r.raw("orientation_deg", None)
+    if orientation is not None:
+        orientation = math.radians(r.number("orientation_deg"))
+    offsets = None
+    if shape == "custom":
+        raw = r.raw("offsets_m", expected=f"{n_vessels} pairs [[x, y], ...] in metres")
+        ok = (
+            isinstance(raw, list)
+            and len(raw) == n_vessels
+            and all(isinstance(p, list) and len(p) == 2 for p in raw)
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for p in raw for c in p)
+        )
+        if not ok:
+            raise r.error("offsets_m", f"expected {n_vessels} pairs [[x, y], ...] in metres "
+                          f"(one per vessel), got {raw!r}")
+        offsets = tuple((float(p[0]), float(p[1])) for p in raw)
+    r.finish()
+    return FormationSpec(shape=shape, size=size, orientation=orientation, offsets=offsets)
+
+
+def _guidance(r: _Reader) -> GuidanceSpec:
+    method = r.text("method", "ansb", choices=METHODS)
+    kinds = tuple(TASK_TYPES)
+    raw_priority = r.raw("priority", list(GuidanceSpec.priority))
+    if not isinstance(raw_priority, list) or not raw_priority:
+        raise r.error("priority", f"expected a non-empty list of task kinds from {_quoted(kinds)}, "
+                      f"got {raw_priority!r}")
+    for item in raw_priority:
+        if item not in kinds:
+            raise r.error("priority", f"unknown task kind {item!r}"
+                          f"{_suggest(str(item), kinds)}; expected kinds from {_quoted(kinds)}")
+    if len(set(raw_priority)) != len(raw_priority):
+        raise r.error("priority", f"each task kind may appear once, got {raw_priority!r}")
+    projection = r.text("projection", "successive", choices=PROJECTIONS)
+    bound = r.flag("speed_bound") if r.has("speed_bound") else r.raw("speed_bound", None)
+    hold = r.number("heading_hold_speed_mps", 1e-3, low=0.0)
+    params = {kind: _params(r.sub(kind), TASK_TYPES[kind].Params) for kind in kinds
+              if kind in raw_priority or r.has(kind)}
+    r.finish()
+    return GuidanceSpec(method=method, priority=tuple(raw_priority), projection=projection,
+                        speed_bound=bound, params=params, heading_hold_speed=hold)
+
+
+def _params(r: _Reader, params_type: type) -> Any:
+    """Fill a task's frozen ``Params`` dataclass from its table, checking types."""
+    hints = typing.get_type_hints(params_type)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(params_type):
+        if not r.has(f.name):
+            continue
+        hint = hints[f.name]
+        if typing.get_origin(hint) is typing.Literal:
+            values[f.name] = r.text(f.name, choices=tuple(typing.get_args(hint)))
+        elif hint is bool:
+            values[f.name] = r.flag(f.name)
+        elif hint is float:
+            values[f.name] = r.number(f.name, low=0.0, low_open=True)
+        else:  # pragma: no cover - a task declared a type the reader does not know
+            raise TypeError(f"unsupported parameter type {hint!r} for {f.name}")
+    r.finish(tuple(f.name for f in dataclasses.fields(params_type)))
+    return params_type(**values)
+
+
+def _reference(r: _Reader) -> dict[str, float]:
+    out = {}
+    for key in r.table:
+        out[key] = r.number(key)
+    return out
+
+
+def _check_geometry(s: Scenario, source: str | None) -> None:
+    """Checks across fields: starts outside obstacles, distinct starts."""
+    for i, v in enumerate(s.vessels):
+        for k, o in enumerate(s.obstacles):
+            if math.dist(v.position, o.centre) <= o.radius:
+                raise ScenarioError(
+                    f"vessel[{i}].position_m",
+                    f"starts inside obstacles[{k}] (centre {o.centre}, radius {o.radius:g} m)",
+                    source=source,
+                )
+    if s.formation.orientation is None and math.dist(
+        tuple(s.initial_positions().mean(axis=0)), s.target
+    ) < 1e-9:
+        raise ScenarioError("mission.target_m", "the target is the fleet's start centre, so the "
+                            "course is undefined; set formation.orientation_deg", source=source)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        s.slot_offsets()
+    for w in caught:
+        if issubclass(w.category, MusvWarning):
+            warnings.warn(f"{source or 'scenario'}: formation: {w.message}", MusvWarning, stacklevel=3)

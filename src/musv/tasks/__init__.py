@@ -1,0 +1,37 @@
+"""Behaviours as tasks (section III): one class per module, found by ``kind``.
+
+Every module of this package is imported here so that each :class:`Task`
+subclass registers itself; adding a behaviour means adding a module with one
+class, nothing else.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+from musv.tasks.base import TASK_TYPES, Task, TaskEval
+from musv.tasks.gains import ConstantGain, GainLaw, OnsetGain, SoftSaturationGain
+
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
+
+from musv.tasks.avoidance import INTER_VESSEL_RULES, CollisionAvoidance, avoidance_mask  # noqa: E402
+from musv.tasks.formation import CooperativeFormation, formation_centre  # noqa: E402
+from musv.tasks.target import TargetReaching  # noqa: E402
+
+__all__ = [
+    "INTER_VESSEL_RULES",
+    "TASK_TYPES",
+    "CollisionAvoidance",
+    "ConstantGain",
+    "CooperativeFormation",
+    "GainLaw",
+    "OnsetGain",
+    "SoftSaturationGain",
+    "TargetReaching",
+    "Task",
+    "TaskEval",
+    "avoidance_mask",
+    "formation_centre",
+]

@@ -1,0 +1,92 @@
+"""Gain laws: the scalar ``lambda`` of eq. 8, ``v = J^+ lambda (sigma_d - sigma)``.
+
+A gain law maps each task instance's error norm ``e = |sigma_d - sigma|``, the
+error norm it had when it became active (``e0``) and the vessel's maximum speed
+to the gain. The traditional NSB uses constants; the adaptive ANSB uses laws
+with a physical meaning, chosen so that the speed a task asks for, ``lambda e``,
+stays within ``v_max``:
+
+* :class:`SoftSaturationGain`, eqs. 10 and 16: ``lambda = v_max / sqrt(e^2 + r^2)``
+  so ``lambda e = v_max e / sqrt(e^2 + r^2) < v_max``, close to ``v_max`` far
+  away and ramping down over the regulation radius ``r`` near the goal;
+* :class:`OnsetGain`, eq. 13: ``lambda = v_max / e0``, so the avoidance speed is
+  ``v_max`` when avoidance starts and falls to 0 at the safe distance.
+
+All arrays are shaped ``(N, K)`` (vessels, task instances); ``v_max`` is
+``(N, 1)`` so it broadcasts.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from musv.geometry import TINY, FloatArray
+
+
+class GainLaw(ABC):
+    """A rule giving ``lambda`` [1/s] for every task instance."""
+
+    #: Whether the law promises ``lambda e <= v_max`` (the ANSB laws do); a
+    #: task adding a feed-forward rate then caps its total rate at ``v_max``.
+    bounds_speed: bool = True
+
+    @abstractmethod
+    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
+        """Gain [1/s] shaped like ``error``.
+
+        Args:
+            error: (N, K) [task unit] current error norm ``|sigma_d - sigma|``.
+            onset_error: (N, K) error norm when the instance became active
+                (NaN where it is inactive).
+            v_max: (N, 1) [m/s] each vessel's maximum speed.
+        """
+
+
+@dataclass(frozen=True)
+class ConstantGain(GainLaw):
+    """Traditional NSB: a constant ``lambda`` [1/s] (section IV.A)."""
+
+    value: float
+    bounds_speed = False
+
+    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
+        return np.full(np.shape(error), self.value)
+
+
+@dataclass(frozen=True)
+class SoftSaturationGain(GainLaw):
+    """ANSB target reaching (eq. 10) and formation (eq. 16): ``v_max / sqrt(e^2 + r^2)``.
+
+    Attributes:
+        radius: regulation radius ``r_c`` (eq. 10) or formation threshold
+            ``r_f`` (eq. 16) [m], > 0.
+    """
+
+    radius: float
+
+    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
+        return v_max / np.sqrt(error * error + self.radius * self.radius)
+
+
+@dataclass(frozen=True)
+class OnsetGain(GainLaw):
+    """ANSB collision avoidance (eq. 13): ``lambda = v_max / (d - D_a0)``.
+
+    ``d - D_a0`` is the error norm when avoidance started. Eq. 13 also
+    multiplies by ``J_a0``, the Jacobian at onset; a row vector cannot sit in a
+    scalar gain, and the text's description (speed ``v_max`` at onset, zero at
+    the safe distance) is what the scalar reading gives, so that is the reading
+    here (docs/paper-reproduction.md).
+
+    If the vessel is pushed deeper than where avoidance started (``e > e0``,
+    e.g. by a higher-priority avoidance task), eq. 13 alone would ask for more
+    than ``v_max``; the gain uses ``max(e0, e)`` so the avoidance speed never
+    exceeds ``v_max`` (the paper's claim ``|v_a| <= v_max``).
+    """
+
+    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
+        e0 = np.where(np.isnan(onset_error), error, onset_error)
+        return v_max / np.maximum(np.maximum(e0, error), TINY)

@@ -1,0 +1,82 @@
+"""Target reaching (section III.A, eqs. 9-11).
+
+Task: the distance to the vessel's goal, ``sigma_c = D_c = |p_t - p_i|``
+(eq. 11), desired value 0. Its Jacobian is the row
+``J_c = -(p_t - p_i)^T / D_c``, so ``J_c^+ = -J_c^T`` and eq. 8 gives eq. 9,
+``v_c = lambda_c (p_t - p_i)``.
+
+Rank 1, on purpose: with a 2-D position task (``J_c = I``) the null space is
+empty and the formation behaviour below it could never act; the paper's vector
+graphs (Figs. 2-3) project the formation velocity onto the direction normal to
+``v_c``, which is what a distance task gives.
+
+Each vessel's goal ``p_t`` is its own slot of the formation placed at the
+mission target (the target point plus the vessel's formation offset), so that
+the fleet arrives in formation instead of converging on one point.
+
+Gains: NSB, a constant ``lambda_c`` (IV.A: 0.001 1/s); ANSB, eq. 10,
+``lambda_c = v_max / sqrt(D_c^2 + r_c^2)``, so ``|v_c| < v_max``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from musv.fleet import FleetState
+from musv.geometry import TINY, FloatArray, norm
+from musv.tasks.base import Task
+from musv.tasks.gains import ConstantGain, GainLaw, SoftSaturationGain
+
+if TYPE_CHECKING:
+    from musv.scenario.schema import Scenario
+
+
+@dataclass(frozen=True)
+class TargetReaching(Task):
+    """Drive each vessel to its goal (eqs. 9-11).
+
+    Attributes:
+        goals: (N, 2) [m] each vessel's goal (its slot at the target).
+        gain_law: constant (NSB) or :class:`SoftSaturationGain` with ``r_c`` (ANSB).
+    """
+
+    kind = "target_reaching"
+
+    @dataclass(frozen=True)
+    class Params:
+        """``[guidance.target_reaching]`` of a scenario file."""
+
+        gain_per_s: float = 0.001
+        """NSB gain ``lambda_c`` [1/s] (IV.A)."""
+        regulation_radius_m: float = 40.0
+        """ANSB regulatory factor ``r_c`` [m] of eq. 10 (not given by the paper)."""
+
+    goals: FloatArray
+    gain_law: GainLaw
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, params: TargetReaching.Params) -> TargetReaching:
+        law: GainLaw = (
+            ConstantGain(params.gain_per_s)
+            if scenario.guidance.method == "nsb"
+            else SoftSaturationGain(params.regulation_radius_m)
+        )
+        return cls(goals=scenario.goals(), gain_law=law)
+
+    def sigma(self, fleet: FleetState) -> FloatArray:
+        # eq. 11: D_c = |p_t - p_i|
+        return norm(self.goals - fleet.positions)[:, None, None]
+
+    def jacobian(self, fleet: FleetState) -> FloatArray:
+        diff = self.goals - fleet.positions
+        d = norm(diff)[:, None]
+        # On the goal the distance is not differentiable and the task is met:
+        # a zero row (no constraint) is the honest Jacobian there.
+        jac = np.where(d > TINY, -diff / np.where(d > TINY, d, 1.0), 0.0)
+        return jac[:, None, None, :]
+
+    def desired(self, fleet: FleetState) -> FloatArray:
+        return np.zeros((fleet.n_vessels, 1, 1))

@@ -1,0 +1,55 @@
+"""Pseudo-inverse and null-space projector properties on random Jacobians."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from musv.nsb import null_projector, pinv
+
+# Realistic magnitudes: entries on a 1e-6 grid (no subnormal round-off games).
+finite = st.floats(-10, 10, allow_nan=False, width=64).map(lambda x: round(x, 6))
+
+
+def jacobians(rows: int):
+    return arrays(np.float64, (4, rows, 2), elements=finite)
+
+
+@settings(max_examples=200, deadline=None)
+@given(jac=st.one_of(jacobians(1), jacobians(2), jacobians(3)))
+def test_projector_is_symmetric_idempotent_and_annihilated_by_j(jac):
+    n = null_projector(jac)
+    assert np.allclose(n @ n, n, atol=1e-9)
+    assert np.allclose(n, np.swapaxes(n, -1, -2), atol=1e-12)
+    assert np.allclose(jac @ n, 0.0, atol=1e-7 * (1 + np.abs(jac).max()))
+
+
+@settings(max_examples=200, deadline=None)
+@given(jac=st.one_of(jacobians(1), jacobians(2), jacobians(3)))
+def test_pinv_satisfies_penrose_conditions(jac):
+    jp = pinv(jac)
+    tol = 1e-7 * (1 + np.abs(jac).max()) ** 2
+    assert np.allclose(jac @ jp @ jac, jac, atol=tol)
+    assert np.allclose(jp @ jac @ jp, jp, atol=1e-6 * (1 + np.abs(jp).max()) ** 2)
+    assert np.allclose(np.swapaxes(jac @ jp, -1, -2), jac @ jp, atol=1e-8)
+    assert np.allclose(np.swapaxes(jp @ jac, -1, -2), jp @ jac, atol=1e-8)
+
+
+def test_rank_one_row_matches_closed_form():
+    j = np.array([[[3.0, 4.0]]])
+    assert np.allclose(pinv(j), j.transpose(0, 2, 1) / 25.0)
+    assert np.allclose(null_projector(j)[0], np.eye(2) - np.outer([3, 4], [3, 4]) / 25.0)
+
+
+def test_zero_jacobian_is_a_no_op():
+    j = np.zeros((3, 1, 2))
+    assert np.array_equal(pinv(j), np.zeros((3, 2, 1)))
+    assert np.array_equal(null_projector(j), np.broadcast_to(np.eye(2), (3, 2, 2)))
+
+
+def test_matches_numpy_on_full_rank():
+    rng = np.random.default_rng(1)
+    j = rng.normal(size=(5, 2, 2))
+    assert np.allclose(pinv(j), np.linalg.pinv(j))

@@ -1,0 +1,116 @@
+"""Scenario files: the paper's load, and each class of mistake gets one clear message."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from musv.cli import main
+from musv.exceptions import ScenarioError
+from musv.scenario import load_scenario
+
+GOOD = """
+[mission]
+target_m = [100.0, 0.0]
+
+[[vessel]]
+position_m = [0.0, 0.0]
+
+[[vessel]]
+position_m = [0.0, 10.0]
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "case.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_paper_conditions_load_with_paper_values(paper_dir):
+    s = load_scenario(paper_dir / "condition1.toml")
+    assert s.target == (800.0, 100.0)
+    assert s.initial_positions().tolist() == [[1, -10], [6, -20], [4, 20], [8, 10], [10, 1]]
+    assert s.obstacles[0].centre == (300.0, 10.0)
+    assert s.obstacles[0].safe_distance == pytest.approx(24.0)
+    assert s.simulation.dt == 1.0
+    assert all(v.v_max == 1.5 for v in s.vessels)
+    gains = s.guidance.params
+    assert gains["target_reaching"].gain_per_s == 0.001
+    assert gains["formation"].gain_per_s == 0.020
+    assert gains["collision_avoidance"].gain_per_s == 0.025
+    assert load_scenario(paper_dir / "condition2.toml").target == (400.0, 300.0)
+    assert load_scenario(paper_dir / "condition3.toml").target == (2000.0, 800.0)
+
+
+def test_minimal_file_gets_documented_defaults(tmp_path):
+    s = load_scenario(write(tmp_path, GOOD))
+    assert s.guidance.method == "ansb"
+    assert s.guidance.priority == ("collision_avoidance", "target_reaching", "formation")
+    assert s.vessels[1].name == "USV2"
+
+
+BAD = [
+    ("(file)", "no such file", None),
+    ("(syntax)", "not valid TOML", "[mission\ntarget_m = 1"),
+    ("mission", "missing table", "[[vessel]]\nposition_m = [0, 0]\n"),
+    ("mission.target_m", "pair of numbers", GOOD.replace("[100.0, 0.0]", "[100.0]")),
+    ("mission.target_m", "pair of numbers", GOOD.replace("[100.0, 0.0]", '"north"')),
+    ("vessel", "missing", "[mission]\ntarget_m = [1, 2]\n"),
+    ("vessel[1].position_m", "missing", GOOD.replace("position_m = [0.0, 10.0]", 'name = "B"')),
+    ("simulation.dt_s", "> 0", GOOD + "[simulation]\ndt_s = -1\n"),
+    ("simulation.dt_s", "a number", GOOD + '[simulation]\ndt_s = "fast"\n'),
+    ("fleet.v_max_mps", "> 0", GOOD + "[fleet]\nv_max_mps = 0\n"),
+    ("guidance.method", "did you mean 'ansb'", GOOD + '[guidance]\nmethod = "ansbb"\n'),
+    ("guidance.priority", "unknown task kind", GOOD + '[guidance]\npriority = ["target"]\n'),
+    ("guidance.priority", "once", GOOD + '[guidance]\npriority = ["formation", "formation"]\n'),
+    ("guidance.formation.treshold_m", "did you mean 'threshold_m'",
+     GOOD + "[guidance.formation]\ntreshold_m = 3\n"),
+    ("guidance.collision_avoidance.inter_vessel_rule", "one of 'logical', 'symmetric'",
+     GOOD + '[guidance.collision_avoidance]\ninter_vessel_rule = "polite"\n'),
+    ("guidance.target_reaching.regulation_radius_m", "> 0",
+     GOOD + "[guidance.target_reaching]\nregulation_radius_m = 0\n"),
+    ("formation.offsets_m", "one per vessel",
+     GOOD + '[formation]\nshape = "custom"\noffsets_m = [[1, 0]]\n'),
+    ("obstacles[0].radius_m", "missing", GOOD + "[[obstacles]]\ncentre_m = [50, 0]\n"),
+    ("vessel[0].position_m", "starts inside obstacles[0]",
+     GOOD + "[[obstacles]]\ncentre_m = [1, 0]\nradius_m = 5\n"),
+    ("vesel", "did you mean 'vessel'", GOOD + "[[vesel]]\nposition_m = [1, 1]\n"),
+    ("simulation.max_time_s", "at least one step", GOOD + "[simulation]\ndt_s = 2\nmax_time_s = 1\n"),
+]
+
+
+@pytest.mark.parametrize(("field", "fragment", "text"), BAD, ids=[b[0] + ":" + b[1] for b in BAD])
+def test_each_mistake_names_file_field_and_expectation(tmp_path, field, fragment, text):
+    path = tmp_path / "missing.toml" if text is None else write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    err = info.value
+    assert err.field == field
+    assert fragment in str(err)
+    assert str(path) in str(err)
+
+
+def test_cli_reports_a_mistake_without_traceback(tmp_path, capsys):
+    path = write(tmp_path, GOOD + '[guidance]\nmethod = "fast"\n')
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "guidance.method" in err and str(path) in err
+    assert "Traceback" not in err
+
+
+def test_degrees_only_at_the_edge(tmp_path):
+    s = load_scenario(write(tmp_path, GOOD.replace("position_m = [0.0, 0.0]",
+                                                   "position_m = [0.0, 0.0]\nheading_deg = 90")))
+    assert math.isclose(s.vessels[0].heading, math.pi / 2)
+
+
+def test_custom_offsets_not_centred_are_recentred_with_warning(tmp_path):
+    text = GOOD + '[formation]\nshape = "custom"\noffsets_m = [[10, 0], [0, 0]]\n'
+    with pytest.warns(UserWarning, match="re-centred"):
+        s = load_scenario(write(tmp_path, text))
+    with pytest.warns(UserWarning):
+        assert np.allclose(s.slot_offsets().mean(axis=0), 0.0)

@@ -1,0 +1,154 @@
+"""The guidance step: ANSB bounds, the logical rule, memory, degenerate geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+from helpers import make_scenario
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from musv.fleet import FleetState
+from musv.guidance import Guidance
+
+coord = st.floats(-60, 60, allow_nan=False).map(lambda x: round(x, 3))
+point = st.tuples(coord, coord)
+
+
+@st.composite
+def fleets(draw):
+    n = draw(st.integers(1, 6))
+    positions = draw(st.lists(point, min_size=n, max_size=n))
+    n_obs = draw(st.integers(0, 3))
+    obstacles = [(draw(point), draw(st.floats(0.5, 15)), draw(st.floats(0, 5)))
+                 for _ in range(n_obs)]
+    v_max = draw(st.lists(st.floats(0.2, 3.0), min_size=n, max_size=n))
+    target = draw(point)
+    headings = draw(st.lists(st.floats(-np.pi, np.pi), min_size=n, max_size=n))
+    speeds = draw(st.lists(st.floats(0, 3.0), min_size=n, max_size=n))
+    rule = draw(st.sampled_from(["logical", "symmetric"]))
+    projection = draw(st.sampled_from(["successive", "augmented"]))
+    safe = draw(st.floats(0.5, 20))
+    return positions, obstacles, v_max, target, headings, speeds, rule, projection, safe
+
+
+def _setup(case, method="ansb"):
+    positions, obstacles, v_max, target, headings, speeds, rule, projection, safe = case
+    s = make_scenario(positions, target=target, obstacles=obstacles, v_max=v_max, rule=rule,
+                      projection=projection, safe=safe, method=method)
+    g = Guidance.from_scenario(s)
+    fleet = FleetState(np.array(positions, float), np.array(headings), np.array(speeds))
+    return g, fleet
+
+
+@settings(max_examples=150, deadline=None)
+@given(case=fleets(), steps=st.integers(1, 4))
+def test_ansb_every_task_and_the_fused_plan_within_vmax(case, steps):
+    g, fleet = _setup(case)
+    vmax = g.v_max
+    memory = g.initial_memory(fleet)
+    for _ in range(steps):
+        out, memory = g.step(fleet, memory)
+        assert np.all(np.isfinite(out.velocity))
+        by_kind = {}
+        start = 0
+        for task in g.tasks:
+            by_kind[task.kind] = out.task_velocity[:, start : start + task.n_instances]
+            start += task.n_instances
+        speed = lambda v: np.linalg.norm(v, axis=-1)  # noqa: E731
+        # |v_c| < v_max (eq. 10), |v_a| <= v_max (eq. 13), |v_f| < v_max (eq. 16)
+        assert np.all(speed(by_kind["target_reaching"])[:, 0] < vmax)
+        assert np.all(speed(by_kind["collision_avoidance"]) <= vmax[:, None] * (1 + 1e-12))
+        assert np.all(speed(by_kind["formation"])[:, 0] < vmax)
+        # the fused, bounded plan
+        assert np.all(out.speed <= vmax * (1 + 1e-12))
+        fleet = FleetState(fleet.positions + out.velocity, out.heading, out.speed)
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=fleets())
+def test_vessel1_never_reacts_to_other_vessels_under_logical_rule(case):
+    case = (*case[:6], "logical", *case[7:])
+    g, fleet = _setup(case)
+    out, _ = g.step(fleet, g.initial_memory(fleet))
+    vessel_levels = [k for k, lab in enumerate(out.labels) if lab.startswith("avoid_usv")]
+    assert not out.active[0, vessel_levels].any()
+    # and vessel i only ever avoids vessels numbered below it
+    for i in range(fleet.n_vessels):
+        for j, k in enumerate(vessel_levels):
+            if j >= i:
+                assert not out.active[i, k]
+
+
+def test_vessel1_plan_ignores_a_vessel_on_top_of_it():
+    positions = [[0.0, 0.0], [0.5, 0.0]]
+    s = make_scenario(positions, target=(100, 0), safe=5.0)
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(np.array(positions))
+    out, _ = g.step(fleet, g.initial_memory(fleet))
+    assert out.active[1, out.labels.index("avoid_usv_1")]
+    assert not out.active[0].tolist()[out.labels.index("avoid_usv_2")]
+
+
+def test_symmetric_rule_both_vessels_avoid():
+    positions = [[0.0, 0.0], [2.0, 0.0]]
+    g = Guidance.from_scenario(make_scenario(positions, rule="symmetric", safe=5.0))
+    fleet = FleetState.at_rest(np.array(positions))
+    out, _ = g.step(fleet, g.initial_memory(fleet))
+    assert out.active[0, out.labels.index("avoid_usv_2")]
+    assert out.active[1, out.labels.index("avoid_usv_1")]
+
+
+def test_onset_distance_taken_at_start_and_released_at_end():
+    s = make_scenario([[0.0, 21.0]], target=(0, 100), obstacles=[((0.0, 0.0), 20.0, 4.0)])
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(np.array([[0.0, 22.0]]))
+    mem = g.initial_memory(fleet)
+    out, mem = g.step(fleet, mem)
+    assert np.isclose(mem.onset_error[0][0, 0], 2.0)  # d - D_a0 = 24 - 22
+    assert np.isclose(out.task_velocity[0, 0, 1], 1.5)  # v_max at onset
+    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 23.0]])), mem)
+    assert np.isclose(mem.onset_error[0][0, 0], 2.0)  # kept while active
+    assert np.isclose(out.task_velocity[0, 0, 1], 0.75)
+    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 25.0]])), mem)
+    assert np.isnan(mem.onset_error[0][0, 0])  # released
+
+
+def test_several_avoidances_at_once_are_all_in_the_stack():
+    # USV3 inside the safe distance of an obstacle and of USV1 and USV2.
+    positions = [[0.0, 3.0], [0.0, -3.0], [0.0, 0.0]]
+    s = make_scenario(positions, target=(100, 0), obstacles=[((-3.0, 0.0), 1.0, 3.0)], safe=5.0)
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(np.array(positions))
+    out, _ = g.step(fleet, g.initial_memory(fleet))
+    for label in ("avoid_obstacle_1", "avoid_usv_1", "avoid_usv_2"):
+        assert out.active[2, out.labels.index(label)]
+    # the obstacle, first in the documented order, acts whole
+    k = out.labels.index("avoid_obstacle_1")
+    assert np.allclose(out.contribution[2, k], out.task_velocity[2, k])
+
+
+def test_degenerate_geometry_is_finite():
+    # USV1 on its own goal, USV2 on an obstacle centre, USV3 and USV4 on one point.
+    s = make_scenario([[0, 0], [50, 50], [20, 20], [20, 20]], target=(0, 0),
+                      obstacles=[((50.0, 50.0), 5.0, 1.0)], size=1e-9, rule="symmetric")
+    for method in ("ansb", "nsb"):
+        s2 = s.with_method(method)
+        g = Guidance.from_scenario(s2)
+        fleet = FleetState.at_rest(s2.initial_positions())
+        mem = g.initial_memory(fleet)
+        for _ in range(3):
+            out, mem = g.step(fleet, mem)
+            for arr in (out.velocity, out.heading, out.task_velocity, out.contribution):
+                assert np.all(np.isfinite(arr))
+            fleet = FleetState(fleet.positions + out.velocity, out.heading, out.speed)
+        # the pair on one point and the vessel on the obstacle centre have moved apart / out
+        assert np.linalg.norm(fleet.positions[2] - fleet.positions[3]) > 0
+        assert np.linalg.norm(fleet.positions[1] - [50, 50]) > 0
+
+
+def test_heading_held_when_plan_vanishes():
+    s = make_scenario([[5.0, 5.0]], target=(5, 5), size=1e-9)
+    g = Guidance.from_scenario(s)
+    fleet = FleetState(np.array([[5.0, 5.0]]), np.array([1.0]), np.array([0.0]))
+    out, mem = g.step(fleet, g.initial_memory(fleet))
+    assert out.speed[0] == 0.0 and out.heading[0] == 1.0
