@@ -1,10 +1,14 @@
-"""The paper's kinematic experiments (IV.A-C, Table 3) reproduced within stated bands.
+"""The paper's experiments (IV.A-D) reproduced within stated bands.
 
 Bands (issue 2, docs/paper-reproduction.md): ANSB max expected speed <= 1.50
 m/s; ANSB and NSB sailing times within +-20 % of Table 3; NSB at least 3x
 slower than ANSB; NSB condition 3 saturates (> 1.5 m/s) while NSB condition 1
 stays at most 1.6 m/s; no vessel inside an obstacle; no two vessels closer
-than 1 m.
+than 1 m. Nominal model (IV.D): ANSB at least 5x quicker than NSB, its expected
+speed never above Dolphin-I's 1 m/s, actual speed tracking within 0.2 m/s RMS,
+no USVs closer than the safe distance minus 1 m (the paper's own start puts
+USVs 4 and 5 9.2 m apart, inside the 10 m safe distance), nobody inside the
+obstacle.
 """
 
 from __future__ import annotations
@@ -12,8 +16,10 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
+from musv.log import SimLog
 from musv.paper import reproduce
 
 PAPER_TIMES = {("ANSB", 1): 742, ("ANSB", 2): 502, ("ANSB", 3): 1762,
@@ -24,7 +30,18 @@ PAPER_TIMES = {("ANSB", 1): 742, ("ANSB", 2): 502, ("ANSB", 3): 1762,
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     rows = reproduce(out=out, report=lambda _msg: None)
-    return out, {(r["method"], r["condition"]): r for r in rows}
+    return out, {(r["method"], r["condition"]): r for r in rows["kinematic"]}
+
+
+@pytest.fixture(scope="module")
+def nominal(results):
+    out, _ = results
+    return out, results_nominal(out)
+
+
+def results_nominal(out):
+    summary = json.loads((out / "summary.json").read_text())
+    return {(r["method"], int(r["safe_distance_m"])): r for r in summary["nominal"]}
 
 
 def test_every_condition_and_method_ran_to_arrival(results):
@@ -82,6 +99,56 @@ def test_outputs_written(results):
         table = list(csv.reader(fh))
     assert [row[0] for row in table[1:]] == ["1", "2", "3"]
     assert "| 1 | (800, 100) |" in (out / "table3.md").read_text()
-    for fig in (7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18):
+    for fig in range(7, 28):
+        if fig == 19:
+            continue  # Fig. 19 is a photograph of Dolphin-I
         assert len(list(out.glob(f"fig{fig:02d}-*.png"))) == 1
     assert (out / "condition1-ansb" / "log.csv").stat().st_size > 0
+
+
+def test_nominal_ansb_many_times_quicker_within_vmax_and_tracked(nominal):
+    _, rows = nominal
+    assert set(rows) == {("NSB", 2), ("ANSB", 2), ("NSB", 10), ("ANSB", 10)}
+    for safe in (2, 10):
+        nsb, ansb = rows[("NSB", safe)], rows[("ANSB", safe)]
+        assert nsb["completed"] and ansb["completed"]
+        assert nsb["voyage_time_s"] > 5000  # the paper: "more than 5000 s"
+        assert ansb["voyage_time_s"] * 5 <= nsb["voyage_time_s"]
+        assert ansb["max_expected_speed_mps"] <= ansb["v_max_mps"] + 1e-9
+        assert ansb["speed_bound_violations"] == 0
+        assert ansb["speed_tracking_rms_mps"] <= 0.2
+
+
+def test_nominal_safety_under_ansb_logical_rule(nominal):
+    _, rows = nominal
+    for safe in (2, 10):
+        r = rows[("ANSB", safe)]
+        assert r["inter_vessel_rule"] == "logical"
+        assert r["min_inter_vessel_distance_m"] >= safe - 1.0
+    for r in rows.values():
+        assert r["min_obstacle_clearance_m"] >= 0.0
+
+
+def _avoiding(log, vessel, other):
+    """Seconds during which USV ``vessel`` avoided USV ``other`` (1-based)."""
+    k = log.labels.index(f"avoid_usv_{other}")
+    return float(log.active[:, vessel - 1, k].sum() * log.dt)
+
+
+def test_nominal_give_way_and_mutual_avoidance_show_in_the_logs(nominal):
+    out, _ = nominal
+    ansb = SimLog.load(out / "nominal-ansb-10m")
+    assert _avoiding(ansb, 3, 2) > 5.0  # USV 3 gives way to USV 2 (logical rule)
+    assert all(_avoiding(ansb, 1, j) == 0 for j in range(2, 6))  # USV 1 never gives way
+    nsb = SimLog.load(out / "nominal-nsb-10m")
+    pairs = [(1, 4), (4, 1), (4, 5), (5, 4)]  # USVs 1, 4 and 5 avoid each other (symmetric)
+    assert all(_avoiding(nsb, i, j) > 0 for i, j in pairs)
+
+
+def test_no_nan_in_any_log(results):
+    out, _ = results
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        log = SimLog.load(folder)
+        for name, value in log.__dict__.items():
+            if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+                assert np.all(np.isfinite(value)), (folder.name, name)

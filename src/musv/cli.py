@@ -79,7 +79,14 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    reproduce(out=args.out, scenarios_dir=args.scenarios)
+    reproduce(out=args.out, scenarios_dir=args.scenarios, workers=args.workers)
+    return 0
+
+
+def _cmd_sensitivity(args: argparse.Namespace) -> int:
+    from musv.sensitivity import paper_sensitivity
+
+    paper_sensitivity(out=args.out, workers=args.workers)
     return 0
 
 
@@ -103,7 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="reproduce the paper's Table 3 and figures")
     rep.add_argument("--out", default="results/paper", help="output folder (default results/paper/)")
     rep.add_argument("--scenarios", help="folder of paper scenario files (default: the bundled ones)")
+    rep.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     rep.set_defaults(func=_cmd_reproduce)
+
+    sen = sub.add_parser("sensitivity", help="rerun the paper's conditions with each "
+                         "interpretation varied (the tables of docs/paper-reproduction.md)")
+    sen.add_argument("--out", default="results/sensitivity", help="output folder")
+    sen.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    sen.set_defaults(func=_cmd_sensitivity)
     return parser
 
 

@@ -18,12 +18,17 @@ import numpy as np
 from musv.geometry import FloatArray
 
 
+#: Unit written in the CSV for each command column (angles go out in degrees).
+COMMAND_UNITS = {"heading": "deg", "speed": "mps", "rudder": "deg", "voltage": "V"}
+
+
 @dataclass(frozen=True)
 class SimLog:
     """Everything logged by one run.
 
     Attributes:
-        scenario: name of the scenario; ``method``: "ansb" or "nsb".
+        scenario: name of the scenario; ``method``: "ansb" or "nsb";
+            ``model``: "kinematic" or "nomoto".
         vessel_names: N names; ``labels``: L stack-level names, highest first.
         time: (T,) [s].
         positions: (T, N, 2) [m].
@@ -34,6 +39,11 @@ class SimLog:
         contribution: (T, N, L, 2) [m/s] each level's share of ``velocity``.
         active: (T, N, L) bool.
         arrived: (T, N) bool, sticky once a vessel has reached its goal.
+        actual_heading, actual_speed, yaw_rate: (T, N) [rad, m/s, rad/s] what
+            the vessels did (equal to the plan for the kinematic model).
+        command: (T, N, n_u) command applied over the following step, columns
+            ``command_names`` (heading, speed for the kinematic model; rudder
+            [rad], voltage [V] for the Nomoto model).
         goals: (N, 2) [m]; target: (2,) [m].
         obstacles: (M, 3) [m] centre x, centre y, radius; ``obstacle_safe``: (M,) [m].
         v_max: (N,) [m/s]; slot_offsets: (N, 2) [m].
@@ -43,8 +53,10 @@ class SimLog:
 
     scenario: str
     method: str
+    model: str
     vessel_names: tuple[str, ...]
     labels: tuple[str, ...]
+    command_names: tuple[str, ...]
     time: FloatArray
     positions: FloatArray
     velocity: FloatArray
@@ -54,6 +66,10 @@ class SimLog:
     contribution: FloatArray
     active: np.ndarray
     arrived: np.ndarray
+    actual_heading: FloatArray
+    actual_speed: FloatArray
+    yaw_rate: FloatArray
+    command: FloatArray
     goals: FloatArray
     target: FloatArray
     obstacles: FloatArray
@@ -94,9 +110,13 @@ class SimLog:
         """One row per (step, vessel): position, planned velocity, heading, active levels."""
         with open(path, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
-            w.writerow(["time_s", "vessel", "x_m", "y_m", "vx_mps", "vy_mps", "speed_mps",
-                        "heading_deg", "arrived", "active_levels"])
+            w.writerow(["time_s", "vessel", "x_m", "y_m", "planned_vx_mps", "planned_vy_mps",
+                        "planned_speed_mps", "planned_heading_deg", "speed_mps", "heading_deg",
+                        *(f"command_{c}_{COMMAND_UNITS.get(c, 'si')}" for c in self.command_names),
+                        "arrived",
+                        "active_levels"])
             speed = self.speed
+            angle = {c for c in self.command_names if COMMAND_UNITS.get(c) == "deg"}
             for k in range(self.n_steps):
                 for i, name in enumerate(self.vessel_names):
                     levels = ";".join(lab for lab, a in zip(self.labels, self.active[k, i],
@@ -106,6 +126,10 @@ class SimLog:
                         f"{self.positions[k, i, 0]:.4f}", f"{self.positions[k, i, 1]:.4f}",
                         f"{self.velocity[k, i, 0]:.5f}", f"{self.velocity[k, i, 1]:.5f}",
                         f"{speed[k, i]:.5f}", f"{np.degrees(self.heading[k, i]):.3f}",
+                        f"{self.actual_speed[k, i]:.5f}",
+                        f"{np.degrees(self.actual_heading[k, i]):.3f}",
+                        *(f"{np.degrees(c) if n in angle else c:.5f}" for n, c in
+                          zip(self.command_names, self.command[k, i], strict=True)),
                         int(self.arrived[k, i]), levels,
                     ])
 
@@ -117,4 +141,5 @@ class SimLog:
             arrays = {k: data[k] for k in data.files if k != "header"}
         header["vessel_names"] = tuple(header["vessel_names"])
         header["labels"] = tuple(header["labels"])
+        header["command_names"] = tuple(header["command_names"])
         return cls(**header, **arrays)

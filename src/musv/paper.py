@@ -1,10 +1,13 @@
-"""Reproduction of the paper's kinematic experiments (section IV.A-C, Table 3).
+"""Reproduction of the paper's experiments: kinematic (IV.A-C, Table 3) and nominal-model (IV.D).
 
-Each scenario file under ``scenarios/paper/`` holds one condition and, in its
-``[reference]`` table, what the paper reports for it. :func:`reproduce` runs
-every condition with NSB and with ANSB, writes each run's log, metrics and
-figures as soon as it finishes (an interrupted reproduction keeps what was
-done, with ``summary.json`` up to date), and finally Table 3 beside the paper's.
+Each scenario file under ``scenarios/paper/`` holds one kinematic condition
+and, in its ``[reference]`` table, what the paper reports for it; it is run
+with NSB and with ANSB. Each file under ``scenarios/paper/nominal/`` is one
+nominal-model case (Dolphin-I under PID control) run with its own method.
+:func:`reproduce` runs them on a small process pool and writes each run's log,
+metrics and figures as soon as it finishes; ``summary.json`` is rewritten after
+every run, so an interrupted reproduction keeps what was done. At the end it
+writes Table 3 beside the paper's and the nominal-model table.
 """
 
 from __future__ import annotations
@@ -13,11 +16,16 @@ import csv
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
+from musv.log import SimLog
 from musv.metrics import Metrics, compute_metrics, json_safe
-from musv.plots import plot_paths, plot_speed, save
+from musv.plots import plot_paths, plot_separation, plot_speed, save
 from musv.scenario import Scenario, load_scenario
 from musv.simulate import simulate
 
@@ -38,14 +46,53 @@ def bundled_scenarios(group: str = "paper") -> Path:
     return Path(__file__).resolve().parents[2] / "scenarios" / group  # source checkout
 
 
-def paper_scenarios(directory: str | Path | None = None) -> list[Scenario]:
-    """The paper's conditions, ordered by ``reference.condition``."""
-    folder = Path(directory) if directory is not None else bundled_scenarios()
+def _load_all(folder: Path) -> list[Scenario]:
     files = sorted(folder.glob("*.toml"))
     if not files:
         raise FileNotFoundError(f"no scenario files in {folder}")
-    scenarios = [load_scenario(f) for f in files]
-    return sorted(scenarios, key=lambda s: s.reference.get("condition", 0.0))
+    return [load_scenario(f) for f in files]
+
+
+def paper_scenarios(directory: str | Path | None = None) -> list[Scenario]:
+    """The paper's kinematic conditions, ordered by ``reference.condition``."""
+    folder = Path(directory) if directory is not None else bundled_scenarios()
+    return sorted(_load_all(folder), key=lambda s: s.reference.get("condition", 0.0))
+
+
+def nominal_scenarios(directory: str | Path | None = None) -> list[Scenario]:
+    """The paper's nominal-model cases, ordered by the paper's figure numbers."""
+    folder = Path(directory) if directory is not None else bundled_scenarios() / "nominal"
+    return sorted(_load_all(folder), key=lambda s: s.reference.get("path_figure", 0.0))
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One run of the reproduction.
+
+    Attributes:
+        group: ``"kinematic"`` (Table 3) or ``"nominal"`` (IV.D).
+        scenario: the scenario, with the method to run already set.
+        label: folder and file-name stem, e.g. ``condition1-nsb``.
+    """
+
+    group: str
+    scenario: Scenario
+    label: str
+
+
+def experiments(scenarios_dir: str | Path | None = None) -> list[Experiment]:
+    """Every run of the reproduction, in the order they are reported."""
+    runs = []
+    for s in paper_scenarios(scenarios_dir):
+        cond = int(s.reference.get("condition", 0))
+        runs += [Experiment("kinematic", s.with_method(m), f"condition{cond}-{m}")
+                 for m in METHOD_ORDER]
+    nominal_dir = None if scenarios_dir is None else Path(scenarios_dir) / "nominal"
+    if nominal_dir is None or nominal_dir.is_dir():
+        for s in nominal_scenarios(nominal_dir):
+            safe = s.reference.get("safe_distance_m", 0)
+            runs.append(Experiment("nominal", s, f"nominal-{s.guidance.method}-{safe:g}m"))
+    return runs
 
 
 def summary_row(scenario: Scenario, m: Metrics) -> dict:
@@ -70,11 +117,48 @@ def summary_row(scenario: Scenario, m: Metrics) -> dict:
     }
 
 
-def _write_summary(out: Path, rows: list[dict], complete: bool) -> None:
-    data = {"complete": complete, "kinematic": rows}
-    text = json.dumps(json_safe(data), indent=2) + "\n"
+def nominal_row(scenario: Scenario, m: Metrics, log: SimLog) -> dict:
+    """One entry of ``summary.json["nominal"]``."""
+    ref = scenario.reference
+    return {
+        "scenario": scenario.name,
+        "safe_distance_m": ref.get("safe_distance_m"),
+        "method": m.method.upper(),
+        "inter_vessel_rule": scenario.guidance.params["collision_avoidance"].inter_vessel_rule,
+        "voyage_time_s": m.sailing_time_s,
+        "max_expected_speed_mps": m.max_expected_speed_mps,
+        "max_actual_speed_mps": float(log.actual_speed.max()),
+        "speed_tracking_rms_mps": speed_tracking_rms(log),
+        "min_inter_vessel_distance_m": m.min_inter_vessel_distance_m,
+        "min_inter_vessel_pair": m.min_inter_vessel_pair,
+        "min_inter_vessel_time_s": m.min_inter_vessel_time_s,
+        "initial_min_inter_vessel_distance_m": initial_min_distance(log),
+        "min_obstacle_clearance_m": m.min_obstacle_clearance_m,
+        "formation_rms_error_m": m.formation_rms_error_m,
+        "v_max_mps": float(log.v_max.max()),
+        "speed_bound_violations": m.speed_bound_violations,
+        "completed": m.completed,
+        "paper_statement": ref.get("statement"),
+    }
+
+
+def speed_tracking_rms(log: SimLog) -> float:
+    """[m/s] RMS over time and vessels of actual minus expected (planned) speed."""
+    return float(np.sqrt(np.mean((log.actual_speed - log.speed) ** 2)))
+
+
+def initial_min_distance(log: SimLog) -> float:
+    """[m] the closest two vessels are at the start."""
+    p = log.positions[0]
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    d[np.diag_indices(len(p))] = np.inf
+    return float(d.min())
+
+
+def _write_summary(out: Path, kinematic: list[dict], nominal: list[dict], complete: bool) -> None:
+    data = {"complete": complete, "kinematic": kinematic, "nominal": nominal}
     tmp = out / "summary.json.tmp"
-    tmp.write_text(text, encoding="utf-8")
+    tmp.write_text(json.dumps(json_safe(data), indent=2) + "\n", encoding="utf-8")
     tmp.replace(out / "summary.json")  # atomic: a reader never sees half a file
 
 
@@ -84,15 +168,14 @@ def table3(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
     for method in METHOD_ORDER:
         up = method.upper()
         header += [f"{up} max expected speed (m/s)", f"{up} paper", f"{up} sailing time (s)",
-                   f"{up} paper "]
+                   f"{up} paper"]
     by_condition: dict[int, dict[str, dict]] = {}
     for r in rows:
         by_condition.setdefault(r["condition"], {})[r["method"].lower()] = r
     lines = []
     for cond in sorted(by_condition):
         entry = by_condition[cond]
-        any_row = next(iter(entry.values()))
-        tx, ty = any_row["target_m"]
+        tx, ty = next(iter(entry.values()))["target_m"]
         line = [str(cond), f"({tx:g}, {ty:g})"]
         for method in METHOD_ORDER:
             r = entry.get(method)
@@ -111,71 +194,131 @@ def _fmt(value: float | None, digits: int) -> str:
     return f"{value:.{digits}f}"
 
 
+def _markdown(header: list[str], lines: list[list[str]]) -> str:
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(md + ["| " + " | ".join(line) + " |" for line in lines]) + "\n"
+
+
 def write_table3(out: Path, rows: list[dict]) -> str:
     """Write ``table3.md`` and ``table3.csv``; return the markdown."""
     header, lines = table3(rows)
     with open(out / "table3.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow([h.strip() for h in header])
+        w.writerow(header)
         w.writerows(lines)
-    md = ["| " + " | ".join(h.strip() for h in header) + " |",
-          "|" + "---|" * len(header)]
-    md += ["| " + " | ".join(line) + " |" for line in lines]
     text = ("Table 3 (kinematic runs): ours beside the paper's. Max expected speed is the largest "
             "planned speed of any vessel; sailing time is when the last vessel reached its goal.\n\n"
-            + "\n".join(md) + "\n")
+            + _markdown(header, lines))
     (out / "table3.md").write_text(text, encoding="utf-8")
     return text
 
 
-def run_experiment(scenario: Scenario, out: Path) -> Metrics:
-    """Run one condition with its method; write log, metrics and the two figures."""
+def write_nominal_table(out: Path, rows: list[dict]) -> str:
+    """Write ``nominal.md``: the IV.D cases, our numbers and the paper's statement."""
+    header = ["Safe distance (m)", "Method", "Rule", "Voyage time (s)", "Max expected (m/s)",
+              "Max actual (m/s)", "Tracking RMS (m/s)", "Closest USVs (m)", "At start (m)",
+              "Obstacle clearance (m)", "Paper"]
+    lines = [[_fmt(r["safe_distance_m"], 0), r["method"], r["inter_vessel_rule"],
+              _fmt(r["voyage_time_s"], 0), _fmt(r["max_expected_speed_mps"], 3),
+              _fmt(r["max_actual_speed_mps"], 3), _fmt(r["speed_tracking_rms_mps"], 3),
+              _fmt(r["min_inter_vessel_distance_m"], 2),
+              _fmt(r["initial_min_inter_vessel_distance_m"], 2),
+              _fmt(r["min_obstacle_clearance_m"], 2), r["paper_statement"] or ""] for r in rows]
+    text = ("Nominal-model runs (IV.D): five Dolphin-I USVs under PID heading and speed "
+            "control.\n\n" + _markdown(header, lines))
+    (out / "nominal.md").write_text(text, encoding="utf-8")
+    return text
+
+
+def run_experiment(exp: Experiment, out: Path) -> tuple[dict, Metrics]:
+    """Run one experiment; write its log, metrics and figures; return its summary row."""
+    scenario = exp.scenario
     log = simulate(scenario)
     m = compute_metrics(log)
     method = scenario.guidance.method
-    cond = int(scenario.reference.get("condition", 0))
-    run_dir = out / f"condition{cond}-{method}"
-    log.save(run_dir)
-    m.save(run_dir / "metrics.json")
+    log.save(out / exp.label)
+    m.save(out / exp.label / "metrics.json")
     ref = scenario.reference
-    path_fig = int(ref.get(f"{method}_path_figure", 0))
-    speed_fig = int(ref.get(f"{method}_speed_figure", 0))
-    name = f"condition {cond}, {method.upper()}"
-    save(plot_paths(log, formation_every=SNAPSHOT_EVERY[method],
-                    title=f"Planned paths, {name} (cf. paper Fig. {path_fig})"),
-         str(out / f"fig{path_fig:02d}-paths-condition{cond}-{method}.png"))
-    save(plot_speed(log, title=f"Expected speed of USV 1, {name} (cf. paper Fig. {speed_fig})"),
-         str(out / f"fig{speed_fig:02d}-speed-usv1-condition{cond}-{method}.png"))
-    return m
+    path_fig = int(ref.get("path_figure", ref.get(f"{method}_path_figure", 0)))
+    speed_fig = int(ref.get("speed_figure", ref.get(f"{method}_speed_figure", 0)))
+    if exp.group == "kinematic":
+        name = f"condition {int(ref.get('condition', 0))}, {method.upper()}"
+        every = SNAPSHOT_EVERY[method]
+        snapshots = f"formation every {every} iterations"
+        row = summary_row(scenario, m)
+    else:
+        safe = ref.get("safe_distance_m", 0)
+        name = f"nominal model, {method.upper()}, {safe:g} m between USVs"
+        every_s = float(ref.get("snapshot_every_s", SNAPSHOT_EVERY[method]))
+        every = max(1, round(every_s / log.dt))
+        snapshots = f"formation every {every_s:g} s"
+        row = nominal_row(scenario, m, log)
+        save(plot_separation(log, safe_distance=float(safe),
+                             title=f"Distance to the nearest USV, {name}"),
+             str(out / f"separation-{exp.label}.png"))
+    save(plot_paths(log, formation_every=every,
+                    title=f"Paths, {name}; {snapshots} (cf. paper Fig. {path_fig})"),
+         str(out / f"fig{path_fig:02d}-paths-{exp.label}.png"))
+    save(plot_speed(log, title=f"Speed of USV 1, {name} (cf. paper Fig. {speed_fig})"),
+         str(out / f"fig{speed_fig:02d}-speed-usv1-{exp.label}.png"))
+    return row, m
+
+
+def _job(args: tuple[Experiment, Path]) -> tuple[dict, Metrics, float]:
+    t0 = time.perf_counter()
+    row, m = run_experiment(*args)
+    return row, m, time.perf_counter() - t0
 
 
 def reproduce(
     out: str | Path = "results/paper",
     scenarios_dir: str | Path | None = None,
     report: Callable[[str], None] = print,
-) -> list[dict]:
-    """Run every paper condition with NSB and ANSB; write results to ``out``.
+    workers: int = 2,
+) -> dict[str, list[dict]]:
+    """Run every experiment of the paper and write the results to ``out``.
 
-    Returns the rows of ``summary.json["kinematic"]``.
+    Args:
+        out: output folder.
+        scenarios_dir: folder with the kinematic condition files (and a
+            ``nominal/`` subfolder); the bundled ones by default.
+        report: where progress lines go.
+        workers: processes running experiments side by side (1: in this process).
+
+    Returns:
+        ``{"kinematic": rows, "nominal": rows}`` as in ``summary.json``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    scenarios = paper_scenarios(scenarios_dir)
-    jobs = [(s.with_method(m), m) for s in scenarios for m in METHOD_ORDER]
-    rows: list[dict] = []
-    _write_summary(out, rows, complete=False)
+    jobs = experiments(scenarios_dir)
+    results: dict[int, dict] = {}
     start = time.perf_counter()
-    for k, (scenario, method) in enumerate(jobs, 1):
-        cond = int(scenario.reference.get("condition", 0))
-        t0 = time.perf_counter()
-        report(f"[{k}/{len(jobs)}] condition {cond} {method.upper()}: running ...")
-        m = run_experiment(scenario, out)
-        rows.append(summary_row(scenario, m))
-        _write_summary(out, rows, complete=k == len(jobs))
-        report(f"[{k}/{len(jobs)}] condition {cond} {method.upper()}: sailing time "
-               f"{_fmt(m.sailing_time_s, 0)} s, max expected speed {m.max_expected_speed_mps:.2f} m/s, "
-               f"closest vessels {m.min_inter_vessel_distance_m:.2f} m "
-               f"({time.perf_counter() - t0:.1f} s)")
-    report(write_table3(out, rows))
+
+    def record(index: int, row: dict, m: Metrics, elapsed: float) -> None:
+        results[index] = row
+        kin = [results[i] for i in sorted(results) if jobs[i].group == "kinematic"]
+        nom = [results[i] for i in sorted(results) if jobs[i].group == "nominal"]
+        _write_summary(out, kin, nom, complete=len(results) == len(jobs))
+        report(f"[{len(results)}/{len(jobs)}] {jobs[index].label}: sailing time "
+               f"{_fmt(m.sailing_time_s, 0)} s, max expected speed {m.max_expected_speed_mps:.2f} "
+               f"m/s, closest USVs {m.min_inter_vessel_distance_m:.2f} m ({elapsed:.1f} s)")
+
+    _write_summary(out, [], [], complete=False)
+    report(f"running {len(jobs)} experiments on {workers} process(es) ...")
+    if workers <= 1:
+        for i, exp in enumerate(jobs):
+            record(i, *_job((exp, out)))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            # Longest first (NSB sails for thousands of seconds), so the pool stays busy.
+            order = sorted(range(len(jobs)), key=lambda i: jobs[i].scenario.guidance.method != "nsb")
+            futures = {pool.submit(_job, (jobs[i], out)): i for i in order}
+            for future in as_completed(futures):
+                record(futures[future], *future.result())
+    kin = [results[i] for i in sorted(results) if jobs[i].group == "kinematic"]
+    nom = [results[i] for i in sorted(results) if jobs[i].group == "nominal"]
+    report(write_table3(out, kin))
+    if nom:
+        report(write_nominal_table(out, nom))
     report(f"results in {out}/ ({time.perf_counter() - start:.1f} s)")
-    return rows
+    return {"kinematic": kin, "nominal": nom}

@@ -73,19 +73,47 @@ def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,
                title: str | None = None) -> Figure:
     """Planned (expected) speed of one vessel against time, with its ``v_max`` line.
 
-    As Figs. 8, 10, 12, 14, 16 and 18 of the paper (USV 1 by default).
+    As Figs. 8, 10, 12, 14, 16 and 18 of the paper (USV 1 by default); with
+    vessel dynamics the actual speed is drawn too (Figs. 21, 23, 25, 27).
     """
     fig, ax = _axes(ax, (7.0, 3.6))
     ax.plot(log.time, log.speed[:, vessel], "-", color="tab:blue", lw=1.2, label="expected speed")
+    top = float(log.speed[:, vessel].max())
+    if log.model != "kinematic":  # Figs. 21, 23, 25, 27: expected against actual
+        ax.plot(log.time, log.actual_speed[:, vessel], "-", color="tab:green", lw=0.9,
+                label="actual speed")
+        top = max(top, float(log.actual_speed[:, vessel].max()))
     ax.axhline(log.v_max[vessel], ls="--", color="red", lw=1.0, label="maximum speed")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("speed [m/s]")
     ax.set_xlim(log.time[0], max(log.time[-1], log.time[0] + log.dt))
-    ax.set_ylim(0.0, 1.15 * max(float(log.speed[:, vessel].max()), float(log.v_max[vessel])))
+    ax.set_ylim(0.0, 1.15 * max(top, float(log.v_max[vessel])))
     ax.grid(True, lw=0.3)
     ax.legend(loc="best", fontsize=8)
     name = log.vessel_names[vessel]
     ax.set_title(title or f"{log.scenario}: expected speed of {name} ({log.method.upper()})")
+    return fig
+
+
+def plot_separation(log: SimLog, *, safe_distance: float | None = None, ax: Axes | None = None,
+                    title: str | None = None) -> Figure:
+    """Each vessel's distance to its nearest other vessel against time, with the safe distance."""
+    fig, ax = _axes(ax, (7.0, 3.6))
+    p = log.positions
+    d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+    n = p.shape[1]
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    nearest = d.min(axis=2)
+    for i, name in enumerate(log.vessel_names):
+        ax.plot(log.time, nearest[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0, label=name)
+    if safe_distance is not None:
+        ax.axhline(safe_distance, ls="--", color="red", lw=1.0, label="safe distance")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("distance to nearest USV [m]")
+    ax.set_ylim(0.0, None)
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    ax.set_title(title or f"{log.scenario}: separation ({log.method.upper()})")
     return fig
 
 

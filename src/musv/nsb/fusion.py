@@ -69,15 +69,24 @@ def fuse(
     if not velocities:
         raise ValueError("the task stack is empty")
     n = velocities[0].shape[0]
+    n_levels = len(velocities)
+    if projection == "successive":
+        # The levels' own projectors do not depend on each other: compute them
+        # in one batched SVD per task dimension m instead of one call per level.
+        own = [np.empty(0)] * n_levels
+        for m in {jac.shape[1] for jac in jacobians}:
+            idx = [k for k, jac in enumerate(jacobians) if jac.shape[1] == m]
+            batch = null_projector(np.stack([jacobians[k] for k in idx], axis=1))
+            for pos, k in enumerate(idx):
+                own[k] = batch[:, pos]
     proj = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
-    contributions = np.empty((n, len(velocities), 2))
-    last = len(velocities) - 1
+    contributions = np.empty((n, n_levels, 2))
     for k, (jac, vel) in enumerate(zip(jacobians, velocities, strict=True)):
         contributions[:, k] = np.einsum("nij,nj->ni", proj, vel)
-        if k == last:
+        if k == n_levels - 1:
             break  # nothing below the last level: skip its projector
         if projection == "successive":
-            proj = proj @ null_projector(jac)
+            proj = proj @ own[k]
         else:
             jp = jac @ proj
             proj = proj - pinv(jp) @ jp

@@ -18,7 +18,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from musv.exceptions import MusvWarning, ScenarioError
+from musv.dynamics.nomoto import NomotoParams
+from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
 from musv.formations import SHAPES
 from musv.nsb.fusion import PROJECTIONS
 from musv.scenario.schema import (
@@ -34,7 +35,22 @@ from musv.tasks import TASK_TYPES
 
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
              "obstacles", "reference")
-MODELS = ("kinematic",)
+MODELS = ("kinematic", "nomoto")
+SPEED_REFERENCES = ("planned", "projected")
+
+#: ``[fleet.nomoto]`` / ``[vessel.nomoto]`` key -> (NomotoParams field, factor to SI/radians).
+NOMOTO_KEYS: dict[str, tuple[str, float]] = {
+    "K_per_s": ("K", 1.0),
+    "T_s": ("T", 1.0),
+    "alpha_s2_per_deg2": ("alpha", 1.0),
+    "k1": ("k1", 1.0),
+    "k2": ("k2", 1.0),
+    "k3": ("k3", 1.0),
+    "rudder_limit_deg": ("rudder_limit", math.pi / 180.0),
+    "rudder_rate_limit_deg_per_s": ("rudder_rate_limit", math.pi / 180.0),
+    "voltage_min_V": ("voltage_min", 1.0),
+    "voltage_max_V": ("voltage_max", 1.0),
+}
 
 
 class _Reader:
@@ -71,13 +87,14 @@ class _Reader:
         low: float | None = None,
         high: float | None = None,
         low_open: bool = False,
+        allow_inf: bool = False,
     ) -> float:
         bounds = _bounds_text(low, high, low_open)
         value = self.raw(key, default, expected=f"a number{bounds}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(key, f"expected a number{bounds}, got {value!r}")
         value = float(value)
-        if not math.isfinite(value):
+        if not math.isfinite(value) and not (allow_inf and value == math.inf):
             raise self.error(key, f"expected a finite number, got {value!r}")
         if low is not None and (value <= low if low_open else value < low):
             raise self.error(key, f"expected a number{bounds}, got {value:g}")
@@ -93,6 +110,24 @@ class _Reader:
         if choices is not None and value not in choices:
             raise self.error(key, f"expected {expected}, got {value!r}{_suggest(value, choices)}")
         return value
+
+    def integer(self, key: str, default: Any = ..., *, low: int = 1) -> int:
+        value = self.raw(key, default, expected=f"an integer >= {low}")
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise self.error(key, f"expected an integer >= {low}, got {value!r}")
+        return value
+
+    def gains(self, key: str, default: Any = ...) -> tuple[float, float, float]:
+        value = self.raw(key, default, expected="[Kp, Ki, Kd], three numbers >= 0")
+        ok = (
+            isinstance(value, list | tuple)
+            and len(value) == 3
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in value)
+            and all(math.isfinite(float(c)) and c >= 0 for c in value)
+        )
+        if not ok:
+            raise self.error(key, f"expected [Kp, Ki, Kd], three numbers >= 0, got {value!r}")
+        return (float(value[0]), float(value[1]), float(value[2]))
 
     def flag(self, key: str, default: Any = ...) -> bool:
         value = self.raw(key, default, expected="true or false")
@@ -198,10 +233,14 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     mission.finish()
 
     fleet = root.sub("fleet")
-    default_vmax = fleet.number("v_max_mps", 1.5, low=0.0, low_open=True)
+    default_vmax = fleet.number("v_max_mps", None, low=0.0, low_open=True) if fleet.has(
+        "v_max_mps") else None
+    fleet.used.add("v_max_mps")
+    fleet_nomoto = _nomoto_overrides(fleet.sub("nomoto"))
     fleet.finish()
     vessel_tables = root.tables("vessel", required=True)
-    vessels = tuple(_vessel(v, i, default_vmax) for i, v in enumerate(vessel_tables))
+    vessels = tuple(_vessel(v, i, default_vmax, fleet_nomoto, sim.model)
+                    for i, v in enumerate(vessel_tables))
     obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
     formation = _formation(root.sub("formation"), len(vessels))
     guidance = _guidance(root.sub("guidance"))
@@ -223,6 +262,10 @@ def _simulation(r: _Reader) -> SimulationSpec:
         dt=r.number("dt_s", 1.0, low=0.0, low_open=True),
         max_time=r.number("max_time_s", 20000.0, low=0.0, low_open=True),
         arrival_tolerance=r.number("arrival_tolerance_m", 3.0, low=0.0, low_open=True),
+        guidance_every=r.integer("guidance_every", 1),
+        heading_pid=r.gains("heading_pid", [1.0, 0.001, 1.0]),
+        speed_pid=r.gains("speed_pid", [2.0, 0.001, 0.001]),
+        speed_reference=r.text("speed_reference", "planned", choices=SPEED_REFERENCES),
     )
     r.finish()
     if spec.max_time < spec.dt:
@@ -231,12 +274,38 @@ def _simulation(r: _Reader) -> SimulationSpec:
     return spec
 
 
-def _vessel(r: _Reader, index: int, default_vmax: float) -> VesselSpec:
+def _nomoto_overrides(r: _Reader) -> dict[str, tuple[float, str]]:
+    """``NomotoParams`` field -> (value in SI/radians, dotted field it came from)."""
+    out = {}
+    for key, (name, factor) in NOMOTO_KEYS.items():
+        if r.has(key):
+            out[name] = (r.number(key, allow_inf=key.startswith("rudder_rate")) * factor,
+                         r.field(key))
+    r.finish(tuple(NOMOTO_KEYS))
+    return out
+
+
+def _vessel(r: _Reader, index: int, default_vmax: float | None,
+            fleet_nomoto: dict[str, tuple[float, str]], model: str) -> VesselSpec:
+    overrides = {**fleet_nomoto, **_nomoto_overrides(r.sub("nomoto"))}
+    try:
+        params = NomotoParams(**{name: value for name, (value, _) in overrides.items()})
+    except ModelParameterError as exc:
+        name = str(exc).split(":", 1)[0]
+        key = next((k for k, (n, _) in NOMOTO_KEYS.items() if n == name), name)
+        where = overrides[name][1] if name in overrides else r.field(f"nomoto.{key}")
+        detail = str(exc).split(":", 1)[1].strip() if ":" in str(exc) else str(exc)
+        raise ScenarioError(where, f"{detail} (vessel model parameter {key})",
+                            source=r.source) from None
+    # ANSB needs each vessel's top speed: the Nomoto model's own unless stated.
+    fallback = default_vmax if default_vmax is not None else (
+        float(params.max_speed) if model == "nomoto" else 1.5)
     spec = VesselSpec(
         name=r.text("name", f"USV{index + 1}"),
         position=r.point("position_m"),
         heading=math.radians(r.number("heading_deg", 0.0)),
-        v_max=r.number("v_max_mps", default_vmax, low=0.0, low_open=True),
+        v_max=r.number("v_max_mps", fallback, low=0.0, low_open=True),
+        nomoto=params,
     )
     r.finish()
     return spec
@@ -319,10 +388,11 @@ def _params(r: _Reader, params_type: type) -> Any:
     return params_type(**values)
 
 
-def _reference(r: _Reader) -> dict[str, float]:
-    out = {}
-    for key in r.table:
-        out[key] = r.number(key)
+def _reference(r: _Reader) -> dict[str, float | str]:
+    """What the paper reports for this scenario: numbers, or a statement as text."""
+    out: dict[str, float | str] = {}
+    for key, value in r.table.items():
+        out[key] = r.text(key) if isinstance(value, str) else r.number(key)
     return out
 
 

@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from musv.dynamics.nomoto import NomotoParams
 from musv.formations import SHAPES, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
 
@@ -29,12 +30,15 @@ class VesselSpec:
         position: start ``(x, y)`` [m].
         heading: start heading [rad].
         v_max: maximum speed [m/s] (the ANSB gains and the speed bound use it).
+        nomoto: the vessel's eq. 6 parameters and actuator limits when the
+            simulation runs the Nomoto model (Dolphin-I by default).
     """
 
     name: str
     position: tuple[float, float]
     heading: float = 0.0
     v_max: float = 1.5
+    nomoto: NomotoParams = NomotoParams()
 
 
 @dataclass(frozen=True)
@@ -107,16 +111,30 @@ class SimulationSpec:
     """Time stepping and the end of a run.
 
     Attributes:
-        model: vessel model; ``"kinematic"`` integrates ``p <- p + v dt`` (IV.A).
-        dt: step [s].
+        model: vessel model; ``"kinematic"`` sails the planned velocity,
+            ``p <- p + v dt`` (IV.A-C); ``"nomoto"`` is eq. 6 under the PID
+            autopilot of eq. 18 (IV.D), integrated with RK4.
+        dt: step [s]: the iteration step (kinematic) or control cycle (nomoto).
         max_time: the run stops here if not every vessel has arrived [s].
         arrival_tolerance: a vessel has arrived within this distance of its goal [m].
+        guidance_every: the guidance plans every this many steps (1: every
+            control cycle, as in IV.D); the autopilot holds the last plan between.
+        heading_pid: (Kp, Ki, Kd) of the heading autopilot, rudder per heading error (IV.D).
+        speed_pid: (Kp, Ki, Kd) of the speed autopilot, volts per m/s of error (IV.D).
+        speed_reference: what the speed autopilot tracks: ``"planned"``, the
+            planned speed ``|v|`` (Fig. 5), or ``"projected"``, the planned
+            velocity's component along the current heading, ``max(0, |v| cos e)``
+            with ``e`` the heading error.
     """
 
     model: str = "kinematic"
     dt: float = 1.0
     max_time: float = 20000.0
     arrival_tolerance: float = 3.0
+    guidance_every: int = 1
+    heading_pid: tuple[float, float, float] = (1.0, 0.001, 1.0)
+    speed_pid: tuple[float, float, float] = (2.0, 0.001, 0.001)
+    speed_reference: str = "planned"
 
 
 @dataclass(frozen=True)
@@ -132,7 +150,7 @@ class Scenario:
     simulation: SimulationSpec = SimulationSpec()
     description: str = ""
     source: str | None = None
-    reference: Mapping[str, float] = field(default_factory=dict)
+    reference: Mapping[str, float | str] = field(default_factory=dict)
 
     @property
     def n_vessels(self) -> int:
