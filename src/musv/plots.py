@@ -65,7 +65,8 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     ax.grid(True, lw=0.3)
     ax.legend(loc="best", fontsize=8)
     every = f"formation every {formation_every} iterations"
-    ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})")
+    ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})",
+                 fontsize=10)
     return fig
 
 
@@ -91,7 +92,8 @@ def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,
     ax.grid(True, lw=0.3)
     ax.legend(loc="best", fontsize=8)
     name = log.vessel_names[vessel]
-    ax.set_title(title or f"{log.scenario}: expected speed of {name} ({log.method.upper()})")
+    ax.set_title(title or f"{log.scenario}: expected speed of {name} ({log.method.upper()})",
+                 fontsize=10)
     return fig
 
 
@@ -113,7 +115,7 @@ def plot_separation(log: SimLog, *, safe_distance: float | None = None, ax: Axes
     ax.set_ylim(0.0, None)
     ax.grid(True, lw=0.3)
     ax.legend(loc="best", fontsize=8, ncol=2)
-    ax.set_title(title or f"{log.scenario}: separation ({log.method.upper()})")
+    ax.set_title(title or f"{log.scenario}: separation ({log.method.upper()})", fontsize=10)
     return fig
 
 

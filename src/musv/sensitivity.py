@@ -1,9 +1,12 @@
-"""How Table 3 moves with each interpretation of what the paper leaves open.
+"""How the results move with each interpretation of what the paper leaves open.
 
-``musv sensitivity`` reruns the paper's conditions with one interpretation
-changed at a time (r_c, r_f, pentagon size, inter-vessel safe distance,
-arrival tolerance, moving-vessel compensation, projection, inter-vessel rule,
-condition 3's obstacle) and writes ``sensitivity.md`` / ``sensitivity.csv``.
+``musv sensitivity`` reruns the paper's kinematic conditions with one
+interpretation changed at a time (r_c, r_f, pentagon size, inter-vessel safe
+distance, arrival tolerance, moving-vessel compensation, projection,
+inter-vessel rule, condition 3's obstacle), and the nominal-model ANSB cases
+with the speed reference changed, and writes ``sensitivity.md`` /
+``sensitivity.csv`` (the "condition" column holds the safe distance for the
+nominal-model rows).
 The numbers in docs/paper-reproduction.md come from this command.
 """
 
@@ -16,7 +19,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from musv.metrics import compute_metrics
-from musv.paper import METHOD_ORDER, paper_scenarios
+from musv.paper import METHOD_ORDER, nominal_scenarios, paper_scenarios
 from musv.scenario import Scenario
 from musv.simulate import simulate
 
@@ -78,6 +81,16 @@ VARIATIONS: tuple[Variation, ...] = (
               conditions=(3,)),
 )
 
+def _speed_reference(name: str) -> Callable[[Scenario], Scenario]:
+    return lambda s: replace(s, simulation=replace(s.simulation, speed_reference=name))
+
+
+#: Nominal-model (IV.D) ANSB cases rerun with one choice changed.
+NOMINAL_VARIATIONS: tuple[tuple[str, Callable[[Scenario], Scenario]], ...] = (
+    ("nominal model, as shipped", lambda s: s),
+    ("nominal model, speed reference = planned speed (Fig. 5)", _speed_reference("planned")),
+)
+
 COLUMNS = ("sailing_time_s", "max_expected_speed_mps", "min_inter_vessel_distance_m",
            "min_obstacle_clearance_m", "formation_rms_error_m")
 
@@ -100,11 +113,19 @@ def paper_sensitivity(out: str | Path = "results/sensitivity", workers: int = 2,
             for method in var.methods:
                 keys.append((v_index, cond, method))
                 jobs.append((len(jobs), method, var.apply(base[cond])))
+    labels = [VARIATIONS[v].label for v, _, _ in keys]
+    for label, apply in NOMINAL_VARIATIONS:
+        for s in nominal_scenarios():
+            if s.guidance.method == "ansb":
+                safe = s.reference.get("safe_distance_m", 0)
+                keys.append((-1, f"{safe:g} m", "ansb"))
+                labels.append(label)
+                jobs.append((len(jobs), "ansb", apply(s)))
     rows: list[dict] = [{}] * len(jobs)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for done, (index, _method, result) in enumerate(pool.map(_run, jobs), 1):
-            v_index, cond, method = keys[index]
-            rows[index] = {"variation": VARIATIONS[v_index].label, "condition": cond,
+            _, cond, method = keys[index]
+            rows[index] = {"variation": labels[index], "condition": cond,
                            "method": method.upper(), **result}
             if done % 10 == 0 or done == len(jobs):
                 report(f"sensitivity: {done}/{len(jobs)} runs")

@@ -80,6 +80,16 @@ BAD = [
      GOOD + "[[obstacles]]\ncentre_m = [1, 0]\nradius_m = 5\n"),
     ("vesel", "did you mean 'vessel'", GOOD + "[[vesel]]\nposition_m = [1, 1]\n"),
     ("simulation.max_time_s", "at least one step", GOOD + "[simulation]\ndt_s = 2\nmax_time_s = 1\n"),
+    ("vessel", "got none", "vessel = []\n[mission]\ntarget_m = [1, 2]\n"),
+    ("formation.offsets_m", "one per vessel",
+     GOOD + '[formation]\nshape = "custom"\noffsets_m = [[nan, 0], [0, 0]]\n'),
+    ("formation.offsets_m", "only used with shape", GOOD + "[formation]\noffsets_m = [[1, 0], [0, 0]]\n"),
+    ("simulation.model", "one of 'kinematic', 'nomoto'", GOOD + '[simulation]\nmodel = "dolphin"\n'),
+    ("simulation.heading_pid", "[Kp, Ki, Kd]", GOOD + "[simulation]\nheading_pid = [1, 2]\n"),
+    ("fleet.nomoto.T_s", "T_s", GOOD + "[fleet.nomoto]\nT_s = 0\n"),
+    ("fleet.nomoto.rudder_limit_deg", "<= 90", GOOD + "[fleet.nomoto]\nrudder_limit_deg = 100\n"),
+    ("vessel[1].nomoto.voltage_max_V", "forward speed",
+     GOOD + "[vessel.nomoto]\nk3 = -5.0\nvoltage_max_V = 1.0\n"),
 ]
 
 

@@ -167,6 +167,8 @@ class _Reader:
         value = self.table[key]
         if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
             raise self.error(key, "expected an array of tables ([[" + self.field(key) + "]])")
+        if required and not value:
+            raise self.error(key, "expected one or more [[" + self.field(key) + "]] tables, got none")
         return [_Reader(v, f"{self.field(key)}[{i}]", self.source) for i, v in enumerate(value)]
 
     def finish(self, allowed: tuple[str, ...] | None = None) -> None:
@@ -278,9 +280,15 @@ def _nomoto_overrides(r: _Reader) -> dict[str, tuple[float, str]]:
     """``NomotoParams`` field -> (value in SI/radians, dotted field it came from)."""
     out = {}
     for key, (name, factor) in NOMOTO_KEYS.items():
-        if r.has(key):
-            out[name] = (r.number(key, allow_inf=key.startswith("rudder_rate")) * factor,
-                         r.field(key))
+        if not r.has(key):
+            continue
+        if key == "rudder_limit_deg":  # checked here so the message is in degrees
+            value = r.number(key, low=0.0, low_open=True, high=90.0)
+        elif key == "rudder_rate_limit_deg_per_s":
+            value = r.number(key, low=0.0, low_open=True, allow_inf=True)
+        else:
+            value = r.number(key)
+        out[name] = (value * factor, r.field(key))
     r.finish(tuple(NOMOTO_KEYS))
     return out
 
@@ -336,11 +344,14 @@ def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
             and len(raw) == n_vessels
             and all(isinstance(p, list) and len(p) == 2 for p in raw)
             and all(isinstance(c, int | float) and not isinstance(c, bool) for p in raw for c in p)
+            and all(math.isfinite(float(c)) for p in raw for c in p)
         )
         if not ok:
             raise r.error("offsets_m", f"expected {n_vessels} pairs [[x, y], ...] in metres "
                           f"(one per vessel), got {raw!r}")
         offsets = tuple((float(p[0]), float(p[1])) for p in raw)
+    elif r.has("offsets_m"):
+        raise r.error("offsets_m", f"only used with shape = \"custom\" (shape is {shape!r})")
     r.finish()
     return FormationSpec(shape=shape, size=size, orientation=orientation, offsets=offsets)
 

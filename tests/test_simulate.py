@@ -1,0 +1,55 @@
+"""The closed loop: kinematic and Nomoto vessels behind one simulator."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from helpers import make_scenario
+
+from musv.scenario import SimulationSpec
+from musv.simulate import simulate
+
+
+def _nomoto(scenario, **sim):
+    return replace(scenario, simulation=SimulationSpec(model="nomoto", dt=0.1, **sim))
+
+
+def test_kinematic_step_is_p_plus_v_dt():
+    log = simulate(make_scenario([[0.0, 0.0], [0.0, 12.0]], target=(200, 0)))
+    step = log.positions[1:] - log.positions[:-1]
+    assert np.allclose(step, log.velocity[:-1] * log.dt)
+
+
+def test_nomoto_vessel_follows_plan_and_arrives():
+    s = _nomoto(make_scenario([[0.0, 0.0]], target=(60, 40), v_max=1.0, size=1e-9),
+                max_time=400.0)
+    log = simulate(s)
+    assert log.completed
+    assert log.speed.max() <= 1.0 + 1e-9
+    # the heading converges on the planned heading once the turn is done
+    late = log.time > 30
+    err = np.angle(np.exp(1j * (log.actual_heading[late, 0] - log.heading[late, 0])))
+    assert np.abs(err).max() < np.radians(5)
+    assert log.command_names == ("rudder", "voltage")
+    assert np.all(np.abs(log.command[:, 0, 0]) <= np.radians(35) + 1e-12)
+    assert np.all((log.command[:, 0, 1] >= 0) & (log.command[:, 0, 1] <= 13.25))
+
+
+def test_guidance_at_a_slower_rate_holds_the_plan_between():
+    s = _nomoto(make_scenario([[0.0, 0.0]], target=(60, 40), v_max=1.0, size=1e-9),
+                max_time=20.0, guidance_every=5)
+    log = simulate(s)
+    v = log.velocity[:, 0]
+    for k in range(log.n_steps):
+        assert np.array_equal(v[k], v[k - k % 5])
+
+
+def test_projected_speed_reference_slows_a_turning_boat():
+    # Target straight behind: the planned speed is 1 m/s, but a boat that must
+    # first turn round is commanded only the plan's component along its heading.
+    base = make_scenario([[0.0, 0.0]], target=(-100, 0), v_max=1.0, size=1e-9)
+    planned = simulate(_nomoto(base, max_time=3.0))
+    projected = simulate(_nomoto(base, max_time=3.0, speed_reference="projected"))
+    assert planned.actual_speed[-1, 0] > 0.9
+    assert projected.actual_speed[-1, 0] < 0.1
