@@ -8,6 +8,8 @@ the field, with exit status 2 and no traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
 import time
 import warnings
@@ -16,7 +18,7 @@ from pathlib import Path
 from musv import __version__
 from musv.exceptions import MusvError, MusvWarning
 from musv.metrics import compute_metrics
-from musv.paper import SNAPSHOT_EVERY, reproduce
+from musv.paper import GROUPS, SNAPSHOT_EVERY, reproduce
 from musv.plots import plot_paths, plot_speed, save
 from musv.scenario import METHODS, load_scenario
 from musv.simulate import simulate
@@ -79,7 +81,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    reproduce(out=args.out, scenarios_dir=args.scenarios, workers=args.workers)
+    groups = GROUPS if args.only is None else (args.only,)
+    reproduce(out=args.out, scenarios_dir=args.scenarios, workers=args.workers, groups=groups)
     return 0
 
 
@@ -88,6 +91,15 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     paper_sensitivity(out=args.out, workers=args.workers)
     return 0
+
+
+#: Subcommands that live in their own package: name -> (module, help). The
+#: module provides ``add_arguments(parser)`` and ``run(args) -> int`` and is
+#: imported only to build the parser, so it must stay light to import.
+EXTRA_COMMANDS = {
+    "sweep": ("musv.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
+    "priority": ("musv.priority.cli", "score every priority order of a scenario's behaviours"),
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -111,6 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="results/paper", help="output folder (default results/paper/)")
     rep.add_argument("--scenarios", help="folder of paper scenario files (default: the bundled ones)")
     rep.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    rep.add_argument("--only", choices=GROUPS,
+                     help="run only the kinematic (Table 3) or the nominal-model (IV.D) experiments")
     rep.set_defaults(func=_cmd_reproduce)
 
     sen = sub.add_parser("sensitivity", help="rerun the paper's conditions with each "
@@ -118,6 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     sen.add_argument("--out", default="results/sensitivity", help="output folder")
     sen.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     sen.set_defaults(func=_cmd_sensitivity)
+
+    for name, (module_name, text) in EXTRA_COMMANDS.items():
+        if importlib.util.find_spec(module_name.rsplit(".", 1)[0]) is None:
+            continue  # not part of this installation
+        module = importlib.import_module(module_name)
+        extra = sub.add_parser(name, help=text)
+        module.add_arguments(extra)
+        extra.set_defaults(func=module.run)
     return parser
 
 

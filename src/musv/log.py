@@ -17,7 +17,6 @@ import numpy as np
 
 from musv.geometry import FloatArray
 
-
 #: Unit written in the CSV for each command column (angles go out in degrees).
 COMMAND_UNITS = {"heading": "deg", "speed": "mps", "rudder": "deg", "voltage": "V"}
 

@@ -80,15 +80,19 @@ class Experiment:
     label: str
 
 
-def experiments(scenarios_dir: str | Path | None = None) -> list[Experiment]:
-    """Every run of the reproduction, in the order they are reported."""
+GROUPS = ("kinematic", "nominal")
+
+
+def experiments(scenarios_dir: str | Path | None = None,
+                groups: tuple[str, ...] = GROUPS) -> list[Experiment]:
+    """Every run of the reproduction in ``groups``, in the order they are reported."""
     runs = []
-    for s in paper_scenarios(scenarios_dir):
+    for s in paper_scenarios(scenarios_dir) if "kinematic" in groups else ():
         cond = int(s.reference.get("condition", 0))
         runs += [Experiment("kinematic", s.with_method(m), f"condition{cond}-{m}")
                  for m in METHOD_ORDER]
     nominal_dir = None if scenarios_dir is None else Path(scenarios_dir) / "nominal"
-    if nominal_dir is None or nominal_dir.is_dir():
+    if "nominal" in groups and (nominal_dir is None or nominal_dir.is_dir()):
         for s in nominal_scenarios(nominal_dir):
             safe = s.reference.get("safe_distance_m", 0)
             runs.append(Experiment("nominal", s, f"nominal-{s.guidance.method}-{safe:g}m"))
@@ -275,6 +279,7 @@ def reproduce(
     scenarios_dir: str | Path | None = None,
     report: Callable[[str], None] = print,
     workers: int = 2,
+    groups: tuple[str, ...] = GROUPS,
 ) -> dict[str, list[dict]]:
     """Run every experiment of the paper and write the results to ``out``.
 
@@ -284,13 +289,14 @@ def reproduce(
             ``nominal/`` subfolder); the bundled ones by default.
         report: where progress lines go.
         workers: processes running experiments side by side (1: in this process).
+        groups: which experiments: ``"kinematic"`` (Table 3), ``"nominal"`` (IV.D).
 
     Returns:
         ``{"kinematic": rows, "nominal": rows}`` as in ``summary.json``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = experiments(scenarios_dir)
+    jobs = experiments(scenarios_dir, groups)
     results: dict[int, dict] = {}
     start = time.perf_counter()
 
@@ -317,7 +323,8 @@ def reproduce(
                 record(futures[future], *future.result())
     kin = [results[i] for i in sorted(results) if jobs[i].group == "kinematic"]
     nom = [results[i] for i in sorted(results) if jobs[i].group == "nominal"]
-    report(write_table3(out, kin))
+    if kin:
+        report(write_table3(out, kin))
     if nom:
         report(write_nominal_table(out, nom))
     report(f"results in {out}/ ({time.perf_counter() - start:.1f} s)")

@@ -16,6 +16,11 @@ velocities ``v_k``, the fused velocity is a sum of *contributions*
     Jacobian ``[J_1; ...; J_k]``, updated as ``P_k = P_{k-1} - (J_k P_{k-1})^+
     (J_k P_{k-1})``. No level is disturbed by any level below it.
 
+``"weighted"``
+    Not NSB: the weighted-sum fusion of weight-based helms (every level's
+    velocity added with unit weight, no projection), kept as the baseline
+    the priority analysis compares against.
+
 An inactive task enters with ``J = 0`` and ``v = 0``: its pseudo-inverse is 0,
 its projector the identity, so it is exactly a no-op and every vessel can share
 one stack shape.
@@ -30,7 +35,7 @@ import numpy as np
 from musv.geometry import FloatArray
 from musv.nsb.pinv import null_projector, pinv
 
-PROJECTIONS = ("successive", "augmented")
+PROJECTIONS = ("successive", "augmented", "weighted")
 
 
 @dataclass(frozen=True)
@@ -57,7 +62,8 @@ def fuse(
             dimension ``m_k`` may differ from the others'.
         velocities: L arrays (N, 2) [m/s], each level's own velocity
             ``v_k = J_k^+ lambda_k (sigma_d - sigma)``.
-        projection: ``"successive"`` (eq. 4 as written) or ``"augmented"``.
+        projection: ``"successive"`` (eq. 4 as written), ``"augmented"``, or
+            ``"weighted"`` (plain sum, no projection).
 
     Returns:
         The per-level contributions and their sum.
@@ -79,6 +85,9 @@ def fuse(
             batch = null_projector(np.stack([jacobians[k] for k in idx], axis=1))
             for pos, k in enumerate(idx):
                 own[k] = batch[:, pos]
+    if projection == "weighted":
+        contributions = np.stack(velocities, axis=1)
+        return FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))
     proj = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
     contributions = np.empty((n, n_levels, 2))
     for k, (jac, vel) in enumerate(zip(jacobians, velocities, strict=True)):

@@ -54,7 +54,7 @@ import numpy as np
 from musv.fleet import FleetState
 from musv.geometry import FloatArray, norm, unit
 from musv.tasks.base import Task
-from musv.tasks.gains import ConstantGain, GainLaw, OnsetGain
+from musv.tasks.gains import GainLaw, OnsetGain, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
@@ -109,9 +109,7 @@ class CollisionAvoidance(Task):
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
         obstacles = scenario.obstacles
-        law: GainLaw = (
-            ConstantGain(params.gain_per_s) if scenario.guidance.method == "nsb" else OnsetGain()
-        )
+        law = method_gain(scenario.guidance.method, params.gain_per_s, OnsetGain())
         return cls(
             obstacle_centres=np.array([o.centre for o in obstacles], dtype=float).reshape(-1, 2),
             obstacle_safe_distances=np.array([o.safe_distance for o in obstacles], dtype=float),

@@ -26,7 +26,7 @@ import numpy as np
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
 from musv.tasks.base import Task
-from musv.tasks.gains import ConstantGain, GainLaw, SoftSaturationGain
+from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
@@ -65,11 +65,8 @@ class CooperativeFormation(Task):
     def from_scenario(
         cls, scenario: Scenario, params: CooperativeFormation.Params
     ) -> CooperativeFormation:
-        law: GainLaw = (
-            ConstantGain(params.gain_per_s)
-            if scenario.guidance.method == "nsb"
-            else SoftSaturationGain(params.threshold_m)
-        )
+        law = method_gain(scenario.guidance.method, params.gain_per_s,
+                          SoftSaturationGain(params.threshold_m))
         return cls(offsets=scenario.slot_offsets(), gain_law=law)
 
     def sigma(self, fleet: FleetState) -> FloatArray:

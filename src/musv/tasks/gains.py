@@ -90,3 +90,8 @@ class OnsetGain(GainLaw):
     def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
         e0 = np.where(np.isnan(onset_error), error, onset_error)
         return v_max / np.maximum(np.maximum(e0, error), TINY)
+
+
+def method_gain(method: str, constant: float, adaptive: GainLaw) -> GainLaw:
+    """The gain law of a task under ``method``: ``constant`` [1/s] for NSB, ``adaptive`` for ANSB."""
+    return ConstantGain(constant) if method == "nsb" else adaptive

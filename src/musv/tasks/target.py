@@ -28,7 +28,7 @@ import numpy as np
 from musv.fleet import FleetState
 from musv.geometry import TINY, FloatArray, norm
 from musv.tasks.base import Task
-from musv.tasks.gains import ConstantGain, GainLaw, SoftSaturationGain
+from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
@@ -59,11 +59,8 @@ class TargetReaching(Task):
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: TargetReaching.Params) -> TargetReaching:
-        law: GainLaw = (
-            ConstantGain(params.gain_per_s)
-            if scenario.guidance.method == "nsb"
-            else SoftSaturationGain(params.regulation_radius_m)
-        )
+        law = method_gain(scenario.guidance.method, params.gain_per_s,
+                          SoftSaturationGain(params.regulation_radius_m))
         return cls(goals=scenario.goals(), gain_law=law)
 
     def sigma(self, fleet: FleetState) -> FloatArray:
