@@ -82,3 +82,9 @@ def test_vector_graph_of_fig3_projects_formation_normal_to_target():
 def test_bad_projection_name_is_refused():
     with pytest.raises(ValueError, match="successive"):
         fuse([np.zeros((1, 1, 2))], [np.zeros((1, 2))], "damped")
+
+
+def test_weighted_sum_baseline_adds_velocities_without_projection():
+    j_c = np.array([[[-1.0, 0.0]]])
+    res = fuse([j_c, np.eye(2)[None]], [np.array([[1.0, 0.0]]), np.array([[0.4, 0.3]])], "weighted")
+    assert np.allclose(res.velocity[0], [1.4, 0.3])

@@ -32,6 +32,10 @@ def bound_speed(contributions: FloatArray, v_max: FloatArray) -> tuple[FloatArra
     """
     n, n_levels, _ = contributions.shape
     vmax = np.asarray(v_max, dtype=float).reshape(n)
+    # Fast path, exact: if no running sum exceeds v_max, every level is added whole.
+    partial = np.cumsum(contributions, axis=1)
+    if np.all(np.sum(partial * partial, axis=2) <= (vmax * vmax)[:, None]):
+        return np.ones((n, n_levels)), partial[:, -1]
     total = np.zeros((n, 2))
     scales = np.zeros((n, n_levels))
     open_ = np.ones(n, dtype=bool)  # False once a level has been scaled
