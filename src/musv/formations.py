@@ -9,7 +9,15 @@ all be reached. Offsets that do not average to zero are re-centred with a
 :class:`~musv.exceptions.MusvWarning`.
 
 Shapes are registered by name in :data:`SHAPES`; a new shape is one function
-``(n_vessels, size) -> (N, 2)`` added to it.
+``(n_vessels, size) -> (N, 2)`` added to it, with the name of its size
+parameter in :data:`SIZE_KEYS` when it is a spacing rather than a size.
+
+Which vessel takes which slot: either slot ``k`` for vessel ``k`` (the paper's
+pentagon fixes USV 1 at the forward vertex), or the assignment of least total
+distance from the start (:func:`assign_slots`). Minimising the sum of straight-
+line distances (not of squares) also means no two vessels' straight paths to
+their slots cross: if two did, swapping their slots would shorten the total
+(triangle inequality).
 """
 
 from __future__ import annotations
@@ -42,10 +50,73 @@ def regular_polygon(n_vessels: int, circumradius: float) -> FloatArray:
     return offsets if n_vessels > 1 else np.zeros((1, 2))
 
 
+def line_abreast(n_vessels: int, spacing: float) -> FloatArray:
+    """Side by side across the course, ``spacing`` [m] apart, vessel 1 to port."""
+    return np.column_stack([np.zeros(n_vessels), spacing * (np.arange(n_vessels) - (n_vessels - 1) / 2)])
+
+
+def column(n_vessels: int, spacing: float) -> FloatArray:
+    """Single file along the course, ``spacing`` [m] apart, vessel 1 leading."""
+    return np.column_stack([-spacing * np.arange(n_vessels), np.zeros(n_vessels)])
+
+
+def wedge(n_vessels: int, spacing: float) -> FloatArray:
+    """A V opening astern at 45 deg each side, vessel 1 at the apex.
+
+    Vessels 2, 3, ... alternate starboard, port, going aft by ``spacing`` [m]
+    along each arm.
+    """
+    k = np.arange(n_vessels)
+    rank = (k + 1) // 2  # 0, 1, 1, 2, 2, ...: position along the arm
+    side = np.where(k % 2 == 1, 1.0, -1.0) * (k > 0)
+    along = spacing * rank / np.sqrt(2.0)
+    return np.column_stack([-along, side * along])
+
+
+def diamond(n_vessels: int, half_diagonal: float) -> FloatArray:
+    """Evenly spaced around a square turned 45 deg (a rhombus), vessel 1 at its forward corner.
+
+    With four vessels: forward, starboard, astern and port corners at
+    ``half_diagonal`` [m] from the centre.
+    """
+    t = 4.0 * np.arange(n_vessels) / max(n_vessels, 1)  # perimeter parameter, 1 per side
+    corners = half_diagonal * np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
+    side = np.floor(t).astype(int)
+    frac = (t - side)[:, None]
+    return corners[side] * (1 - frac) + corners[side + 1] * frac
+
+
 #: shape name -> ``f(n_vessels, size) -> (N, 2)`` offsets in the formation frame.
 SHAPES: dict[str, Callable[[int, float], FloatArray]] = {
     "polygon": regular_polygon,
+    "line_abreast": line_abreast,
+    "column": column,
+    "wedge": wedge,
+    "diamond": diamond,
 }
+
+#: Scenario key of each shape's size parameter (``size_m`` unless listed).
+SIZE_KEYS: dict[str, str] = {"line_abreast": "spacing_m", "column": "spacing_m", "wedge": "spacing_m"}
+
+ASSIGNMENTS = ("optimal", "fixed")
+
+
+def assign_slots(positions: FloatArray, offsets: FloatArray) -> FloatArray:
+    """Slot offsets reordered so that vessel ``i`` gets the slot of least total distance.
+
+    Args:
+        positions: (N, 2) [m] start positions.
+        offsets: (N, 2) [m] slot offsets (inertial frame, averaging zero).
+
+    Returns:
+        (N, 2) [m] the offsets, row ``i`` for vessel ``i``.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    slots = positions.mean(axis=0) + offsets
+    cost = np.linalg.norm(positions[:, None, :] - slots[None, :, :], axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    return offsets[cols[np.argsort(rows)]]
 
 
 def centred(offsets: FloatArray, *, tol: float = 1e-9, what: str = "formation offsets") -> FloatArray:

@@ -20,7 +20,7 @@ from typing import Any
 
 from musv.dynamics.nomoto import NomotoParams
 from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
-from musv.formations import SHAPES
+from musv.formations import ASSIGNMENTS, SHAPES, SIZE_KEYS
 from musv.nsb.fusion import PROJECTIONS
 from musv.scenario.schema import (
     METHODS,
@@ -332,7 +332,12 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
 def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
     shapes = (*SHAPES, "custom")
     shape = r.text("shape", "polygon", choices=shapes)
-    size = r.number("size_m", 15.0, low=0.0, low_open=True)
+    size_key = SIZE_KEYS.get(shape, "size_m")
+    other = "spacing_m" if size_key == "size_m" else "size_m"
+    if r.has(other):
+        raise r.error(other, f"shape {shape!r} takes {size_key!r}, not {other!r}")
+    size = r.number(size_key, 15.0, low=0.0, low_open=True)
+    assignment = r.text("assignment", "optimal", choices=ASSIGNMENTS)
     orientation = r.raw("orientation_deg", None)
     if orientation is not None:
         orientation = math.radians(r.number("orientation_deg"))
@@ -353,7 +358,8 @@ def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
     elif r.has("offsets_m"):
         raise r.error("offsets_m", f"only used with shape = \"custom\" (shape is {shape!r})")
     r.finish()
-    return FormationSpec(shape=shape, size=size, orientation=orientation, offsets=offsets)
+    return FormationSpec(shape=shape, size=size, orientation=orientation, offsets=offsets,
+                         assignment=assignment)
 
 
 def _guidance(r: _Reader) -> GuidanceSpec:

@@ -14,7 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from musv.dynamics.nomoto import NomotoParams
-from musv.formations import SHAPES, centred, to_inertial
+from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
 
 Method = Literal["ansb", "nsb"]
@@ -67,16 +67,20 @@ class FormationSpec:
 
     Attributes:
         shape: a name in :data:`musv.formations.SHAPES` or ``"custom"``.
-        size: shape size [m] (the circumradius of a polygon).
+        size: shape size [m]: the circumradius of a polygon, the half-diagonal
+            of a diamond, the spacing of a line abreast, column or wedge.
         orientation: heading of the formation's x axis [rad]; ``None`` means
             along the course, the bearing from the fleet's initial centre to the target.
         offsets: for ``"custom"``, (N, 2) [m] offsets in the formation frame.
+        assignment: ``"optimal"``: each vessel takes the slot of least total
+            distance from the start; ``"fixed"``: vessel ``k`` takes slot ``k``.
     """
 
     shape: str = "polygon"
     size: float = 15.0
     orientation: float | None = None
     offsets: tuple[tuple[float, float], ...] | None = None
+    assignment: str = "optimal"
 
 
 @dataclass(frozen=True)
@@ -183,10 +187,15 @@ class Scenario:
         """(N, 2) [m] each vessel's slot offset from the formation centre, inertial frame."""
         f = self.formation
         if f.shape == "custom":
-            body = np.asarray(f.offsets, dtype=float)
+            body = centred(np.asarray(f.offsets, dtype=float))
         else:
+            # A shape is defined up to a translation: centre it without a warning.
             body = SHAPES[f.shape](self.n_vessels, f.size)
-        return to_inertial(centred(body), self.formation_orientation())
+            body = body - body.mean(axis=0)
+        offsets = to_inertial(body, self.formation_orientation())
+        if f.assignment == "optimal":
+            offsets = assign_slots(self.initial_positions(), offsets)
+        return offsets
 
     def goals(self) -> FloatArray:
         """(N, 2) [m] each vessel's goal: its slot of the formation placed at the target."""
