@@ -37,10 +37,20 @@ class Metrics:
             its time and pair (1-based vessel numbers).
         min_obstacle_clearance_m: closest approach to an obstacle's boundary
             (negative inside), with its time, vessel and obstacle (1-based).
+        saturated_time_s: time during which some vessel's fused plan would
+            have exceeded its v_max without the speed bound.
         formation_rms_error_m: RMS over time and vessels of the distance to
             the desired formation point ``c + delta_f,d``.
+        formation_iae_m_s: integral over time of the fleet-mean formation error.
+        formation_itae_m_s2: the same weighted by time (penalises late errors).
         final_formation_error_m: the largest such distance at the end.
         path_length_m: per vessel.
+        peak_heading_rate_dps: per vessel, the largest turn rate [deg/s]: the
+            yaw rate for a vessel model, the rate of change of the planned
+            heading for the kinematic model.
+        rudder_effort_deg2_s: per vessel, integral of the squared rudder angle
+            (Nomoto model; empty for the kinematic model).
+        voltage_effort_v2_s: per vessel, integral of the squared propeller voltage.
     """
 
     scenario: str
@@ -61,9 +71,15 @@ class Metrics:
     min_obstacle_clearance_time_s: float
     min_obstacle_clearance_vessel: int
     min_obstacle_clearance_obstacle: int
+    saturated_time_s: float
     formation_rms_error_m: float
+    formation_iae_m_s: float
+    formation_itae_m_s2: float
     final_formation_error_m: float
     path_length_m: list[float]
+    peak_heading_rate_dps: list[float]
+    rudder_effort_deg2_s: list[float]
+    voltage_effort_v2_s: list[float]
 
     def to_dict(self) -> dict:
         """Plain dict with NaN written as ``None`` (valid JSON)."""
@@ -157,6 +173,18 @@ def compute_metrics(log: SimLog) -> Metrics:
     dist, dist_t, pair = _closest_pair(log)
     clear, clear_t, clear_v, clear_o = _closest_obstacle(log)
     steps = np.linalg.norm(np.diff(log.positions, axis=0), axis=-1)
+    unbounded = np.linalg.norm(log.unbounded_velocity, axis=-1)
+    saturated = np.any(unbounded > log.v_max[None, :] + SPEED_TOL, axis=1)
+    mean_error = ferr.mean(axis=1)
+    if log.model == "kinematic":
+        turn = np.abs(np.angle(np.exp(1j * np.diff(log.actual_heading, axis=0)))) / log.dt
+        peak_rate = turn.max(axis=0) if turn.size else np.zeros(log.positions.shape[1])
+        rudder, voltage = [], []
+    else:
+        peak_rate = np.abs(log.yaw_rate).max(axis=0)
+        names = list(log.command_names)
+        rudder = list(np.sum(np.degrees(log.command[:, :, names.index("rudder")]) ** 2, axis=0) * log.dt)
+        voltage = list(np.sum(log.command[:, :, names.index("voltage")] ** 2, axis=0) * log.dt)
     return Metrics(
         scenario=log.scenario,
         method=log.method,
@@ -176,7 +204,13 @@ def compute_metrics(log: SimLog) -> Metrics:
         min_obstacle_clearance_time_s=clear_t,
         min_obstacle_clearance_vessel=clear_v,
         min_obstacle_clearance_obstacle=clear_o,
+        saturated_time_s=float(saturated.sum() * log.dt),
         formation_rms_error_m=float(np.sqrt(np.mean(ferr * ferr))),
+        formation_iae_m_s=float(mean_error.sum() * log.dt),
+        formation_itae_m_s2=float(np.sum(log.time * mean_error) * log.dt),
         final_formation_error_m=float(ferr[-1].max()),
         path_length_m=[float(x) for x in steps.sum(axis=0)],
+        peak_heading_rate_dps=[float(np.degrees(r)) for r in peak_rate],
+        rudder_effort_deg2_s=[float(x) for x in rudder],
+        voltage_effort_v2_s=[float(x) for x in voltage],
     )
