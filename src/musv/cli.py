@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     sen.set_defaults(func=_cmd_sensitivity)
 
     for name, (module_name, text) in EXTRA_COMMANDS.items():
-        if importlib.util.find_spec(module_name.rsplit(".", 1)[0]) is None:
+        if importlib.util.find_spec(module_name) is None:
             continue  # not part of this installation
         module = importlib.import_module(module_name)
         extra = sub.add_parser(name, help=text)

@@ -44,7 +44,12 @@ class SimLog:
             ``command_names`` (heading, speed for the kinematic model; rudder
             [rad], voltage [V] for the Nomoto model).
         goals: (N, 2) [m]; target: (2,) [m].
-        obstacles: (M, 3) [m] centre x, centre y, radius; ``obstacle_safe``: (M,) [m].
+        obstacle_specs: the M obstacles as plain dicts (fields of
+            :class:`musv.obstacles.Obstacle`).
+        obstacle_distance: (T, N, M) [m] each vessel's signed distance from
+            each obstacle's boundary (negative inside).
+        obstacle_centres: (T, M, 2) [m] circle centres over time (a polygon's
+            first vertex).
         v_max: (N,) [m/s]; slot_offsets: (N, 2) [m].
         completed: every vessel arrived before ``max_time``.
         interrupted: the run was stopped by the user; the log holds what was done.
@@ -71,8 +76,9 @@ class SimLog:
     command: FloatArray
     goals: FloatArray
     target: FloatArray
-    obstacles: FloatArray
-    obstacle_safe: FloatArray
+    obstacle_specs: tuple[dict, ...]
+    obstacle_distance: FloatArray
+    obstacle_centres: FloatArray
     v_max: FloatArray
     slot_offsets: FloatArray
     dt: float
@@ -141,4 +147,5 @@ class SimLog:
         header["vessel_names"] = tuple(header["vessel_names"])
         header["labels"] = tuple(header["labels"])
         header["command_names"] = tuple(header["command_names"])
+        header["obstacle_specs"] = tuple(header["obstacle_specs"])
         return cls(**header, **arrays)

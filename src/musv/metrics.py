@@ -150,18 +150,30 @@ def _closest_pair(log: SimLog) -> tuple[float, float, list[int]]:
 
 
 def _closest_obstacle(log: SimLog) -> tuple[float, float, int, int]:
-    if log.obstacles.shape[0] == 0:
+    """Closest approach to any obstacle's boundary: value, time, vessel and obstacle (1-based).
+
+    At the logged samples for every obstacle; for a fixed circle also on the
+    straight segment sailed between samples, so a corner cut between two
+    samples is not missed.
+    """
+    n_obs = len(log.obstacle_specs)
+    if n_obs == 0:
         return math.nan, math.nan, 0, 0
+    clearance = log.obstacle_distance.copy()  # (T, N, M)
+    time = np.broadcast_to(log.time[:, None, None], clearance.shape).copy()
     p = log.positions
-    centres = log.obstacles[:, :2]
-    rel = p[:, :, None, :] - centres[None, None, :, :]  # (T, N, M, 2)
-    if rel.shape[0] == 1:
-        dist, tau = np.linalg.norm(rel, axis=-1), np.zeros(rel.shape[:3])
-    else:
+    for k, o in enumerate(log.obstacle_specs):
+        fixed_circle = o["shape"] == "circle" and not o["track"] and tuple(o["velocity"]) == (0, 0)
+        if not fixed_circle or p.shape[0] < 2:
+            continue
+        rel = p - np.asarray(o["centre"], dtype=float)
         dist, tau = segment_min_distance(rel[:-1], rel[1:])
-    clearance = dist - log.obstacles[None, None, :, 2]
+        seg = dist - o["radius"]
+        better = seg < clearance[:-1, :, k]
+        clearance[:-1, :, k] = np.where(better, seg, clearance[:-1, :, k])
+        time[:-1, :, k] = np.where(better, log.time[:-1, None] + tau * log.dt, time[:-1, :, k])
     k, v, o = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
-    return float(clearance[k, v, o]), float(log.time[k] + tau[k, v, o] * log.dt), int(v) + 1, int(o) + 1
+    return float(clearance[k, v, o]), float(time[k, v, o]), int(v) + 1, int(o) + 1
 
 
 def compute_metrics(log: SimLog) -> Metrics:

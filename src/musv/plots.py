@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
+from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 
 from musv.log import SimLog  # noqa: E402
 
@@ -55,11 +56,16 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
         c = COLOURS[i % len(COLOURS)]
         ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=name, zorder=2)
         ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
-    for (cx, cy, r), d in zip(log.obstacles, log.obstacle_safe, strict=True):
-        ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0))
-        ax.add_patch(Circle((cx, cy), d, fill=False, ls="--", color="0.35", lw=0.8, zorder=0))
+    for k, o in enumerate(log.obstacle_specs):
+        draw_obstacle(ax, o, log.obstacle_centres[:, k])
     ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
-    ax.set_aspect("equal", adjustable="datalim")
+    # Frame the fleet's paths and the target; a moving obstacle's track may run far beyond.
+    extent = np.vstack([p.reshape(-1, 2), log.target[None, :]])
+    lo, hi = extent.min(axis=0), extent.max(axis=0)
+    pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, lw=0.3)
@@ -68,6 +74,33 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})",
                  fontsize=10)
     return fig
+
+
+def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray) -> None:
+    """An obstacle (filled) and its influence margin (dashed); a moving one's track too.
+
+    Args:
+        obstacle: the fields of :class:`musv.obstacles.Obstacle`.
+        centres: (T, 2) [m] its centre at each logged sample.
+    """
+    margin = obstacle["influence_radius"]
+    if obstacle["shape"] == "polygon":
+        from shapely import Polygon as ShapelyPolygon
+
+        outline = np.asarray(obstacle["vertices"], dtype=float)
+        ax.add_patch(MplPolygon(outline, closed=True, color="0.35", alpha=0.6, zorder=0))
+        if margin > 0:
+            ring = np.asarray(ShapelyPolygon(outline).buffer(margin).exterior.coords)
+            ax.plot(ring[:, 0], ring[:, 1], "--", color="0.35", lw=0.8, zorder=0)
+        return
+    r = obstacle["radius"]
+    moving = bool(obstacle["track"]) or tuple(obstacle["velocity"]) != (0, 0)
+    if moving:
+        ax.plot(centres[:, 0], centres[:, 1], ":", color="0.35", lw=1.0, zorder=0)
+        ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
+    cx, cy = centres[-1]
+    ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0))
+    ax.add_patch(Circle((cx, cy), r + margin, fill=False, ls="--", color="0.35", lw=0.8, zorder=0))
 
 
 def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,

@@ -18,6 +18,7 @@ run ends when every vessel has reached its goal or at ``max_time``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -28,6 +29,7 @@ from musv.dynamics.base import VesselModel
 from musv.fleet import FleetState
 from musv.guidance import Guidance
 from musv.log import SimLog
+from musv.obstacles import boundary
 from musv.scenario.schema import Scenario
 
 #: ``progress(time_s, max_time_s)``, called every step when given.
@@ -35,7 +37,7 @@ ProgressFn = Callable[[float, float], None]
 
 _RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
              "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
-             "command")
+             "command", "obstacle_distance", "obstacle_centres")
 
 
 def vessel_model(scenario: Scenario) -> VesselModel:
@@ -96,6 +98,9 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                     autopilot, plan.heading, speed_ref, meas, ap_state, dt)
                 command = np.column_stack([rudder, voltage])
             command = model.saturate(command, u, dt)
+            obstacle_distance, _, _ = boundary(scenario.obstacles, meas.position, t)
+            centres = np.array([o.centre_at(t) if o.shape == "circle" else o.vertices[0]
+                                for o in scenario.obstacles]).reshape(-1, 2)
             for key, value in (
                 ("time", np.asarray(t)), ("positions", meas.position),
                 ("velocity", plan.velocity), ("unbounded_velocity", plan.unbounded_velocity),
@@ -103,7 +108,8 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 ("contribution", plan.contribution), ("active", plan.active),
                 ("arrived", arrived), ("actual_heading", meas.heading),
                 ("actual_speed", meas.speed), ("yaw_rate", meas.yaw_rate),
-                ("command", command),
+                ("command", command), ("obstacle_distance", obstacle_distance),
+                ("obstacle_centres", centres),
             ):
                 rec[key].append(value)
             if arrived.all() or k == n_max:
@@ -116,7 +122,6 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         interrupted = True
     n = min(len(v) for v in rec.values())
     arrays = {key: np.stack(v[:n]) for key, v in rec.items()}
-    obstacles = np.array([(*o.centre, o.radius) for o in scenario.obstacles]).reshape(-1, 3)
     return SimLog(
         scenario=scenario.name,
         method=scenario.guidance.method,
@@ -126,8 +131,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         command_names=tuple(model.command_names),
         goals=goals,
         target=np.asarray(scenario.target, dtype=float),
-        obstacles=obstacles,
-        obstacle_safe=np.array([o.safe_distance for o in scenario.obstacles]),
+        obstacle_specs=tuple(dataclasses.asdict(o) for o in scenario.obstacles),
         v_max=scenario.v_max(),
         slot_offsets=scenario.slot_offsets(),
         dt=dt,

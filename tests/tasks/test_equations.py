@@ -7,6 +7,7 @@ from helpers import make_scenario
 
 from musv.fleet import FleetState
 from musv.guidance import Guidance
+from musv.scenario import ObstacleSpec
 from musv.tasks import CollisionAvoidance, CooperativeFormation, TargetReaching
 from musv.tasks.gains import ConstantGain, OnsetGain, SoftSaturationGain
 
@@ -43,7 +44,7 @@ def test_target_on_goal_is_finite_and_unconstrained():
 
 def _avoid(law, safe=24.0, centre=(0.0, 0.0)):
     return CollisionAvoidance(
-        obstacle_centres=np.array([centre]), obstacle_safe_distances=np.array([safe]),
+        obstacles=(ObstacleSpec(centre, safe - 4.0, 4.0),),
         vessel_safe_distance=5.0, mask=np.zeros((1, 1), bool), gain_law=law)
 
 
@@ -91,7 +92,7 @@ def test_formation_error_is_translation_invariant():
 
 def test_vessel_motion_compensation_adds_closing_speed():
     a = CollisionAvoidance(
-        obstacle_centres=np.zeros((0, 2)), obstacle_safe_distances=np.zeros(0),
+        obstacles=(),
         vessel_safe_distance=5.0, mask=np.array([[False, False], [True, False]]),
         gain_law=ConstantGain(0.025))
     # USV1 at the origin sailing +x at 1 m/s toward USV2 at (4, 0).

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from helpers import make_scenario
 
 from musv.fleet import FleetState
 from musv.guidance import Guidance
+from musv.obstacles import Obstacle
 
 
 def _fd_jacobian(task, positions, vessel, h=1e-6):
@@ -36,6 +39,10 @@ def test_jacobians_match_finite_differences(seed):
     rng = np.random.default_rng(seed)
     positions = rng.uniform(-30, 30, size=(4, 2))
     s = make_scenario(positions, obstacles=[((5.0, 40.0), 3.0, 1.0), ((-40.0, 0.0), 2.0, 0.5)])
+    # and a concave polygon, away from the vessels so that no kink is in reach
+    ell = Obstacle(shape="polygon", influence_radius=2.0, vertices=(
+        (40.0, 40.0), (60.0, 40.0), (60.0, 50.0), (50.0, 50.0), (50.0, 60.0), (40.0, 60.0)))
+    s = replace(s, obstacles=(*s.obstacles, ell))
     guidance = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(positions)
     for task in guidance.tasks:

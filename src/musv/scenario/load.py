@@ -18,10 +18,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from musv.dynamics.nomoto import NomotoParams
 from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
 from musv.formations import ASSIGNMENTS, SHAPES, SIZE_KEYS
 from musv.nsb.fusion import PROJECTIONS
+from musv.obstacles import boundary
 from musv.scenario.schema import (
     METHODS,
     FormationSpec,
@@ -36,6 +39,7 @@ from musv.tasks import TASK_TYPES
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
              "obstacles", "reference")
 MODELS = ("kinematic", "nomoto")
+OBSTACLE_SHAPES = ("circle", "polygon")
 SPEED_REFERENCES = ("planned", "projected")
 
 #: ``[fleet.nomoto]`` / ``[vessel.nomoto]`` key -> (NomotoParams field, factor to SI/radians).
@@ -319,14 +323,51 @@ def _vessel(r: _Reader, index: int, default_vmax: float | None,
     return spec
 
 
-def _obstacle(r: _Reader) -> ObstacleSpec:
-    spec = ObstacleSpec(
-        centre=r.point("centre_m"),
-        radius=r.number("radius_m", low=0.0, low_open=True),
-        influence_radius=r.number("influence_radius_m", 0.0, low=0.0),
+def _points(r: _Reader, key: str, width: int, minimum: int, what: str) -> list[tuple[float, ...]]:
+    raw = r.raw(key, expected=what)
+    ok = (
+        isinstance(raw, list)
+        and len(raw) >= minimum
+        and all(isinstance(p, list) and len(p) == width for p in raw)
+        and all(isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
+                for p in raw for c in p)
     )
-    r.finish()
-    return spec
+    if not ok:
+        raise r.error(key, f"expected {what}, got {raw!r}")
+    return [tuple(float(c) for c in p) for p in raw]
+
+
+def _obstacle(r: _Reader) -> ObstacleSpec:
+    shape = r.text("shape", "circle", choices=OBSTACLE_SHAPES)
+    influence = r.number("influence_radius_m", 0.0, low=0.0)
+    if shape == "polygon":
+        vertices = _points(r, "vertices_m", 2, 3, "at least three points [[x, y], ...] in metres")
+        from shapely import Polygon
+        from shapely.validation import explain_validity
+
+        outline = Polygon(vertices)
+        if not outline.is_valid or outline.area <= 0:
+            raise r.error("vertices_m", f"expected a simple outline, got {explain_validity(outline)}"
+                          if not outline.is_valid else "expected a polygon with an area, got none")
+        r.finish(("shape", "influence_radius_m", "vertices_m"))
+        return ObstacleSpec(shape="polygon", vertices=tuple(vertices), influence_radius=influence)
+    radius = r.number("radius_m", low=0.0, low_open=True)
+    track: tuple = ()
+    velocity = (0.0, 0.0)
+    if r.has("track"):
+        if r.has("centre_m") or r.has("velocity_mps"):
+            raise r.error("track", "a track replaces centre_m and velocity_mps; give one or the other")
+        track = tuple(_points(r, "track", 3, 2, "at least two waypoints [[t_s, x_m, y_m], ...]"))
+        times = [w[0] for w in track]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise r.error("track", f"expected strictly increasing times, got {times}")
+        centre = track[0][1:]
+    else:
+        centre = r.point("centre_m")
+        velocity = r.point("velocity_mps", (0.0, 0.0))
+    r.finish(("shape", "influence_radius_m", "radius_m", "centre_m", "velocity_mps", "track"))
+    return ObstacleSpec(centre=centre, radius=radius, influence_radius=influence,
+                        velocity=velocity, track=track)
 
 
 def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
@@ -415,14 +456,14 @@ def _reference(r: _Reader) -> dict[str, float | str]:
 
 def _check_geometry(s: Scenario, source: str | None) -> None:
     """Checks across fields: starts outside obstacles, distinct starts."""
-    for i, v in enumerate(s.vessels):
-        for k, o in enumerate(s.obstacles):
-            if math.dist(v.position, o.centre) <= o.radius:
-                raise ScenarioError(
-                    f"vessel[{i}].position_m",
-                    f"starts inside obstacles[{k}] (centre {o.centre}, radius {o.radius:g} m)",
-                    source=source,
-                )
+    if s.obstacles:
+        dist, _, _ = boundary(s.obstacles, s.initial_positions(), 0.0)
+        for i, k in zip(*np.nonzero(dist <= 0.0), strict=True):
+            o = s.obstacles[k]
+            where = (f"centre {o.centre}, radius {o.radius:g} m" if o.shape == "circle"
+                     else f"polygon of {len(o.vertices)} vertices")
+            raise ScenarioError(f"vessel[{i}].position_m", f"starts inside obstacles[{k}] ({where})",
+                                source=source)
     if s.formation.orientation is None and math.dist(
         tuple(s.initial_positions().mean(axis=0)), s.target
     ) < 1e-9:

@@ -16,6 +16,7 @@ import numpy as np
 from musv.dynamics.nomoto import NomotoParams
 from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
+from musv.obstacles import Obstacle as ObstacleSpec
 
 Method = Literal["ansb", "nsb"]
 METHODS: tuple[str, ...] = ("ansb", "nsb")
@@ -39,26 +40,6 @@ class VesselSpec:
     heading: float = 0.0
     v_max: float = 1.5
     nomoto: NomotoParams = NomotoParams()
-
-
-@dataclass(frozen=True)
-class ObstacleSpec:
-    """A static circular obstacle.
-
-    Attributes:
-        centre: ``(x, y)`` [m].
-        radius: ``r`` [m].
-        influence_radius: ``r_in`` [m], the margin beyond ``r`` where avoidance acts.
-    """
-
-    centre: tuple[float, float]
-    radius: float
-    influence_radius: float = 0.0
-
-    @property
-    def safe_distance(self) -> float:
-        """``d = r + r_in`` [m]: avoidance is active closer than this to the centre."""
-        return self.radius + self.influence_radius
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,13 @@ An instance is active only while ``D_a < d``; its onset error ``d - D_a0`` is
 taken when it becomes active and released when it ends (the caller keeps it,
 see :class:`musv.guidance.GuidanceMemory`).
 
-Safe distances: for an obstacle of radius ``r`` and influence radius
-``r_in`` (IV.A: ``r_in = 0.2 r``) ``d = r + r_in``; between vessels ``d`` is
-the scenario's inter-vessel safe distance.
+Safe distances: for a circular obstacle of radius ``r`` and influence radius
+``r_in`` (IV.A: ``r_in = 0.2 r``) ``d = r + r_in`` from its centre; between
+vessels ``d`` is the scenario's inter-vessel safe distance. A polygonal
+obstacle has no centre: its task is the signed distance to its nearest
+boundary point, desired value ``r_in``, Jacobian the outward normal there
+(:mod:`musv.obstacles`). A moving obstacle is compensated like a moving vessel
+(below).
 
 Other vessels move. Eq. 12 is written for a fixed obstacle: the avoiding
 vessel removes only its *own* approach, so a vessel that does not avoid back
@@ -53,6 +57,7 @@ import numpy as np
 
 from musv.fleet import FleetState
 from musv.geometry import FloatArray, norm, unit
+from musv.obstacles import Obstacle, boundary
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, OnsetGain, method_gain
 
@@ -77,11 +82,12 @@ class CollisionAvoidance(Task):
     """Keep each vessel outside the safe distance of obstacles and other vessels (eqs. 12-14).
 
     Attributes:
-        obstacle_centres: (M, 2) [m].
-        obstacle_safe_distances: (M,) [m] ``d = r + r_in``.
+        obstacles: the M obstacles (circles, polygons, fixed or moving).
         vessel_safe_distance: [m] ``d`` between two vessels.
         mask: (N, N) which vessels each vessel avoids (:func:`avoidance_mask`).
         gain_law: constant (NSB) or :class:`OnsetGain` (ANSB).
+        compensate_vessel_motion: add the closing speed of moving vessels and
+            obstacles to the escape rate.
     """
 
     kind = "collision_avoidance"
@@ -99,8 +105,7 @@ class CollisionAvoidance(Task):
         compensate_vessel_motion: bool = True
         """Also move away at the speed another vessel closes in (see the module docstring)."""
 
-    obstacle_centres: FloatArray
-    obstacle_safe_distances: FloatArray
+    obstacles: tuple[Obstacle, ...]
     vessel_safe_distance: float
     mask: np.ndarray
     gain_law: GainLaw
@@ -108,21 +113,18 @@ class CollisionAvoidance(Task):
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
-        obstacles = scenario.obstacles
-        law = method_gain(scenario.guidance.method, params.gain_per_s, OnsetGain())
         return cls(
-            obstacle_centres=np.array([o.centre for o in obstacles], dtype=float).reshape(-1, 2),
-            obstacle_safe_distances=np.array([o.safe_distance for o in obstacles], dtype=float),
+            obstacles=tuple(scenario.obstacles),
             vessel_safe_distance=params.vessel_safe_distance_m,
             mask=avoidance_mask(len(scenario.vessels), params.inter_vessel_rule),
-            gain_law=law,
+            gain_law=method_gain(scenario.guidance.method, params.gain_per_s, OnsetGain()),
             compensate_vessel_motion=params.compensate_vessel_motion,
         )
 
     @property
     def n_obstacles(self) -> int:
-        """M, the number of static obstacles."""
-        return int(self.obstacle_centres.shape[0])
+        """M, the number of obstacles."""
+        return len(self.obstacles)
 
     @property
     def n_instances(self) -> int:
@@ -132,56 +134,66 @@ class CollisionAvoidance(Task):
         obstacles = tuple(f"avoid_obstacle_{k + 1}" for k in range(self.n_obstacles))
         return obstacles + tuple(f"avoid_usv_{j + 1}" for j in range(self.mask.shape[0]))
 
-    def _offsets(self, fleet: FleetState) -> FloatArray:
-        """(N, K, 2) [m] ``p_i - p_a`` for every obstacle, then every vessel."""
+    def _geometry(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Distances (N, K) [m], unit directions of increase (N, K, 2) and obstacle velocities (M, 2).
+
+        Obstacles first (a circle's distance from its centre, eq. 14; a
+        polygon's signed distance from its boundary), then the other vessels.
+        """
         p = fleet.positions
-        to_obstacles = p[:, None, :] - self.obstacle_centres[None, :, :]
-        to_vessels = p[:, None, :] - p[None, :, :]
-        return np.concatenate([to_obstacles, to_vessels], axis=1)
+        n = fleet.n_vessels
+        dist_b, normal, vel = boundary(self.obstacles, p, fleet.time)
+        radius = np.array([o.radius for o in self.obstacles]).reshape(1, -1)
+        rel = p[:, None, :] - p[None, :, :]
+        # Two vessels on one point push apart: the higher-numbered one along
+        # +x and the other along -x, so the pair separates.
+        i, j = np.indices((n, n))
+        fallback = np.zeros((n, n, 2))
+        fallback[..., 0] = np.where(i >= j, 1.0, -1.0)
+        dist = np.concatenate([dist_b + radius, norm(rel)], axis=1)
+        direction = np.concatenate([normal.reshape(n, -1, 2), unit(rel, fallback)], axis=1)
+        return dist, direction, vel
 
     def _safe_distances(self, n: int) -> FloatArray:
         """(1, K) [m] ``d`` of every instance."""
-        vessels = np.full(n, self.vessel_safe_distance)
-        return np.concatenate([self.obstacle_safe_distances, vessels])[None, :]
+        obstacles = [o.safe_distance for o in self.obstacles]
+        return np.array(obstacles + [self.vessel_safe_distance] * n).reshape(1, -1)
+
+    def terms(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray,
+                                                 FloatArray | None]:
+        dist, u, v_obstacles = self._geometry(fleet)
+        n = fleet.n_vessels
+        safe = self._safe_distances(n)
+        desired = np.broadcast_to(safe[..., None], (n, self.n_instances, 1)).copy()
+        allowed = np.concatenate([np.ones((n, self.n_obstacles), dtype=bool), self.mask], axis=1)
+        active = (dist < safe) & allowed
+        ff = self._closing(fleet, u, v_obstacles) if self.compensate_vessel_motion else None
+        return dist[..., None], u[:, :, None, :], desired, active, ff
+
+    def _closing(self, fleet: FleetState, u: FloatArray, v_obstacles: FloatArray) -> FloatArray:
+        # Another vessel j (or a moving obstacle) changes D_a by -u . v_j on
+        # its own (u the unit vector from it to i). Where it closes in
+        # (u . v_j > 0), vessel i adds that closing speed to its escape; one
+        # moving away is not followed.
+        v_vessels = fleet.speeds[:, None] * np.column_stack(
+            [np.cos(fleet.headings), np.sin(fleet.headings)]
+        )
+        v_other = np.concatenate([v_obstacles, v_vessels], axis=0)  # (K, 2)
+        return np.maximum(np.einsum("ikd,kd->ik", u, v_other), 0.0)[..., None]
 
     def sigma(self, fleet: FleetState) -> FloatArray:
-        # eq. 14: D_a = |p_a - p_i|
-        return norm(self._offsets(fleet))[..., None]
+        # eq. 14: D_a = |p_a - p_i| (a polygon: distance from its boundary)
+        return self._geometry(fleet)[0][..., None]
 
     def jacobian(self, fleet: FleetState) -> FloatArray:
-        n = fleet.n_vessels
-        # Degenerate geometry needs a direction: on an obstacle's centre, push
-        # along +x; two vessels on one point push apart, the higher-numbered one
-        # along +x and the other along -x, so the pair separates.
-        fallback = np.zeros((n, self.n_instances, 2))
-        fallback[:, : self.n_obstacles, 0] = 1.0
-        i, j = np.indices((n, n))
-        fallback[:, self.n_obstacles :, 0] = np.where(i >= j, 1.0, -1.0)
-        return unit(self._offsets(fleet), fallback)[:, :, None, :]
+        return self._geometry(fleet)[1][:, :, None, :]
 
     def desired(self, fleet: FleetState) -> FloatArray:
         n = fleet.n_vessels
         return np.broadcast_to(self._safe_distances(n)[..., None], (n, self.n_instances, 1)).copy()
 
     def feedforward(self, fleet: FleetState) -> FloatArray | None:
-        if not self.compensate_vessel_motion:
-            return None
-        # Another vessel j is a moving obstacle: D_a changes by -u . v_j on its
-        # own (u the unit vector from j to i). Where j closes in (u . v_j > 0),
-        # vessel i adds that closing speed to its escape; a vessel moving away
-        # is not followed.
-        n = fleet.n_vessels
-        v_other = fleet.speeds[:, None] * np.column_stack(
-            [np.cos(fleet.headings), np.sin(fleet.headings)]
-        )
-        u = self.jacobian(fleet)[:, self.n_obstacles :, 0, :]  # (N, N, 2)
-        closing = np.maximum(np.einsum("ijk,jk->ij", u, v_other), 0.0)
-        ff = np.zeros((n, self.n_instances, 1))
-        ff[:, self.n_obstacles :, 0] = closing
-        return ff
+        return self.terms(fleet)[4]
 
     def active(self, fleet: FleetState) -> np.ndarray:
-        n = fleet.n_vessels
-        inside = norm(self._offsets(fleet)) < self._safe_distances(n)
-        allowed = np.concatenate([np.ones((n, self.n_obstacles), dtype=bool), self.mask], axis=1)
-        return inside & allowed
+        return self.terms(fleet)[3]

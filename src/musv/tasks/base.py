@@ -122,6 +122,16 @@ class Task(ABC):
         """
         return None
 
+    def terms(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray,
+                                                 FloatArray | None]:
+        """``(sigma, jacobian, desired, active, feedforward)`` in one call.
+
+        The default calls the five methods; a task whose methods share costly
+        geometry overrides this to compute it once.
+        """
+        return (self.sigma(fleet), self.jacobian(fleet), self.desired(fleet), self.active(fleet),
+                self.feedforward(fleet))
+
     def evaluate(self, fleet: FleetState, onset_error: FloatArray, v_max: FloatArray) -> TaskEval:
         """Evaluate eq. 8 for every vessel and instance.
 
@@ -131,16 +141,13 @@ class Task(ABC):
                 (NaN where it was not active), kept by the caller between steps.
             v_max: (N,) [m/s] maximum speed of each vessel.
         """
-        sigma = self.sigma(fleet)
-        desired = self.desired(fleet)
-        active = self.active(fleet)
-        jac = np.where(active[..., None, None], self.jacobian(fleet), 0.0)
+        sigma, jac, desired, active, ff = self.terms(fleet)
+        jac = np.where(active[..., None, None], jac, 0.0)
         err_vec = desired - sigma
         error = np.sqrt(np.sum(err_vec * err_vec, axis=-1))
         vmax = np.asarray(v_max, dtype=float)[:, None]
         gain = self.gain_law(error, onset_error, vmax)
         rate = gain[..., None] * err_vec
-        ff = self.feedforward(fleet)
         if ff is not None:
             rate = rate + ff
             if self.gain_law.bounds_speed:
