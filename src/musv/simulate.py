@@ -10,6 +10,9 @@ Two vessel models sit behind one loop (:mod:`musv.dynamics`):
     the Dolphin-I model of eq. 6 under the PID heading and speed autopilot of
     eq. 18, integrated with RK4 at the control cycle (0.1 s in the paper).
 
+A current and a wind drift (``[environment]``) act on the vessels' motion,
+never on the guidance (:mod:`musv.disturbances`).
+
 Every step: the vessels' measured outputs form the :class:`FleetState`; the
 guidance plans (every ``guidance_every`` steps, holding the plan between);
 the command is formed and saturated; the model is integrated over ``dt``. The
@@ -23,6 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from musv.commands import heading_speed_command
 from musv.control import AutopilotConfig, AutopilotState, autopilot_step
 from musv.dynamics import KinematicModel, NomotoModel, euler_step, rk4_step, stack_params
 from musv.dynamics.base import VesselModel
@@ -49,6 +53,27 @@ def vessel_model(scenario: Scenario) -> VesselModel:
     raise ValueError(f"unknown vessel model {scenario.simulation.model!r}")
 
 
+def drift_estimate(estimate: np.ndarray, over_ground: np.ndarray, through_water: np.ndarray,
+                   dt: float, tau: float) -> np.ndarray:
+    """Update each vessel's estimate of the drift (current plus wind) from its own track.
+
+    The drift is what the position did beyond the vessel's own motion through
+    the water, as dead reckoning from its log and compass gives it:
+    ``(displacement over ground - displacement through water) / dt``, smoothed
+    by a first-order filter of time constant ``tau`` [s] (``tau <= dt``: none).
+
+    Args:
+        estimate: (N, 2) [m/s] the estimate so far.
+        over_ground: (N, 2) [m] displacement over the last step.
+        through_water: (N, 2) [m] the vessel's own displacement through the water.
+        dt: step [s].
+        tau: filter time constant [s].
+    """
+    sample = (over_ground - through_water) / dt
+    gain = min(1.0, dt / tau) if tau > 0 else 1.0
+    return estimate + gain * (sample - estimate)
+
+
 def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLog:
     """Run ``scenario`` with its guidance method and vessel model; return the log.
 
@@ -61,6 +86,15 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     model = vessel_model(scenario)
     kinematic = isinstance(model, KinematicModel)
     integrate = euler_step if kinematic else rk4_step
+    env = scenario.environment
+    if env.active:
+        def derivative(t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+            # The current and wind drift move the hull over ground (musv.disturbances).
+            dx = model.derivative(t, x, u)
+            dx[:, :2] += env.drift(x[:, :2])
+            return dx
+    else:
+        derivative = model.derivative
     autopilot = None if kinematic else AutopilotConfig.for_vessel(
         model.params, heading_gains=sim.heading_pid, speed_gains=sim.speed_pid)
     ap_state = AutopilotState()
@@ -71,6 +105,8 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                                np.zeros(scenario.n_vessels))
     memory = None
     plan = None
+    drift = np.zeros((scenario.n_vessels, 2))  # the vessels' own estimate of the current
+    compensate = sim.drift_compensation and env.active
     arrived = np.zeros(scenario.n_vessels, dtype=bool)
     rec: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
     interrupted = False
@@ -85,18 +121,24 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 plan, memory = guidance.step(fleet, memory)
             arrived = arrived | (np.linalg.norm(meas.position - goals, axis=1)
                                  <= sim.arrival_tolerance)
+            heading_ref, speed_ref = plan.heading, plan.speed
+            if compensate:
+                # Steer the water-relative velocity so that the velocity over
+                # ground is the plan's: w = v - c_hat.
+                heading_ref, speed_ref = heading_speed_command(
+                    plan.velocity - drift, plan.heading, scenario.guidance.heading_hold_speed)
             if kinematic:
-                command = np.column_stack([plan.heading, plan.speed])
+                command = np.column_stack([heading_ref, speed_ref])
             else:
-                speed_ref = plan.speed
                 if sim.speed_reference == "projected":
                     # Sail the part of the plan the hull points along: a boat
                     # cannot move sideways, and slowing while it turns toward
                     # a plan behind it keeps it from looping off at full speed.
-                    speed_ref = np.maximum(0.0, plan.speed * np.cos(plan.heading - meas.heading))
+                    speed_ref = np.maximum(0.0, speed_ref * np.cos(heading_ref - meas.heading))
                 rudder, voltage, ap_state = autopilot_step(
-                    autopilot, plan.heading, speed_ref, meas, ap_state, dt)
+                    autopilot, heading_ref, speed_ref, meas, ap_state, dt)
                 command = np.column_stack([rudder, voltage])
+
             command = model.saturate(command, u, dt)
             obstacle_distance, _, _ = boundary(scenario.obstacles, meas.position, t)
             centres = np.array([o.centre_at(t) if o.shape == "circle" else o.vertices[0]
@@ -115,7 +157,12 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
             if arrived.all() or k == n_max:
                 break
             u = command
-            x = integrate(model.derivative, t, x, u, dt)
+            x_next = integrate(derivative, t, x, u, dt)
+            if compensate:
+                own = integrate(model.derivative, t, x, u, dt)[:, :2] - x[:, :2]
+                drift = drift_estimate(drift, x_next[:, :2] - x[:, :2], own, dt,
+                                       sim.drift_time_constant)
+            x = x_next
             if progress is not None:
                 progress(t + dt, sim.max_time)
     except KeyboardInterrupt:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from musv.geometry import FloatArray
-from musv.nsb.pinv import null_projector, pinv
+from musv.nsb.pinv import null_projector
 
 PROJECTIONS = ("successive", "augmented", "weighted")
 
@@ -97,6 +97,7 @@ def fuse(
         if projection == "successive":
             proj = proj @ own[k]
         else:
-            jp = jac @ proj
-            proj = proj - pinv(jp) @ jp
+            # Subtract the projector onto the row space of J_k P (from its
+            # SVD, well conditioned even when J_k nearly loses rank).
+            proj = proj - (np.eye(2) - null_projector(jac @ proj))
     return FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from musv.disturbances import CurrentRegion, Disturbance
 from musv.dynamics.nomoto import NomotoParams
 from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
 from musv.formations import ASSIGNMENTS, SHAPES, SIZE_KEYS
@@ -37,7 +38,7 @@ from musv.scenario.schema import (
 from musv.tasks import TASK_TYPES
 
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
-             "obstacles", "reference")
+             "obstacles", "environment", "reference")
 MODELS = ("kinematic", "nomoto")
 OBSTACLE_SHAPES = ("circle", "polygon")
 SPEED_REFERENCES = ("planned", "projected")
@@ -250,13 +251,14 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
     formation = _formation(root.sub("formation"), len(vessels))
     guidance = _guidance(root.sub("guidance"))
+    environment = _environment(root.sub("environment"))
     reference = _reference(root.sub("reference"))
     root.finish(TOP_LEVEL)
 
     scenario = Scenario(
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
-        guidance=guidance, simulation=sim, description=description, source=source,
-        reference=reference,
+        guidance=guidance, simulation=sim, environment=environment, description=description,
+        source=source, reference=reference,
     )
     _check_geometry(scenario, source)
     return scenario
@@ -272,6 +274,8 @@ def _simulation(r: _Reader) -> SimulationSpec:
         heading_pid=r.gains("heading_pid", [1.0, 0.001, 1.0]),
         speed_pid=r.gains("speed_pid", [2.0, 0.001, 0.001]),
         speed_reference=r.text("speed_reference", "planned", choices=SPEED_REFERENCES),
+        drift_compensation=r.flag("drift_compensation", True),
+        drift_time_constant=r.number("drift_time_constant_s", 5.0, low=0.0),
     )
     r.finish()
     if spec.max_time < spec.dt:
@@ -368,6 +372,24 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
     r.finish(("shape", "influence_radius_m", "radius_m", "centre_m", "velocity_mps", "track"))
     return ObstacleSpec(centre=centre, radius=radius, influence_radius=influence,
                         velocity=velocity, track=track)
+
+
+def _environment(r: _Reader) -> Disturbance:
+    regions = []
+    for region in r.tables("current_region"):
+        vertices = _points(region, "vertices_m", 2, 3, "at least three points [[x, y], ...] in metres")
+        from shapely import Polygon
+        from shapely.validation import explain_validity
+
+        if not Polygon(vertices).is_valid:
+            raise region.error("vertices_m", "expected a simple outline, got "
+                               + explain_validity(Polygon(vertices)))
+        regions.append(CurrentRegion(tuple(vertices), region.point("current_mps")))
+        region.finish()
+    spec = Disturbance(current=r.point("current_mps", (0.0, 0.0)), regions=tuple(regions),
+                       wind_drift=r.point("wind_drift_mps", (0.0, 0.0)))
+    r.finish()
+    return spec
 
 
 def _formation(r: _Reader, n_vessels: int) -> FormationSpec:

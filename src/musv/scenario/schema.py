@@ -13,6 +13,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from musv.disturbances import Disturbance
 from musv.dynamics.nomoto import NomotoParams
 from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
@@ -110,6 +111,11 @@ class SimulationSpec:
             planned speed ``|v|`` (Fig. 5), or ``"projected"``, the planned
             velocity's component along the current heading, ``max(0, |v| cos e)``
             with ``e`` the heading error.
+        drift_compensation: each vessel estimates the drift (current, wind)
+            from its own track and steers its water-relative velocity so that
+            its velocity over ground follows the plan; the guidance itself
+            never sees the current.
+        drift_time_constant: smoothing of that estimate [s].
     """
 
     model: str = "kinematic"
@@ -120,6 +126,8 @@ class SimulationSpec:
     heading_pid: tuple[float, float, float] = (1.0, 0.001, 1.0)
     speed_pid: tuple[float, float, float] = (2.0, 0.001, 0.001)
     speed_reference: str = "planned"
+    drift_compensation: bool = True
+    drift_time_constant: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -133,6 +141,7 @@ class Scenario:
     formation: FormationSpec = FormationSpec()
     guidance: GuidanceSpec = GuidanceSpec()
     simulation: SimulationSpec = SimulationSpec()
+    environment: Disturbance = Disturbance()
     description: str = ""
     source: str | None = None
     reference: Mapping[str, float | str] = field(default_factory=dict)
