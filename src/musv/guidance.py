@@ -40,10 +40,12 @@ class GuidanceMemory:
             instance had when it became active (``d - D_a0`` for avoidance,
             eq. 13), NaN while inactive.
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
+        leg: the mission leg being sailed (0 first; the last leg is the target).
     """
 
     onset_error: tuple[FloatArray, ...]
     heading: FloatArray
+    leg: int = 0
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,7 @@ class GuidanceOutput:
         active: (N, L) bool, which levels act.
         scale: (N, L) speed-bound factor applied to each contribution.
         labels: the L level names (``"avoid_obstacle_1"``, ``"target_reaching"``, ...).
+        leg: the mission leg this plan was made for.
     """
 
     velocity: FloatArray
@@ -71,6 +74,7 @@ class GuidanceOutput:
     active: np.ndarray
     scale: FloatArray
     labels: tuple[str, ...]
+    leg: int = 0
 
 
 @dataclass(frozen=True)
@@ -78,25 +82,42 @@ class Guidance:
     """NSB / ANSB guidance for one fleet.
 
     Attributes:
-        tasks: the behaviours, highest priority first.
+        leg_tasks: per mission leg, the behaviours, highest priority first
+            (one entry for a mission without waypoints).
         v_max: (N,) [m/s] each vessel's maximum speed.
         spec: fusion settings (method, projection, bound).
+        waypoints: (L, 2) [m] each leg's end (the last is the target).
+        arrival_radii: (L,) [m] a leg is done when the formation centre is
+            this close to its end (the last leg ends on arrival at the goals).
     """
 
-    tasks: tuple[Task, ...]
+    leg_tasks: tuple[tuple[Task, ...], ...]
     v_max: FloatArray
     spec: GuidanceSpec
+    waypoints: FloatArray
+    arrival_radii: FloatArray
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Guidance:
-        """Build the task stack named by ``scenario.guidance.priority``."""
+        """Build the task stack named by ``scenario.guidance.priority``, for every leg."""
         spec = scenario.guidance
-        tasks = []
-        for kind in spec.priority:
-            task_type = TASK_TYPES[kind]
-            params = spec.params.get(kind) or task_type.Params()
-            tasks.append(task_type.from_scenario(scenario, params))
-        return cls(tasks=tuple(tasks), v_max=scenario.v_max(), spec=spec)
+        legs = []
+        for k in range(scenario.n_legs):
+            leg = scenario.leg_scenario(k)
+            tasks = []
+            for kind in spec.priority:
+                task_type = TASK_TYPES[kind]
+                params = spec.params.get(kind) or task_type.Params()
+                tasks.append(task_type.from_scenario(leg, params))
+            legs.append(tuple(tasks))
+        radii = [leg.arrival_radius for leg in scenario.legs] + [0.0]
+        return cls(leg_tasks=tuple(legs), v_max=scenario.v_max(), spec=spec,
+                   waypoints=scenario.waypoints(), arrival_radii=np.array(radii))
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        """The behaviours of the first leg (every leg has the same kinds, in the same order)."""
+        return self.leg_tasks[0]
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -123,7 +144,8 @@ class Guidance:
         """
         evals: list[TaskEval] = []
         onsets: list[FloatArray] = []
-        for task, onset in zip(self.tasks, memory.onset_error, strict=True):
+        tasks = self.leg_tasks[memory.leg]
+        for task, onset in zip(tasks, memory.onset_error, strict=True):
             ev = task.evaluate(fleet, onset, self.v_max)
             # An instance's onset error is taken when it becomes active and
             # released when it ends (D_a0 of eq. 13).
@@ -150,5 +172,11 @@ class Guidance:
             active=np.concatenate([ev.active for ev in evals], axis=1),
             scale=scale,
             labels=self.labels,
+            leg=memory.leg,
         )
-        return out, GuidanceMemory(onset_error=tuple(onsets), heading=heading)
+        leg = memory.leg
+        if leg < len(self.leg_tasks) - 1:
+            centre = fleet.positions.mean(axis=0)
+            if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
+                leg += 1  # the next plan is for the next leg
+        return out, GuidanceMemory(onset_error=tuple(onsets), heading=heading, leg=leg)

@@ -43,7 +43,10 @@ class SimLog:
         command: (T, N, n_u) command applied over the following step, columns
             ``command_names`` (heading, speed for the kinematic model; rudder
             [rad], voltage [V] for the Nomoto model).
-        goals: (N, 2) [m]; target: (2,) [m].
+        goals: (N, 2) [m] at the final target; target: (2,) [m].
+        waypoints: (L, 2) [m] each mission leg's end (the last is the target).
+        leg: (T,) the leg each plan was made for.
+        leg_offsets: (L, N, 2) [m] each leg's slot offsets (the last: ``slot_offsets``).
         obstacle_specs: the M obstacles as plain dicts (fields of
             :class:`musv.obstacles.Obstacle`).
         obstacle_distance: (T, N, M) [m] each vessel's signed distance from
@@ -75,6 +78,9 @@ class SimLog:
     yaw_rate: FloatArray
     command: FloatArray
     goals: FloatArray
+    waypoints: FloatArray
+    leg: np.ndarray
+    leg_offsets: FloatArray
     target: FloatArray
     obstacle_specs: tuple[dict, ...]
     obstacle_distance: FloatArray

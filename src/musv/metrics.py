@@ -124,7 +124,8 @@ def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[Fl
 def formation_errors(log: SimLog) -> FloatArray:
     """(T, N) [m] each vessel's distance to its desired formation point (eq. 17)."""
     centre = log.positions.mean(axis=1, keepdims=True)
-    return np.linalg.norm(log.positions - centre - log.slot_offsets, axis=-1)
+    offsets = log.leg_offsets[log.leg]  # (T, N, 2): the formation of the leg being sailed
+    return np.linalg.norm(log.positions - centre - offsets, axis=-1)
 
 
 def inter_vessel_distances(log: SimLog) -> FloatArray:

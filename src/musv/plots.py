@@ -47,17 +47,18 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     """
     fig, ax = _axes(ax, (8.0, 5.5))
     p = log.positions
-    order = formation_order(log.slot_offsets)
-    loop = np.append(order, order[0])
-    for k in range(0, log.n_steps, max(1, formation_every)):
+    loops = [np.append(o, o[0]) for o in (formation_order(off) for off in log.leg_offsets)]
+    for k in [*range(0, log.n_steps, max(1, formation_every)), log.n_steps - 1]:
+        loop = loops[int(log.leg[k])]  # the outline of the leg's own formation
         ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1)
-    ax.plot(p[-1, loop, 0], p[-1, loop, 1], ":", color="black", lw=0.7, zorder=1)
     for i, name in enumerate(log.vessel_names):
         c = COLOURS[i % len(COLOURS)]
         ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=name, zorder=2)
         ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
     for k, o in enumerate(log.obstacle_specs):
         draw_obstacle(ax, o, log.obstacle_centres[:, k])
+    for k, wp in enumerate(log.waypoints[:-1]):
+        ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
     ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
     # Frame the fleet's paths and the target; a moving obstacle's track may run far beyond.
     extent = np.vstack([p.reshape(-1, 2), log.target[None, :]])

@@ -41,7 +41,7 @@ ProgressFn = Callable[[float, float], None]
 
 _RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
              "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
-             "command", "obstacle_distance", "obstacle_centres")
+             "command", "obstacle_distance", "obstacle_centres", "leg")
 
 
 def vessel_model(scenario: Scenario) -> VesselModel:
@@ -119,8 +119,9 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 memory = guidance.initial_memory(fleet)
             if plan is None or k % sim.guidance_every == 0:
                 plan, memory = guidance.step(fleet, memory)
-            arrived = arrived | (np.linalg.norm(meas.position - goals, axis=1)
-                                 <= sim.arrival_tolerance)
+            on_final_leg = plan.leg == scenario.n_legs - 1
+            arrived = arrived | (on_final_leg & (np.linalg.norm(meas.position - goals, axis=1)
+                                                 <= sim.arrival_tolerance))
             heading_ref, speed_ref = plan.heading, plan.speed
             if compensate:
                 # Steer the water-relative velocity so that the velocity over
@@ -151,7 +152,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 ("arrived", arrived), ("actual_heading", meas.heading),
                 ("actual_speed", meas.speed), ("yaw_rate", meas.yaw_rate),
                 ("command", command), ("obstacle_distance", obstacle_distance),
-                ("obstacle_centres", centres),
+                ("obstacle_centres", centres), ("leg", np.asarray(plan.leg)),
             ):
                 rec[key].append(value)
             if arrived.all() or k == n_max:
@@ -177,6 +178,9 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         labels=guidance.labels,
         command_names=tuple(model.command_names),
         goals=goals,
+        waypoints=scenario.waypoints(),
+        leg_offsets=np.stack([scenario.leg_scenario(k).slot_offsets()
+                              for k in range(scenario.n_legs)]),
         target=np.asarray(scenario.target, dtype=float),
         obstacle_specs=tuple(dataclasses.asdict(o) for o in scenario.obstacles),
         v_max=scenario.v_max(),

@@ -30,6 +30,7 @@ from musv.scenario.schema import (
     METHODS,
     FormationSpec,
     GuidanceSpec,
+    LegSpec,
     ObstacleSpec,
     Scenario,
     SimulationSpec,
@@ -237,6 +238,8 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     sim = _simulation(root.sub("simulation"))
     mission = root.sub("mission", required=True)
     target = mission.point("target_m")
+    n_vessels = len(root.table.get("vessel", [])) if isinstance(root.table.get("vessel"), list) else 0
+    legs = tuple(_leg(leg, n_vessels) for leg in mission.tables("leg"))
     mission.finish()
 
     fleet = root.sub("fleet")
@@ -257,8 +260,8 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
 
     scenario = Scenario(
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
-        guidance=guidance, simulation=sim, environment=environment, description=description,
-        source=source, reference=reference,
+        guidance=guidance, simulation=sim, environment=environment, legs=legs,
+        description=description, source=source, reference=reference,
     )
     _check_geometry(scenario, source)
     return scenario
@@ -374,6 +377,17 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
                         velocity=velocity, track=track)
 
 
+def _leg(r: _Reader, n_vessels: int) -> LegSpec:
+    formation = _formation(r.sub("formation"), n_vessels) if r.has("formation") else None
+    if formation is None:
+        r.used.add("formation")
+    spec = LegSpec(waypoint=r.point("waypoint_m"),
+                   arrival_radius=r.number("arrival_radius_m", 10.0, low=0.0, low_open=True),
+                   formation=formation)
+    r.finish()
+    return spec
+
+
 def _environment(r: _Reader) -> Disturbance:
     regions = []
     for region in r.tables("current_region"):
@@ -486,6 +500,14 @@ def _check_geometry(s: Scenario, source: str | None) -> None:
                      else f"polygon of {len(o.vertices)} vertices")
             raise ScenarioError(f"vessel[{i}].position_m", f"starts inside obstacles[{k}] ({where})",
                                 source=source)
+        # A leg whose end lies inside a fixed obstacle can never be completed.
+        ends = s.waypoints()
+        dist, _, _ = boundary(tuple(o for o in s.obstacles if not o.moving), ends, 0.0)
+        fixed = [k for k, o in enumerate(s.obstacles) if not o.moving]
+        for leg, j in zip(*np.nonzero(dist <= 0.0), strict=True):
+            field = "mission.target_m" if leg == len(s.legs) else f"mission.leg[{leg}].waypoint_m"
+            raise ScenarioError(field, f"inside obstacles[{fixed[j]}]: this leg can never be "
+                                "completed", source=source)
     if s.formation.orientation is None and math.dist(
         tuple(s.initial_positions().mean(axis=0)), s.target
     ) < 1e-9:

@@ -66,6 +66,21 @@ class FormationSpec:
 
 
 @dataclass(frozen=True)
+class LegSpec:
+    """One leg of a mission before the final target.
+
+    Attributes:
+        waypoint: ``(x, y)`` [m] the formation centre sails to.
+        arrival_radius: the leg is done when the formation centre is this close [m].
+        formation: the formation for this leg (``None``: the mission's).
+    """
+
+    waypoint: tuple[float, float]
+    arrival_radius: float = 10.0
+    formation: FormationSpec | None = None
+
+
+@dataclass(frozen=True)
 class GuidanceSpec:
     """How the behaviours are fused.
 
@@ -142,6 +157,7 @@ class Scenario:
     guidance: GuidanceSpec = GuidanceSpec()
     simulation: SimulationSpec = SimulationSpec()
     environment: Disturbance = Disturbance()
+    legs: tuple[LegSpec, ...] = ()
     description: str = ""
     source: str | None = None
     reference: Mapping[str, float | str] = field(default_factory=dict)
@@ -173,8 +189,35 @@ class Scenario:
         f = self.formation
         return self.course() if f.orientation is None else f.orientation
 
+    @property
+    def n_legs(self) -> int:
+        """Legs of the mission: the waypoints, then the final target."""
+        return len(self.legs) + 1
+
+    def waypoints(self) -> FloatArray:
+        """(L, 2) [m] every leg's end: the waypoints, then the target."""
+        return np.array([leg.waypoint for leg in self.legs] + [self.target], dtype=float)
+
+    def leg_scenario(self, k: int) -> Scenario:
+        """The mission's leg ``k`` as a one-leg scenario: its end as the target, its formation.
+
+        The formation is oriented along the leg's course (from the previous
+        waypoint, or the fleet's start centre, to the leg's end) unless it
+        fixes its own orientation.
+        """
+        if not self.legs:
+            return self
+        ends = self.waypoints()
+        start = self.initial_positions().mean(axis=0) if k == 0 else ends[k - 1]
+        f = self.formation if k == len(self.legs) else (self.legs[k].formation or self.formation)
+        if f.orientation is None:
+            f = replace(f, orientation=float(heading_of(ends[k] - start)))
+        return replace(self, target=tuple(ends[k]), formation=f, legs=())
+
     def slot_offsets(self) -> FloatArray:
-        """(N, 2) [m] each vessel's slot offset from the formation centre, inertial frame."""
+        """(N, 2) [m] each vessel's slot offset from the formation centre at the final target."""
+        if self.legs:
+            return self.leg_scenario(len(self.legs)).slot_offsets()
         f = self.formation
         if f.shape == "custom":
             body = centred(np.asarray(f.offsets, dtype=float))
@@ -189,6 +232,8 @@ class Scenario:
 
     def goals(self) -> FloatArray:
         """(N, 2) [m] each vessel's goal: its slot of the formation placed at the target."""
+        if self.legs:
+            return self.leg_scenario(len(self.legs)).goals()
         return np.asarray(self.target, dtype=float) + self.slot_offsets()
 
     def with_method(self, method: Method) -> Scenario:
