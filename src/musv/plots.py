@@ -60,8 +60,12 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     for k, wp in enumerate(log.waypoints[:-1]):
         ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
     ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
-    # Frame the fleet's paths and the target; a moving obstacle's track may run far beyond.
-    extent = np.vstack([p.reshape(-1, 2), log.target[None, :]])
+    # Frame the fleet's paths, the target and the fixed obstacles; a moving
+    # obstacle's track may run far beyond and is left to be clipped.
+    fixed = [np.asarray(o["vertices"], dtype=float) if o["shape"] == "polygon" else
+             np.asarray(o["centre"], dtype=float) + o["radius"] * np.array([[-1, -1], [1, 1]])
+             for o in log.obstacle_specs if not (o["track"] or tuple(o["velocity"]) != (0, 0))]
+    extent = np.vstack([p.reshape(-1, 2), log.waypoints, *fixed])
     lo, hi = extent.min(axis=0), extent.max(axis=0)
     pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
