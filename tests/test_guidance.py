@@ -152,3 +152,21 @@ def test_heading_held_when_plan_vanishes():
     fleet = FleetState(np.array([[5.0, 5.0]]), np.array([1.0]), np.array([0.0]))
     out, mem = g.step(fleet, g.initial_memory(fleet))
     assert out.speed[0] == 0.0 and out.heading[0] == 1.0
+
+
+def test_weighted_sum_baseline_is_bounded_as_a_whole():
+    # Target ahead, formation slot abeam: the plain sum exceeds v_max and is
+    # scaled as one vector (no priority to keep), so its direction is kept.
+    from dataclasses import replace
+
+    s = make_scenario([[0.0, 0.0], [0.0, 1.0]], target=(400, 0), size=40.0, safe=0.5)
+    s = replace(s, guidance=replace(s.guidance, projection="weighted"))
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(s.initial_positions())
+    out, _ = g.step(fleet, g.initial_memory(fleet))
+    raw = out.unbounded_velocity
+    assert np.all(out.speed <= 1.5 + 1e-12)
+    big = np.linalg.norm(raw, axis=1) > 1.5
+    assert big.any()
+    cross = raw[:, 0] * out.velocity[:, 1] - raw[:, 1] * out.velocity[:, 0]
+    assert np.allclose(cross[big], 0.0)

@@ -152,3 +152,15 @@ def test_no_nan_in_any_log(results):
         for name, value in log.__dict__.items():
             if isinstance(value, np.ndarray) and value.dtype.kind == "f":
                 assert np.all(np.isfinite(value)), (folder.name, name)
+
+
+def test_musv_run_reports_the_same_metrics_as_reproduce(results, tmp_path, paper_dir):
+    from musv.cli import main
+
+    out, _ = results
+    run_dir = tmp_path / "run"
+    assert main(["run", str(paper_dir / "condition2.toml"), "--method", "ansb",
+                 "--out", str(run_dir), "--no-animation"]) == 0
+    ours = json.loads((run_dir / "metrics.json").read_text())
+    theirs = json.loads((out / "condition2-ansb" / "metrics.json").read_text())
+    assert ours == theirs

@@ -10,39 +10,63 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import shlex
 import sys
 import time
 import warnings
 from pathlib import Path
 
 from musv import __version__
+from musv.animation import write_animation
 from musv.exceptions import MusvError, MusvWarning
+from musv.figures import write_run_figures
 from musv.metrics import compute_metrics
-from musv.paper import GROUPS, SNAPSHOT_EVERY, reproduce
-from musv.plots import plot_paths, plot_speed, save
+from musv.paper import GROUPS, reproduce
+from musv.report import write_report
 from musv.scenario import METHODS, load_scenario
 from musv.simulate import simulate
 
 
 class _Progress:
-    """A one-line progress indicator on stderr, refreshed at most every 0.2 s."""
+    """A progress bar on stderr: share of the time limit simulated, and the time elapsed.
+
+    Drawn only on a terminal (a log file or a pipe would fill with redraws)
+    and at most every 0.2 s, so it costs nothing next to a simulation step.
+    A run usually ends before its time limit (when every vessel has arrived),
+    so the bar can stop short of 100 %.
+    """
+
+    WIDTH = 28
 
     def __init__(self, label: str) -> None:
         self.label = label
+        self.start = time.monotonic()
         self.last = 0.0
+        self.shown = 0
         self.tty = sys.stderr.isatty()
+
+    def line(self, t: float, t_max: float, elapsed: float) -> str:
+        """The bar's text for simulated time ``t`` of ``t_max`` after ``elapsed`` seconds."""
+        share = min(1.0, max(0.0, t / t_max)) if t_max > 0 else 1.0
+        filled = int(round(share * self.WIDTH))
+        bar = "#" * filled + "." * (self.WIDTH - filled)
+        return (f"{self.label} [{bar}] {share:4.0%}  t = {t:.0f}/{t_max:.0f} s  "
+                f"{elapsed:.0f} s elapsed")
 
     def __call__(self, t: float, t_max: float) -> None:
         now = time.monotonic()
         if not self.tty or now - self.last < 0.2:
             return
         self.last = now
-        sys.stderr.write(f"\r{self.label}: t = {t:7.0f} s (limit {t_max:.0f} s)")
+        text = self.line(t, t_max, now - self.start)
+        sys.stderr.write("\r" + text.ljust(self.shown))
         sys.stderr.flush()
+        self.shown = len(text)
 
     def close(self) -> None:
-        if self.tty:
-            sys.stderr.write("\r" + " " * 60 + "\r")
+        if self.tty and self.shown:
+            sys.stderr.write("\r" + " " * self.shown + "\r")
+            sys.stderr.flush()
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -55,11 +79,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     log = simulate(scenario, progress=progress)
     progress.close()
     out.mkdir(parents=True, exist_ok=True)
+    # Cheapest and most needed first: a second Ctrl-C while the figures or the
+    # animation are being made still leaves the log and the metrics on disk.
     log.save(out)
     m = compute_metrics(log)
     m.save(out / "metrics.json")
-    save(plot_paths(log, formation_every=SNAPSHOT_EVERY[method]), str(out / "paths.png"))
-    save(plot_speed(log), str(out / "speed-usv1.png"))
     state = "interrupted" if log.interrupted else ("arrived" if log.completed else "time limit")
     print(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
     print(f"  sailing time          {m.sailing_time_s:.0f} s")
@@ -69,6 +93,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"-USV{m.min_inter_vessel_pair[1] if m.min_inter_vessel_pair else '-'})")
     print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
     print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
+    if args.parquet:
+        # pyarrow is optional (not a dependency): without it the run goes on with CSV.
+        try:
+            import pyarrow.csv as pa_csv
+            import pyarrow.parquet as pa_parquet
+        except ImportError:
+            print("musv: warning: --parquet: log.parquet not written: Parquet needs the package "
+                  "pyarrow (pip install pyarrow); log.csv has the same columns", file=sys.stderr)
+        else:
+            pa_parquet.write_table(pa_csv.read_csv(out / "log.csv"), out / "log.parquet")
+            print("  log.parquet           written (the columns of log.csv)")
+    t0 = time.perf_counter()
+    figures = write_run_figures(log, scenario, out)
+    print(f"  figures               {len(figures)} as PNG and SVG "
+          f"({', '.join(f.stem for f in figures)}; {time.perf_counter() - t0:.1f} s)")
+    anim = None
+    if not args.no_animation:
+        t0 = time.perf_counter()
+        anim = write_animation(log, out)
+        made = anim.gif.name + (f" and {anim.mp4.name}" if anim.mp4 else " (no ffmpeg: no MP4)")
+        print(f"  animation             {made}, {anim.frames} frames, "
+              f"{anim.gif.stat().st_size / 1e6:.1f} MB ({time.perf_counter() - t0:.1f} s)")
+    command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
+                        "--out", shlex.quote(str(out)),
+                        *(["--parquet"] if args.parquet else []),
+                        *(["--no-animation"] if args.no_animation else [])])
+    report = write_report(log, m, scenario, out, figures, animation=anim.gif if anim else None,
+                          mp4=anim.mp4 if anim else None, command=command)
+    print(f"  report                {report} ({report.stat().st_size / 1e6:.1f} MB)")
     print(f"results in {out}/")
     return 130 if log.interrupted else 0
 
@@ -113,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario file (TOML)")
     run.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
     run.add_argument("--out", help="output folder (default results/<name>-<method>/)")
+    run.add_argument("--parquet", action="store_true",
+                     help="also write the per-step log as log.parquet (needs pyarrow)")
+    run.add_argument("--no-animation", action="store_true",
+                     help="skip animation.gif / animation.mp4 (the slowest output)")
     run.set_defaults(func=_cmd_run)
 
     val = sub.add_parser("validate", help="check a scenario file without running it")
@@ -134,7 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
     sen.set_defaults(func=_cmd_sensitivity)
 
     for name, (module_name, text) in EXTRA_COMMANDS.items():
-        if importlib.util.find_spec(module_name) is None:
+        try:
+            found = importlib.util.find_spec(module_name) is not None
+        except ModuleNotFoundError:  # its parent package is absent
+            found = False
+        if not found:
             continue  # not part of this installation
         module = importlib.import_module(module_name)
         extra = sub.add_parser(name, help=text)

@@ -155,7 +155,13 @@ class Guidance:
         jacobians = [ev.jacobian[:, k] for ev in evals for k in range(ev.jacobian.shape[1])]
         velocities = [ev.velocity[:, k] for ev in evals for k in range(ev.velocity.shape[1])]
         fused = fuse(jacobians, velocities, self.spec.projection)
-        if self.spec.bounded:
+        if self.spec.bounded and self.spec.projection == "weighted":
+            # A weight-based helm has no priorities to keep: scale the whole sum.
+            size = np.linalg.norm(fused.velocity, axis=-1)
+            factor = np.minimum(1.0, self.v_max / np.maximum(size, 1e-300))
+            scale = np.broadcast_to(factor[:, None], fused.contributions.shape[:2]).copy()
+            velocity = fused.velocity * factor[:, None]
+        elif self.spec.bounded:
             scale, velocity = bound_speed(fused.contributions, self.v_max)
         else:
             scale, velocity = np.ones(fused.contributions.shape[:2]), fused.velocity
