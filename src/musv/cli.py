@@ -1,4 +1,5 @@
-"""Command line: ``musv run``, ``musv validate``, ``musv reproduce``.
+"""Command line: ``musv run``, ``validate``, ``reproduce``, ``sensitivity``, and the extra
+commands of :data:`EXTRA_COMMANDS` (``sweep``, ``priority``).
 
 Thin: it parses arguments, calls the library and prints. A user's mistake (a
 malformed scenario, a missing file) is reported in one line naming the file and
@@ -152,6 +153,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 EXTRA_COMMANDS = {
     "sweep": ("musv.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
     "priority": ("musv.priority.cli", "score every priority order of a scenario's behaviours"),
+    "vessel-sim": ("musv.mavlink.cli", "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
 }
 
 
