@@ -26,7 +26,7 @@ import numpy as np
 from musv.commands import heading_speed_command
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
-from musv.nsb import bound_speed, fuse
+from musv.nsb import FusionResult, bound_speed, fuse
 from musv.scenario.schema import GuidanceSpec, Scenario
 from musv.tasks import TASK_TYPES, Task, TaskEval
 
@@ -154,17 +154,40 @@ class Guidance:
         # Every instance is a level of its own, in task order then instance order.
         jacobians = [ev.jacobian[:, k] for ev in evals for k in range(ev.jacobian.shape[1])]
         velocities = [ev.velocity[:, k] for ev in evals for k in range(ev.velocity.shape[1])]
-        fused = fuse(jacobians, velocities, self.spec.projection)
+        active = np.concatenate([ev.active for ev in evals], axis=1)
+        # A level no vessel has active is exactly a no-op (J = 0, v = 0: its
+        # projector is I, its contribution 0), so it is left out of the fusion.
+        kept = np.flatnonzero(active.any(axis=0))
+        if kept.size == 0:
+            kept = np.array([len(velocities) - 1])
+        fused_kept = fuse([jacobians[k] for k in kept], [velocities[k] for k in kept],
+                          self.spec.projection)
+        n, n_levels = active.shape
+        contributions = np.zeros((n, n_levels, 2))
+        contributions[:, kept] = fused_kept.contributions
         if self.spec.bounded and self.spec.projection == "weighted":
             # A weight-based helm has no priorities to keep: scale the whole sum.
-            size = np.linalg.norm(fused.velocity, axis=-1)
+            size = np.linalg.norm(fused_kept.velocity, axis=-1)
             factor = np.minimum(1.0, self.v_max / np.maximum(size, 1e-300))
-            scale = np.broadcast_to(factor[:, None], fused.contributions.shape[:2]).copy()
-            velocity = fused.velocity * factor[:, None]
+            scale = np.broadcast_to(factor[:, None], (n, n_levels)).copy()
+            velocity = fused_kept.velocity * factor[:, None]
         elif self.spec.bounded:
-            scale, velocity = bound_speed(fused.contributions, self.v_max)
+            scale_kept, velocity = bound_speed(fused_kept.contributions, self.v_max)
+            # A left-out level is scaled as the bound would have scaled a zero
+            # contribution there: whole while nothing above it was cut, else dropped.
+            scale = np.ones((n, n_levels))
+            cut = np.zeros(n, dtype=bool)
+            j = 0
+            for k in range(n_levels):
+                if j < kept.size and kept[j] == k:
+                    scale[:, k] = scale_kept[:, j]
+                    cut |= scale_kept[:, j] < 1.0
+                    j += 1
+                else:
+                    scale[:, k] = np.where(cut, 0.0, 1.0)
         else:
-            scale, velocity = np.ones(fused.contributions.shape[:2]), fused.velocity
+            scale, velocity = np.ones((n, n_levels)), fused_kept.velocity
+        fused = FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))
         heading, speed = heading_speed_command(
             velocity, memory.heading, self.spec.heading_hold_speed
         )
@@ -172,10 +195,10 @@ class Guidance:
             velocity=velocity,
             heading=heading,
             speed=speed,
-            unbounded_velocity=fused.velocity,
+            unbounded_velocity=fused_kept.velocity,
             task_velocity=np.stack(velocities, axis=1),
             contribution=fused.contributions * scale[..., None],
-            active=np.concatenate([ev.active for ev in evals], axis=1),
+            active=active,
             scale=scale,
             labels=self.labels,
             leg=memory.leg,
