@@ -124,3 +124,15 @@ def test_custom_offsets_not_centred_are_recentred_with_warning(tmp_path):
         s = load_scenario(write(tmp_path, text))
     with pytest.warns(UserWarning):
         assert np.allclose(s.slot_offsets().mean(axis=0), 0.0)
+
+
+def test_a_scenario_changed_in_code_can_be_checked(paper_dir):
+    from dataclasses import replace
+
+    from musv.scenario import check_scenario
+
+    s = load_scenario(paper_dir / "condition1.toml")
+    check_scenario(s)
+    moved = replace(s, obstacles=(replace(s.obstacles[0], centre=(1.0, -10.0)),))
+    with pytest.raises(ScenarioError, match="starts inside obstacles"):
+        check_scenario(moved)

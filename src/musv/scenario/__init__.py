@@ -1,6 +1,6 @@
 """Scenario files: TOML in, a frozen validated :class:`Scenario` out."""
 
-from musv.scenario.load import load_scenario, parse_scenario
+from musv.scenario.load import check_scenario, load_scenario, parse_scenario
 from musv.scenario.schema import (
     METHODS,
     FormationSpec,
@@ -21,6 +21,7 @@ __all__ = [
     "Scenario",
     "SimulationSpec",
     "VesselSpec",
+    "check_scenario",
     "load_scenario",
     "parse_scenario",
 ]

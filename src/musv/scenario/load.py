@@ -263,7 +263,7 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
         guidance=guidance, simulation=sim, environment=environment, legs=legs,
         description=description, source=source, reference=reference,
     )
-    _check_geometry(scenario, source)
+    check_scenario(scenario)
     return scenario
 
 
@@ -490,8 +490,16 @@ def _reference(r: _Reader) -> dict[str, float | str]:
     return out
 
 
-def _check_geometry(s: Scenario, source: str | None) -> None:
-    """Checks across fields: starts outside obstacles, distinct starts."""
+def check_scenario(s: Scenario) -> None:
+    """Checks across fields, for a loaded scenario or one built or changed in code.
+
+    Starts outside obstacles, every leg reachable, a defined course, and the
+    formation offsets (re-centred with a warning).
+
+    Raises:
+        ScenarioError: naming the field (and ``s.source`` when it came from a file).
+    """
+    source = s.source
     if s.obstacles:
         dist, _, _ = boundary(s.obstacles, s.initial_positions(), 0.0)
         for i, k in zip(*np.nonzero(dist <= 0.0), strict=True):
