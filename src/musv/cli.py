@@ -1,5 +1,5 @@
 """Command line: ``musv run``, ``validate``, ``reproduce``, ``sensitivity``, and the extra
-commands of :data:`EXTRA_COMMANDS` (``sweep``, ``priority``).
+commands of :data:`EXTRA_COMMANDS` (``sweep``, ``priority``, ``vessel-sim``).
 
 Thin: it parses arguments, calls the library and prints. A user's mistake (a
 malformed scenario, a missing file) is reported in one line naming the file and

@@ -1,0 +1,14 @@
+"""MAVLink side of musv: vessels that speak the protocol of ArduPilot Rover.
+
+* :mod:`musv.mavlink.geo`: the local tangent plane shared by every vessel,
+  project frame ``(x, y)`` <-> latitude / longitude.
+* :mod:`musv.mavlink.rover`: ArduPilot Rover's mode numbers and the MAVLink
+  constants the vessels use (no pymavlink needed).
+* :mod:`musv.mavlink.faults`: packet loss, latency, a dead link, position noise.
+* :mod:`musv.mavlink.vessel_sim`: one Dolphin-I vessel as ArduPilot Rover in
+  GUIDED mode (:class:`~musv.mavlink.vessel_sim.VesselSim`, pure) and the
+  network loop that puts it behind a MAVLink endpoint (``musv vessel-sim``).
+
+pymavlink is an optional dependency (``pip install musv[live]``); only
+:mod:`musv.mavlink.vessel_sim` imports it. See ``docs/live.md``.
+"""
