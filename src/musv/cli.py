@@ -153,7 +153,8 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 EXTRA_COMMANDS = {
     "sweep": ("musv.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
     "priority": ("musv.priority.cli", "score every priority order of a scenario's behaviours"),
-    "vessel-sim": ("musv.mavlink.cli", "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
+    "vessel-sim": ("musv.mavlink.cli",
+                   "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
 }
 
 
