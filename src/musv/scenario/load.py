@@ -205,12 +205,12 @@ def _bounds_text(low: float | None, high: float | None, low_open: bool) -> str:
     return f" {' and '.join(parts)}" if parts else ""
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file.
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The TOML document in ``path``.
 
     Raises:
-        ScenarioError: the file is missing, is not TOML, or a field is wrong;
-            the message names the file and the field.
+        ScenarioError: the file is missing, unreadable or not TOML (field
+            ``(file)`` or ``(syntax)``), naming the file.
     """
     path = Path(path)
     source = str(path)
@@ -224,7 +224,17 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("(syntax)", f"not valid TOML: {exc}", source=source) from None
-    return parse_scenario(data, source=source)
+    return data
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file.
+
+    Raises:
+        ScenarioError: the file is missing, is not TOML, or a field is wrong;
+            the message names the file and the field.
+    """
+    return parse_scenario(read_toml(path), source=str(path))
 
 
 def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Scenario:

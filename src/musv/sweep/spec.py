@@ -29,7 +29,6 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ from typing import Any, Literal
 
 from musv.exceptions import MusvError, MusvWarning, ScenarioError
 from musv.scenario import METHODS, Scenario, load_scenario
+from musv.scenario.load import read_toml
 
 TOP_LEVEL = ("sweep", "grid", "perturb")
 SWEEP_KEYS = ("name", "description", "base", "seed", "samples", "method", "paired", "max_time_s",
@@ -336,18 +336,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
             TOML, or has a wrong field; the message names the file and the field.
     """
     path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("(file)", "no such file", source=source) from None
-    except OSError as exc:
-        raise ScenarioError("(file)", f"cannot be read: {exc.strerror}", source=source) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("(syntax)", f"not valid TOML: {exc}", source=source) from None
-    return parse_sweep(data, source=source, directory=path.parent)
+    return parse_sweep(read_toml(path), source=str(path), directory=path.parent)
 
 
 def parse_sweep(data: Mapping[str, Any], *, source: str | None = None,
@@ -514,6 +503,6 @@ def _check_against_base(spec: SweepSpec, grid_r: _Reader, pert: _Reader) -> None
 
 def _digest(base_path: Path) -> str:
     """SHA-256 of the base scenario's content, ignoring comments, layout, name and reference."""
-    data = tomllib.loads(base_path.read_text(encoding="utf-8"))
+    data = read_toml(base_path)
     data = {k: v for k, v in data.items() if k not in ("scenario", "reference")}
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
