@@ -32,6 +32,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from musv.exceptions import MusvWarning  # noqa: E402
 from musv.log import SimLog  # noqa: E402
+from musv.obstacles import spec_moves  # noqa: E402
 from musv.plots import COLOURS, draw_obstacle, formation_order  # noqa: E402
 
 #: Default number of frames at most: with 12 frames a second, a ten-second clip.
@@ -75,11 +76,6 @@ def frame_indices(n_steps: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
     if count == 1:
         return np.array([n_steps - 1])
     return np.unique(np.round(np.linspace(0, n_steps - 1, count)).astype(int))
-
-
-def _moving(obstacle: dict) -> bool:
-    return obstacle["shape"] == "circle" and (bool(obstacle["track"])
-                                              or tuple(obstacle["velocity"]) != (0, 0))
 
 
 def _extent(log: SimLog) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -181,7 +177,7 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
     # gets its own patches, moved every frame.
     movers: list[tuple[int, Circle, Circle]] = []
     for k, o in enumerate(log.obstacle_specs):
-        if not _moving(o):
+        if not spec_moves(o):
             draw_obstacle(ax, o, log.obstacle_centres[:, k])
             continue
         r, d = float(o["radius"]), float(o["radius"]) + float(o["influence_radius"])

@@ -16,6 +16,7 @@ import numpy as np
 
 from musv.geometry import FloatArray
 from musv.log import SimLog
+from musv.obstacles import spec_moves
 
 #: A planned speed above ``v_max`` by more than this counts as a bound violation [m/s].
 SPEED_TOL = 1e-9
@@ -164,7 +165,7 @@ def _closest_obstacle(log: SimLog) -> tuple[float, float, int, int]:
     time = np.broadcast_to(log.time[:, None, None], clearance.shape).copy()
     p = log.positions
     for k, o in enumerate(log.obstacle_specs):
-        fixed_circle = o["shape"] == "circle" and not o["track"] and tuple(o["velocity"]) == (0, 0)
+        fixed_circle = o["shape"] == "circle" and not spec_moves(o)
         if not fixed_circle or p.shape[0] < 2:
             continue
         rel = p - np.asarray(o["centre"], dtype=float)

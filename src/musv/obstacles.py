@@ -84,6 +84,11 @@ class Obstacle:
         return np.asarray(self.velocity, dtype=float)
 
 
+def spec_moves(spec: dict) -> bool:
+    """Whether an obstacle given as a plain dict (as logged, :class:`Obstacle` fields) moves."""
+    return spec["shape"] == "circle" and (bool(spec["track"]) or tuple(spec["velocity"]) != (0, 0))
+
+
 def polygon_boundary(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Signed distance to a polygon's boundary and the outward unit normal.
 

@@ -20,6 +20,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 
 from musv.log import SimLog  # noqa: E402
+from musv.obstacles import spec_moves  # noqa: E402
 
 COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
            "tab:red", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
@@ -64,7 +65,7 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     # obstacle's track may run far beyond and is left to be clipped.
     fixed = [np.asarray(o["vertices"], dtype=float) if o["shape"] == "polygon" else
              np.asarray(o["centre"], dtype=float) + o["radius"] * np.array([[-1, -1], [1, 1]])
-             for o in log.obstacle_specs if not (o["track"] or tuple(o["velocity"]) != (0, 0))]
+             for o in log.obstacle_specs if not spec_moves(o)]
     extent = np.vstack([p.reshape(-1, 2), log.waypoints, *fixed])
     lo, hi = extent.min(axis=0), extent.max(axis=0)
     pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
@@ -99,8 +100,7 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray) -> None:
             ax.plot(ring[:, 0], ring[:, 1], "--", color="0.35", lw=0.8, zorder=0)
         return
     r = obstacle["radius"]
-    moving = bool(obstacle["track"]) or tuple(obstacle["velocity"]) != (0, 0)
-    if moving:
+    if spec_moves(obstacle):
         ax.plot(centres[:, 0], centres[:, 1], ":", color="0.35", lw=1.0, zorder=0)
         ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
     cx, cy = centres[-1]
