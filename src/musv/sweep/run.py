@@ -155,7 +155,11 @@ def dask_client(scheduler: str | None, workers: int, report: Report) -> Iterator
     """
     import importlib.util
 
-    from distributed import Client, LocalCluster
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("running on Dask needs dask.distributed: pip install 'musv[sweep]' "
+                         "(or run in this process with --workers 0)") from None
 
     if scheduler is not None:
         try:
