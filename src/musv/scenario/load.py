@@ -96,6 +96,9 @@ class _Reader:
         allow_inf: bool = False,
     ) -> float:
         bounds = _bounds_text(low, high, low_open)
+        if key not in self.table and default is not ...:
+            self.used.add(key)
+            return default  # a default is taken as given, not checked
         value = self.raw(key, default, expected=f"a number{bounds}")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(key, f"expected a number{bounds}, got {value!r}")
@@ -108,8 +111,9 @@ class _Reader:
             raise self.error(key, f"expected a number{bounds}, got {value:g}")
         return value
 
-    def text(self, key: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
-        expected = f"one of {_quoted(choices)}" if choices else "a string"
+    def text(self, key: str, default: Any = ..., *, choices: tuple[str, ...] | None = None,
+             expected: str | None = None) -> str:
+        expected = expected or (f"one of {_quoted(choices)}" if choices else "a string")
         value = self.raw(key, default, expected=expected)
         if not isinstance(value, str):
             raise self.error(key, f"expected {expected}, got {value!r}")
@@ -158,11 +162,11 @@ class _Reader:
         if key not in self.table:
             if required:
                 raise self.error(key, "missing table")
-            return _Reader({}, self.field(key), self.source)
+            return type(self)({}, self.field(key), self.source)
         value = self.table[key]
         if not isinstance(value, Mapping):
             raise self.error(key, f"expected a table, got {value!r}")
-        return _Reader(value, self.field(key), self.source)
+        return type(self)(value, self.field(key), self.source)
 
     def tables(self, key: str, *, required: bool = False) -> list[_Reader]:
         self.used.add(key)
@@ -175,7 +179,7 @@ class _Reader:
             raise self.error(key, "expected an array of tables ([[" + self.field(key) + "]])")
         if required and not value:
             raise self.error(key, "expected one or more [[" + self.field(key) + "]] tables, got none")
-        return [_Reader(v, f"{self.field(key)}[{i}]", self.source) for i, v in enumerate(value)]
+        return [type(self)(v, f"{self.field(key)}[{i}]", self.source) for i, v in enumerate(value)]
 
     def finish(self, allowed: tuple[str, ...] | None = None) -> None:
         """Refuse keys that were never read (typos, misplaced settings)."""

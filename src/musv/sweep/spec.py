@@ -35,8 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from musv.exceptions import MusvError, MusvWarning, ScenarioError
+from musv.exceptions import MusvError, MusvWarning
 from musv.scenario import METHODS, Scenario, load_scenario
+from musv.scenario.load import _Reader as TableReader
 from musv.scenario.load import read_toml
 
 TOP_LEVEL = ("sweep", "grid", "perturb")
@@ -240,68 +241,8 @@ class SweepSpec:
 # --------------------------------------------------------------------------- reading
 
 
-class _Reader:
-    """Typed access to one TOML table that knows its dotted path, for error messages."""
-
-    def __init__(self, table: Mapping[str, Any], path: str, source: str | None) -> None:
-        self.table = table
-        self.path = path
-        self.source = source
-
-    def field(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(self.field(key), message, source=self.source)
-
-    def number(self, key: str, default: Any = ..., *, low: float | None = None,
-               low_open: bool = False) -> float:
-        bounds = "" if low is None else f" {'>' if low_open else '>='} {low:g}"
-        if key not in self.table:
-            if default is ...:
-                raise self.error(key, f"missing; expected a number{bounds}")
-            return default
-        value = self.table[key]
-        if not _is_number(value):
-            raise self.error(key, f"expected a number{bounds}, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(key, f"expected a finite number, got {value!r}")
-        if low is not None and (value <= low if low_open else value < low):
-            raise self.error(key, f"expected a number{bounds}, got {value:g}")
-        return value
-
-    def integer(self, key: str, default: int, *, low: int) -> int:
-        value = self.table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise self.error(key, f"expected an integer >= {low}, got {value!r}")
-        return value
-
-    def text(self, key: str, default: Any = ..., *, expected: str = "a string") -> str:
-        if key not in self.table:
-            if default is ...:
-                raise self.error(key, f"missing; expected {expected}")
-            return default
-        value = self.table[key]
-        if not isinstance(value, str):
-            raise self.error(key, f"expected {expected}, got {value!r}")
-        return value
-
-    def flag(self, key: str, default: bool) -> bool:
-        value = self.table.get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {value!r}")
-        return value
-
-    def sub(self, key: str, *, required: bool = False) -> _Reader:
-        if key not in self.table:
-            if required:
-                raise self.error(key, "missing table")
-            return _Reader({}, self.field(key), self.source)
-        value = self.table[key]
-        if not isinstance(value, Mapping):
-            raise self.error(key, f"expected a table, got {value!r}")
-        return _Reader(value, self.field(key), self.source)
+class _Reader(TableReader):
+    """The scenario loader's typed table access, plus refusing unknown keys by a list."""
 
     def refuse_unknown(self, valid: tuple[str, ...], what: str = "key") -> None:
         for key in self.table:
