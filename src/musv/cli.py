@@ -155,6 +155,8 @@ EXTRA_COMMANDS = {
     "priority": ("musv.priority.cli", "score every priority order of a scenario's behaviours"),
     "vessel-sim": ("musv.mavlink.cli",
                    "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
+    "live": ("musv.mavlink.live_cli",
+             "run a scenario's guidance on live boats over MAVLink (ArduPilot Rover, GUIDED mode)"),
 }
 
 

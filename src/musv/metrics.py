@@ -197,8 +197,12 @@ def compute_metrics(log: SimLog) -> Metrics:
     else:
         peak_rate = np.abs(log.yaw_rate).max(axis=0)
         names = list(log.command_names)
-        rudder = list(np.sum(np.degrees(log.command[:, :, names.index("rudder")]) ** 2, axis=0) * log.dt)
-        voltage = list(np.sum(log.command[:, :, names.index("voltage")] ** 2, axis=0) * log.dt)
+        # A live session logs the heading and speed it sent, not the boats'
+        # rudder and voltage: no effort figures then.
+        rudder = list(np.sum(np.degrees(log.command[:, :, names.index("rudder")]) ** 2, axis=0)
+                      * log.dt) if "rudder" in names else []
+        voltage = list(np.sum(log.command[:, :, names.index("voltage")] ** 2, axis=0)
+                       * log.dt) if "voltage" in names else []
     return Metrics(
         scenario=log.scenario,
         method=log.method,

@@ -8,7 +8,12 @@
 * :mod:`musv.mavlink.vessel_sim`: one Dolphin-I vessel as ArduPilot Rover in
   GUIDED mode (:class:`~musv.mavlink.vessel_sim.VesselSim`, pure) and the
   network loop that puts it behind a MAVLink endpoint (``musv vessel-sim``).
+* :mod:`musv.mavlink.live`: the core of ``musv live`` (telemetry table,
+  staleness, the guidance on the fleet it sees, clamped commands, the session
+  log), socket-free; :mod:`musv.mavlink.live_cli`, its network loop and
+  command line; :mod:`musv.mavlink.address`, MAVLink addresses checked early.
 
 pymavlink is an optional dependency (``pip install musv[live]``); only
-:mod:`musv.mavlink.vessel_sim` imports it. See ``docs/live.md``.
+:mod:`musv.mavlink.vessel_sim` imports it at the top, the command lines
+inside ``run``. See ``docs/live.md``.
 """

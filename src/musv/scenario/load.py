@@ -24,13 +24,18 @@ from musv.disturbances import CurrentRegion, Disturbance
 from musv.dynamics.nomoto import NomotoParams
 from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
 from musv.formations import ASSIGNMENTS, SHAPES, SIZE_KEYS
+from musv.mavlink.address import address_problem
 from musv.nsb.fusion import PROJECTIONS
 from musv.obstacles import boundary
 from musv.scenario.schema import (
+    LIVE_COMMANDS,
+    LIVE_POSITIONS,
+    LIVE_THRUST_MAPS,
     METHODS,
     FormationSpec,
     GuidanceSpec,
     LegSpec,
+    LiveSpec,
     ObstacleSpec,
     Scenario,
     SimulationSpec,
@@ -39,7 +44,7 @@ from musv.scenario.schema import (
 from musv.tasks import TASK_TYPES
 
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
-             "obstacles", "environment", "reference")
+             "obstacles", "environment", "reference", "live")
 MODELS = ("kinematic", "nomoto")
 OBSTACLE_SHAPES = ("circle", "polygon")
 SPEED_REFERENCES = ("planned", "projected")
@@ -270,12 +275,13 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     guidance = _guidance(root.sub("guidance"))
     environment = _environment(root.sub("environment"))
     reference = _reference(root.sub("reference"))
+    live = _live(root.sub("live"), len(vessels))
     root.finish(TOP_LEVEL)
 
     scenario = Scenario(
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
         guidance=guidance, simulation=sim, environment=environment, legs=legs,
-        description=description, source=source, reference=reference,
+        description=description, source=source, reference=reference, live=live,
     )
     check_scenario(scenario)
     return scenario
@@ -494,6 +500,62 @@ def _params(r: _Reader, params_type: type) -> Any:
             raise TypeError(f"unsupported parameter type {hint!r} for {f.name}")
     r.finish(tuple(f.name for f in dataclasses.fields(params_type)))
     return params_type(**values)
+
+
+def _live(r: _Reader, n_vessels: int) -> LiveSpec:
+    """``[live]``: the vessels' MAVLink addresses and the bridge's settings (``docs/live.md``)."""
+    connections: tuple[str, ...] = ()
+    if r.has("connections"):
+        raw = r.raw("connections")
+        if not isinstance(raw, list) or len(raw) != n_vessels:
+            count = len(raw) if isinstance(raw, list) else "not a list"
+            raise r.error("connections", f"expected {n_vessels} MAVLink addresses, one per "
+                          f"[[vessel]] in order, got {count}")
+        for k, text in enumerate(raw):
+            problem = address_problem(text)
+            if problem:
+                raise r.error(f"connections[{k}]", problem)
+        connections = tuple(raw)
+    sysids: tuple[int, ...] = ()
+    if r.has("sysids"):
+        raw = r.raw("sysids")
+        ok = (isinstance(raw, list) and len(raw) == n_vessels
+              and all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 255 for v in raw))
+        if not ok:
+            raise r.error("sysids", f"expected {n_vessels} MAVLink system ids 1-255, one per "
+                          f"[[vessel]] in order, got {raw!r}")
+        if len(set(raw)) != len(raw):
+            raise r.error("sysids", f"expected a different system id for each vessel, got {raw!r}")
+        sysids = tuple(raw)
+    origin = None
+    if r.has("origin_lat_deg") or r.has("origin_lon_deg"):
+        origin = (r.number("origin_lat_deg", low=-85.0, high=85.0),
+                  r.number("origin_lon_deg", low=-180.0, high=180.0),
+                  r.number("origin_alt_m", 0.0))
+    elif r.has("origin_alt_m"):
+        raise r.error("origin_alt_m", "given without origin_lat_deg and origin_lon_deg")
+    r.used.update(("origin_lat_deg", "origin_lon_deg", "origin_alt_m"))
+    position = r.text("position", "local", choices=LIVE_POSITIONS)
+    if position == "global" and origin is None:
+        raise r.error("position", "\"global\" needs the frame's origin: set origin_lat_deg and "
+                      "origin_lon_deg")
+    cruise = r.number("cruise_speed_mps", None, low=0.0, low_open=True) if r.has(
+        "cruise_speed_mps") else None
+    r.used.add("cruise_speed_mps")
+    spec = LiveSpec(
+        connections=connections, sysids=sysids,
+        rate_hz=r.number("rate_hz", 2.0, low=0.0, low_open=True, high=50.0),
+        command=r.text("command", "velocity", choices=LIVE_COMMANDS),
+        position=position, origin=origin,
+        stale_after=r.number("stale_after_s", 3.0, low=0.0, low_open=True),
+        stale_horizon=r.number("stale_horizon_s", 5.0, low=0.0),
+        fresh_samples=r.integer("fresh_samples", 3),
+        thrust_map=r.text("thrust_map", "rover", choices=LIVE_THRUST_MAPS),
+        cruise_speed=cruise,
+        wait=r.number("wait_s", 30.0, low=0.0, low_open=True),
+    )
+    r.finish()
+    return spec
 
 
 def _reference(r: _Reader) -> dict[str, float | str]:

@@ -145,6 +145,54 @@ class SimulationSpec:
     drift_time_constant: float = 5.0
 
 
+#: What ``musv live`` sends each vessel: velocity and yaw, or heading and thrust.
+LIVE_COMMANDS: tuple[str, ...] = ("velocity", "attitude")
+#: Where ``musv live`` reads positions: LOCAL_POSITION_NED, or GLOBAL_POSITION_INT projected.
+LIVE_POSITIONS: tuple[str, ...] = ("local", "global")
+#: How a speed becomes SET_ATTITUDE_TARGET's thrust (``docs/live.md``).
+LIVE_THRUST_MAPS: tuple[str, ...] = ("rover", "nomoto")
+
+
+@dataclass(frozen=True)
+class LiveSpec:
+    """``[live]``: how ``musv live`` reaches the vessels (``docs/live.md``); unused offline.
+
+    Attributes:
+        connections: one MAVLink address per vessel, in ``[[vessel]]`` order
+            (empty: given on the command line).
+        sysids: each vessel's MAVLink system id (empty: 1, 2, ... in vessel order).
+        rate_hz: guidance and command rate [Hz, simulated time under ``--speedup``].
+        command: ``"velocity"`` (SET_POSITION_TARGET_LOCAL_NED, velocity and
+            yaw) or ``"attitude"`` (SET_ATTITUDE_TARGET, heading and thrust).
+        position: ``"local"`` (LOCAL_POSITION_NED, every vessel's origin the
+            same) or ``"global"`` (GLOBAL_POSITION_INT about ``origin``).
+        origin: ``(lat [deg], lon [deg], alt [m])`` of the scenario frame's
+            origin, x north and y east (needed by ``"global"``).
+        stale_after: telemetry older than this makes a vessel lost [s].
+        stale_horizon: a lost vessel's radius grows with its last speed for at
+            most this long [s].
+        fresh_samples: positions a lost vessel must send before it rejoins.
+        thrust_map: ``"rover"`` (thrust = speed / cruise speed) or ``"nomoto"``
+            (thrust spans the voltage range, the inverse of the speed map).
+        cruise_speed: speed at thrust 1 for ``"rover"`` [m/s] (Rover's
+            ``WP_SPEED``; ``None``: each vessel's ``v_max``).
+        wait: how long to wait for every vessel's heartbeat and position [s, wall clock].
+    """
+
+    connections: tuple[str, ...] = ()
+    sysids: tuple[int, ...] = ()
+    rate_hz: float = 2.0
+    command: str = "velocity"
+    position: str = "local"
+    origin: tuple[float, float, float] | None = None
+    stale_after: float = 3.0
+    stale_horizon: float = 5.0
+    fresh_samples: int = 3
+    thrust_map: str = "rover"
+    cruise_speed: float | None = None
+    wait: float = 30.0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole mission: fleet, target, obstacles, formation, guidance and simulation."""
@@ -161,6 +209,7 @@ class Scenario:
     description: str = ""
     source: str | None = None
     reference: Mapping[str, float | str] = field(default_factory=dict)
+    live: LiveSpec = LiveSpec()
 
     @property
     def n_vessels(self) -> int:

@@ -1,0 +1,841 @@
+"""The core of ``musv live``: telemetry in, guidance, clamped commands out; no sockets, no clock.
+
+:class:`Bridge` is what the network loop (:mod:`musv.mavlink.live_cli`) drives:
+
+* :meth:`Bridge.handle` takes each decoded MAVLink message from a vessel's
+  link, at session time ``now``; anything malformed, unexpected or from a
+  system id that is not the link's vessel is counted and ignored, never raised;
+* :meth:`Bridge.start` lays the formation out from the positions the vessels
+  report, as the offline simulation does from the scenario's start positions;
+* :meth:`Bridge.tick` runs one guidance step (:meth:`musv.guidance.Guidance.step`)
+  on the fleet as last reported, returns one :class:`Command` per vessel,
+  clamped to its limits, and records the step for the session log (a
+  :class:`~musv.log.SimLog`, the format ``musv run`` writes);
+* :meth:`Bridge.stop_commands` is the stop sent on exit.
+
+Frame: the scenario frame is the local tangent plane of :mod:`musv.mavlink.geo`,
+x north and y east, so a position is ``LOCAL_POSITION_NED``'s ``(x, y)`` and a
+heading is MAVLink's yaw. Angles are radians everywhere here.
+
+Time: ``now`` is the bridge's clock [s], the wall clock times ``--speedup``:
+it paces the guidance and measures freshness (the time since a position was
+received). The vessels' own ``time_boot_ms`` orders their samples (a late or
+repeated one is dropped), reveals a reboot, and gives the fleet's time, the
+time of the log and of the guidance (:meth:`Bridge._advance_fleet_time`).
+
+Lost vessels: a vessel whose last position is older than ``stale_after`` is
+*lost*. It leaves the formation (the others keep their slots of the original
+formation, re-centred on the target) and the others avoid it as a circular
+obstacle at its last position of radius ``d + v_last min(age, stale_horizon)``
+(``d`` the inter-vessel safe distance: it may have sailed on at its last speed
+until Rover's guided timeout stopped it). It is sent stop commands, and
+rejoins after ``fresh_samples`` new positions.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from musv.dynamics import voltage_for_speed
+from musv.exceptions import MusvError
+from musv.fleet import FleetState
+from musv.guidance import Guidance, GuidanceMemory, GuidanceOutput
+from musv.log import SimLog
+from musv.mavlink import rover
+from musv.mavlink.geo import GeoOrigin
+from musv.obstacles import Obstacle, boundary
+from musv.scenario.load import check_scenario
+from musv.scenario.schema import FormationSpec, Scenario
+
+#: A lost vessel's obstacle: influence radius as a share of its radius (IV.A's r_in = 0.2 r).
+LOST_INFLUENCE_SHARE = 0.2
+#: A ``time_boot_ms`` this far behind the last one is a reboot, not a late packet [ms].
+REBOOT_JUMP_MS = 10_000
+#: ``GLOBAL_POSITION_INT.hdg`` when the heading is unknown [cdeg].
+HDG_UNKNOWN = 65535
+
+_RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
+             "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
+             "command", "obstacle_distance", "obstacle_centres", "leg")
+
+
+class LiveError(MusvError, ValueError):
+    """``musv live`` cannot run as asked (an option, an address, a vessel that never answered)."""
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """The bridge's settings (``[live]`` and the command line, ``docs/live.md``).
+
+    Attributes:
+        rate_hz: guidance and command rate [Hz of session time].
+        stale_after: a vessel whose last position is older than this is lost [s].
+        stale_horizon: a lost vessel's obstacle grows with its last speed for at most this long [s].
+        fresh_samples: new positions a lost vessel must send before it rejoins.
+        command: ``"velocity"`` or ``"attitude"``.
+        position: ``"local"`` (LOCAL_POSITION_NED) or ``"global"`` (GLOBAL_POSITION_INT).
+        origin: geodetic origin of the frame (``"global"``).
+        thrust_map: ``"rover"`` or ``"nomoto"`` (attitude commands).
+        cruise_speed: speed at thrust 1 for ``"rover"`` [m/s]; ``None``: each vessel's ``v_max``.
+    """
+
+    rate_hz: float = 2.0
+    stale_after: float = 3.0
+    stale_horizon: float = 5.0
+    fresh_samples: int = 3
+    command: str = "velocity"
+    position: str = "local"
+    origin: GeoOrigin | None = None
+    thrust_map: str = "rover"
+    cruise_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("rate", math.isfinite(self.rate_hz) and 0.0 < self.rate_hz <= 50.0, "a rate in (0, 50] Hz"),
+            ("stale-after", math.isfinite(self.stale_after) and self.stale_after > 0.0, "a time > 0 s"),
+            ("stale-horizon", math.isfinite(self.stale_horizon) and self.stale_horizon >= 0.0,
+             "a time >= 0 s"),
+            ("fresh-samples", self.fresh_samples >= 1, "an integer >= 1"),
+            ("command", self.command in ("velocity", "attitude"), "'velocity' or 'attitude'"),
+            ("position", self.position in ("local", "global"), "'local' or 'global'"),
+            ("thrust-map", self.thrust_map in ("rover", "nomoto"), "'rover' or 'nomoto'"),
+            ("cruise-speed", self.cruise_speed is None or (
+                math.isfinite(self.cruise_speed) and self.cruise_speed > 0.0), "a speed > 0 m/s"),
+        ]
+        for name, ok, expected in checks:
+            if not ok:
+                raise LiveError(f"live: {name}: expected {expected}, got {getattr(self, _attr(name))!r}")
+        if self.position == "global" and self.origin is None:
+            raise LiveError("live: position: 'global' needs the frame's origin (--origin LAT,LON[,ALT] "
+                            "or [live] origin_lat_deg, origin_lon_deg)")
+
+    @property
+    def period(self) -> float:
+        """Guidance period [s of session time]."""
+        return 1.0 / self.rate_hz
+
+
+def _attr(option: str) -> str:
+    return {"rate": "rate_hz"}.get(option, option.replace("-", "_"))
+
+
+@dataclass(frozen=True)
+class Command:
+    """What one vessel is told at one tick, already within its limits.
+
+    Attributes:
+        vessel: 0-based vessel index.
+        stop: a stop (zero speed, heading held) rather than a guidance command.
+        heading: yaw [rad], in [-pi, pi).
+        speed: [m/s], in [0, v_max].
+        thrust: [0, 1] (attitude commands; the speed's share of the cruise speed).
+    """
+
+    vessel: int
+    stop: bool
+    heading: float
+    speed: float
+    thrust: float
+
+    @property
+    def velocity_ned(self) -> tuple[float, float]:
+        """(north, east) [m/s]: ``speed`` along ``heading``."""
+        return self.speed * math.cos(self.heading), self.speed * math.sin(self.heading)
+
+
+def wrap_yaw(angle: float) -> float:
+    """``angle`` [rad] wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a level attitude (roll and pitch 0) headed ``yaw`` [rad], NED."""
+    return math.cos(yaw / 2.0), 0.0, 0.0, math.sin(yaw / 2.0)
+
+
+def clamp_command(vessel: int, heading: float, speed: float, v_max: float, *,
+                  fallback_heading: float, thrust_of: Any = None) -> Command:
+    """A command within limits: speed in [0, v_max], yaw in [-pi, pi), thrust in [0, 1].
+
+    A non-finite heading or speed (a guidance or telemetry fault) becomes a
+    stop on ``fallback_heading``: the one command that is always safe.
+
+    Args:
+        vessel: 0-based index.
+        heading: desired heading [rad].
+        speed: desired speed [m/s].
+        v_max: the vessel's limit [m/s].
+        fallback_heading: the heading held by a stop [rad].
+        thrust_of: ``speed -> thrust`` (attitude commands); ``None``: thrust 0.
+    """
+    stop = not (math.isfinite(heading) and math.isfinite(speed))
+    if stop:
+        heading = fallback_heading if math.isfinite(fallback_heading) else 0.0
+        speed = 0.0
+    speed = min(max(float(speed), 0.0), float(v_max))
+    thrust = float(thrust_of(speed)) if thrust_of is not None else 0.0
+    thrust = min(max(thrust, 0.0), 1.0) if math.isfinite(thrust) else 0.0
+    return Command(vessel=vessel, stop=stop, heading=wrap_yaw(float(heading)), speed=speed,
+                   thrust=thrust)
+
+
+def stop_command(vessel: int, heading: float) -> Command:
+    """Zero speed (and thrust), heading held at ``heading`` [rad]."""
+    h = heading if math.isfinite(heading) else 0.0
+    return Command(vessel=vessel, stop=True, heading=wrap_yaw(h), speed=0.0, thrust=0.0)
+
+
+def command_message(dialect: Any, cmd: Command, kind: str, target_system: int, target_component: int,
+                    time_boot_ms: int) -> Any:
+    """``cmd`` as the MAVLink message ArduPilot Rover takes in GUIDED mode.
+
+    ``"velocity"``: SET_POSITION_TARGET_LOCAL_NED in ``MAV_FRAME_LOCAL_NED``,
+    velocity ``speed`` along ``heading`` and yaw ``heading``, position,
+    acceleration and yaw rate ignored (type mask ``0x09C7``). ``"attitude"``:
+    SET_ATTITUDE_TARGET, a level attitude headed ``heading`` and ``thrust``,
+    body rates ignored (type mask ``0x07``). No turn rate is sent: Rover's
+    own ``ATC_STR_RAT_MAX`` limits it.
+
+    Args:
+        dialect: pymavlink's dialect module (``mavutil.mavlink``); passed in so
+            that this module does not import pymavlink.
+        cmd: a clamped command.
+        kind: ``"velocity"`` or ``"attitude"``.
+        target_system, target_component: the vessel's autopilot.
+        time_boot_ms: the sender's time [ms].
+    """
+    boot = int(time_boot_ms) & 0xFFFFFFFF
+    if kind == "attitude":
+        return dialect.MAVLink_set_attitude_target_message(
+            boot, target_system, target_component, rover.TYPE_MASK_ATTITUDE_THRUST,
+            list(quaternion_from_yaw(cmd.heading)), 0.0, 0.0, 0.0, cmd.thrust)
+    vn, ve = cmd.velocity_ned
+    return dialect.MAVLink_set_position_target_local_ned_message(
+        boot, target_system, target_component, rover.MAV_FRAME_LOCAL_NED, rover.TYPE_MASK_VELOCITY_YAW,
+        0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
+
+
+def thrust_function(config: LiveConfig, scenario: Scenario, i: int):
+    """``speed [m/s] -> thrust [0, 1]`` of vessel ``i`` for attitude commands.
+
+    ``"rover"``: ArduPilot Rover turns SET_ATTITUDE_TARGET's thrust (-1..1)
+    into a speed, ``thrust x WP_SPEED``; the bridge sends ``speed / cruise
+    speed`` and never a negative thrust (no astern). ``"nomoto"``: thrust
+    spans the voltage range linearly, as ``musv vessel-sim`` reads it, so the
+    thrust is the voltage of that speed on the vessel's speed map.
+    """
+    if config.thrust_map == "nomoto":
+        p = scenario.vessels[i].nomoto
+        span = float(p.voltage_max - p.voltage_min)
+
+        def nomoto(speed: float) -> float:
+            if speed <= 0.0:
+                return 0.0
+            return (float(voltage_for_speed(p, speed)) - float(p.voltage_min)) / span
+        return nomoto
+    cruise = config.cruise_speed or float(scenario.vessels[i].v_max)
+    return lambda speed: speed / cruise
+
+
+# ---------------------------------------------------------------- telemetry
+
+
+@dataclass
+class Telemetry:
+    """What is known of one vessel: its last heartbeat and its last accepted position.
+
+    Attributes:
+        name: the scenario's name for it; ``sysid``: its MAVLink system id.
+        compid: component id of its autopilot (from its heartbeat).
+        heartbeat_at: session time of its last heartbeat [s].
+        mode: Rover mode number; ``armed``: arming state.
+        position: (2,) [m] last position (x north, y east); ``position_at``:
+            session time it was received [s]; ``boot_ms``: its ``time_boot_ms``.
+        velocity: (2,) [m/s] over ground with that position.
+        heading: [rad]; ``yaw_rate``: [rad/s].
+        lost: excluded from the formation (stale, or back but not yet trusted).
+        fresh_count: positions received since it was lost.
+        ignored: reason -> count of its messages dropped.
+    """
+
+    name: str
+    sysid: int
+    compid: int = 1
+    heartbeat_at: float | None = None
+    mode: int | None = None
+    armed: bool = False
+    position: np.ndarray | None = None
+    position_at: float | None = None
+    boot_ms: int | None = None
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    heading: float | None = None
+    yaw_rate: float = 0.0
+    lost: bool = False
+    fresh_count: int = 0
+    ignored: collections.Counter = field(default_factory=collections.Counter)
+
+    @property
+    def speed(self) -> float:
+        """Speed over ground [m/s] with the last position."""
+        return float(np.hypot(*self.velocity))
+
+    def age(self, now: float) -> float:
+        """Session time since the last accepted position [s] (infinite before the first)."""
+        return math.inf if self.position_at is None else max(0.0, now - self.position_at)
+
+    @property
+    def mode_name(self) -> str:
+        try:
+            return rover.RoverMode(self.mode).name
+        except ValueError:
+            return f"mode {self.mode}"
+
+
+def accept_position(tel: Telemetry, north: float, east: float, v_north: float, v_east: float,
+                    boot_ms: int, now: float) -> str | None:
+    """Take one position sample; the reason it was refused, or ``None``.
+
+    Refused: a non-finite value, or a ``time_boot_ms`` not after the last
+    one (a packet delayed past its successor, or repeated). A jump back by
+    more than :data:`REBOOT_JUMP_MS` is a reboot of the autopilot and is taken.
+    """
+    values = (north, east, v_north, v_east)
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+        return "non-finite position or velocity"
+    if tel.boot_ms is not None and boot_ms <= tel.boot_ms and tel.boot_ms - boot_ms < REBOOT_JUMP_MS:
+        return "position older than the last one (time_boot_ms)"
+    tel.position = np.array([float(north), float(east)])
+    tel.velocity = np.array([float(v_north), float(v_east)])
+    tel.position_at = now
+    tel.boot_ms = int(boot_ms)
+    if tel.lost:
+        tel.fresh_count += 1
+    return None
+
+
+def update_lost(tel: Telemetry, now: float, config: LiveConfig) -> str | None:
+    """Apply the staleness rule at ``now``; a line saying what changed, or ``None``.
+
+    A vessel becomes lost once its last position is older than
+    ``stale_after``; it rejoins once ``fresh_samples`` positions have come in
+    since, the last of them fresh. Going stale again restarts the count.
+    """
+    age = tel.age(now)
+    if age > config.stale_after:
+        tel.fresh_count = 0
+        if not tel.lost:
+            tel.lost = True
+            return (f"{tel.name}: lost: no position for {age:.1f} s; the others avoid its last "
+                    "position and it gets stop commands")
+        return None
+    if tel.lost and tel.fresh_count >= config.fresh_samples:
+        tel.lost = False
+        tel.fresh_count = 0
+        return f"{tel.name}: back with fresh positions; rejoins the formation"
+    return None
+
+
+def lost_radius(tel: Telemetry, now: float, safe_distance: float, horizon: float) -> float:
+    """[m] radius a lost vessel is avoided by: ``d + v_last min(age, horizon)``.
+
+    Where it may be: it sailed on at its last speed at most until Rover's
+    guided timeout (3 s) stopped it; ``horizon`` (5 s by default) covers
+    that timeout and the stop.
+    """
+    age = tel.age(now)
+    return safe_distance + tel.speed * min(age if math.isfinite(age) else horizon, horizon)
+
+
+def lost_obstacle(tel: Telemetry, now: float, safe_distance: float, horizon: float) -> Obstacle:
+    """A lost vessel as the circular obstacle the others avoid (:func:`lost_radius`)."""
+    r = lost_radius(tel, now, safe_distance, horizon)
+    return Obstacle(centre=(float(tel.position[0]), float(tel.position[1])), radius=r,
+                    influence_radius=LOST_INFLUENCE_SHARE * r)
+
+
+def local_from_message(msg: Any, config: LiveConfig) -> tuple[float, float, float, float, int] | None:
+    """``(north, east, v_north, v_east, time_boot_ms)`` from a position message, or ``None``.
+
+    LOCAL_POSITION_NED is taken as is (the frame's origin is every vessel's
+    EKF origin); GLOBAL_POSITION_INT is projected about ``config.origin``
+    (:class:`~musv.mavlink.geo.GeoOrigin`, equirectangular). Only the
+    configured source is read.
+    """
+    kind = msg.get_type()
+    if kind == "LOCAL_POSITION_NED" and config.position == "local":
+        return (float(msg.x), float(msg.y), float(msg.vx), float(msg.vy), int(msg.time_boot_ms))
+    if kind == "GLOBAL_POSITION_INT" and config.position == "global":
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise ValueError(f"latitude/longitude out of range ({lat}, {lon})")
+        north, east = config.origin.to_local(lat, lon)
+        return (north, east, msg.vx * 0.01, msg.vy * 0.01, int(msg.time_boot_ms))
+    return None
+
+
+# ---------------------------------------------------------------- the fleet seen by the guidance
+
+
+@dataclass(frozen=True)
+class FleetView:
+    """Which vessels the guidance steers now, and which are avoided as lost.
+
+    Attributes:
+        members: 0-based indices of the vessels in the formation, ascending.
+        lost: 0-based indices of the lost vessels (with a known last position), ascending.
+    """
+
+    members: tuple[int, ...]
+    lost: tuple[int, ...] = ()
+
+
+def view_scenario(base: Scenario, view: FleetView, lost_obstacles: tuple[Obstacle, ...]) -> Scenario:
+    """``base`` for the vessels of ``view.members``, with the lost vessels as extra obstacles.
+
+    Each member keeps its slot of ``base``'s formation (every leg's), the
+    remaining slots re-centred, so nobody changes place in the formation; the
+    members keep their numbers' order, so the logical collision rule ranks
+    them as before. With every vessel a member and none lost, ``base`` itself.
+    """
+    members = list(view.members)
+    if len(members) == base.n_vessels and not lost_obstacles:
+        return base
+
+    def custom(offsets: np.ndarray) -> FormationSpec:
+        kept = offsets[members]
+        kept = kept - kept.mean(axis=0)
+        # Offsets already in the scenario frame: orientation 0 keeps them as they are.
+        return FormationSpec(shape="custom", size=base.formation.size, orientation=0.0,
+                             offsets=tuple((float(a), float(b)) for a, b in kept), assignment="fixed")
+
+    legs = tuple(replace(leg, formation=custom(base.leg_scenario(k).slot_offsets()))
+                 for k, leg in enumerate(base.legs))
+    return replace(base, vessels=tuple(base.vessels[i] for i in members),
+                   obstacles=tuple(base.obstacles) + tuple(lost_obstacles),
+                   formation=custom(base.slot_offsets()), legs=legs)
+
+
+def level_key(label: str, view: FleetView, n_base_obstacles: int) -> tuple:
+    """An identity for a level of a view's guidance (its label), stable across views.
+
+    Avoidance levels are ``("obstacle", k)`` for the scenario's obstacles,
+    ``("lost", j)`` for lost vessel ``j``'s obstacle and ``("usv", j)`` for
+    vessel ``j`` (0-based indices of the full fleet); other levels are
+    ``(label,)``. Labels are the log's level names (``avoid_obstacle_2``,
+    ``avoid_usv_3``, ``target_reaching``, ...), numbered from 1 in the view.
+    """
+    for prefix, kind in (("avoid_obstacle_", "obstacle"), ("avoid_usv_", "usv")):
+        if label.startswith(prefix) and label[len(prefix):].isdigit():
+            k = int(label[len(prefix):]) - 1
+            if kind == "usv":
+                return ("usv", view.members[k])
+            if k < n_base_obstacles:
+                return ("obstacle", k)
+            return ("lost", view.lost[k - n_base_obstacles])
+    return (label,)
+
+
+def full_label(key: tuple) -> str:
+    """The level of the full fleet's log a level key is written to.
+
+    A lost vessel's obstacle goes to that vessel's own avoidance column:
+    ``avoid_usv_j`` then means "keeping clear of USV j", alive or lost.
+    """
+    if key[0] == "obstacle":
+        return f"avoid_obstacle_{key[1] + 1}"
+    if key[0] in ("lost", "usv"):
+        return f"avoid_usv_{key[1] + 1}"
+    return key[0]
+
+
+# ---------------------------------------------------------------- the bridge
+
+
+@dataclass
+class _Plan:
+    """The guidance for one view, rebuilt when the view changes."""
+
+    view: FleetView
+    scenario: Scenario
+    guidance: Guidance
+    columns: np.ndarray  # (L_view,) column of each level in the full log
+    goals: np.ndarray  # (N_view, 2)
+
+
+class Bridge:
+    """Telemetry table, staleness, guidance and command clamping for one fleet.
+
+    Attributes:
+        scenario: the mission (after :meth:`start`, with the measured start positions).
+        config: the bridge's settings.
+        telemetry: one :class:`Telemetry` per vessel, in scenario order.
+        events: ``(session time [s], text)`` lines for the operator, oldest first;
+            the caller prints and clears them.
+        ignored: reason -> count of messages dropped on every link.
+    """
+
+    def __init__(self, scenario: Scenario, config: LiveConfig, sysids: tuple[int, ...] | None = None):
+        n = scenario.n_vessels
+        sysids = tuple(sysids) if sysids else tuple(range(1, n + 1))
+        if len(sysids) != n or len(set(sysids)) != n or not all(1 <= s <= 255 for s in sysids):
+            raise LiveError(f"live: sysids: expected {n} different system ids 1-255, got {list(sysids)}")
+        self.scenario = scenario
+        self.config = config
+        self.telemetry = [Telemetry(name=v.name, sysid=s) for v, s in zip(scenario.vessels, sysids,
+                                                                          strict=True)]
+        self._by_sysid = {s: i for i, s in enumerate(sysids)}
+        self.events: list[tuple[float, str]] = []
+        self.ignored: collections.Counter = collections.Counter()
+        self.started_at: float | None = None
+        self._plan: _Plan | None = None
+        self._memory: GuidanceMemory | None = None
+        self._heading = np.zeros(n)
+        self._arrived = np.zeros(n, dtype=bool)
+        self._rec: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
+        self._lost_log: list[dict[str, Any]] = []
+        self._thrust = None
+        self.commands_sent = 0
+
+    # ------------------------------------------------------------ input
+
+    def handle(self, msg: Any, now: float, allowed: tuple[int, ...] | None = None) -> None:
+        """Take one message received at session time ``now`` [s] on a link.
+
+        Args:
+            msg: a pymavlink message (or anything: what is not a usable
+                message from one of ``allowed``'s vessels is counted and ignored).
+            now: session time [s].
+            allowed: 0-based indices of the vessels on this link (``None``: any).
+        """
+        try:
+            kind = msg.get_type()
+            src = int(msg.get_srcSystem())
+        except Exception:  # noqa: BLE001 - not a pymavlink message at all
+            self._ignore("not a MAVLink message")
+            return
+        if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
+            self._ignore("unparseable bytes or unknown message id" if kind == "BAD_DATA"
+                         else "unknown message id")
+            return
+        i = self._by_sysid.get(src)
+        if i is None or (allowed is not None and i not in allowed):
+            self._ignore(f"{kind} from system {src}, not a vessel of this link")
+            return
+        tel = self.telemetry[i]
+        try:
+            reason = self._take(tel, msg, kind, now)
+        except (TypeError, ValueError, OverflowError, AttributeError) as exc:
+            reason = f"malformed {kind}: {exc}"
+        if reason:
+            tel.ignored[reason] += 1
+            self._ignore(f"{tel.name}: {reason}")
+
+    def _take(self, tel: Telemetry, msg: Any, kind: str, now: float) -> str | None:
+        if kind == "HEARTBEAT":
+            if msg.type == rover.MAV_TYPE_GCS or msg.autopilot == 8:  # 8: MAV_AUTOPILOT_INVALID
+                return None  # a ground station sharing the system id; not the vessel
+            armed = bool(msg.base_mode & rover.MAV_MODE_FLAG_SAFETY_ARMED)
+            mode = int(msg.custom_mode)
+            if tel.heartbeat_at is None:
+                self._event(now, f"{tel.name}: heartbeat from system {tel.sysid} (type {msg.type}), "
+                            f"{_mode_text(mode, armed)}")
+            elif mode != tel.mode or armed != tel.armed:
+                self._event(now, f"{tel.name}: now {_mode_text(mode, armed)}")
+            tel.heartbeat_at, tel.mode, tel.armed = now, mode, armed
+            tel.compid = int(msg.get_srcComponent()) or 1
+            return None
+        if kind in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
+            sample = local_from_message(msg, self.config)
+            if sample is None:
+                return None  # the other position source
+            if kind == "GLOBAL_POSITION_INT" and msg.hdg != HDG_UNKNOWN:
+                heading = math.radians(msg.hdg * 0.01)
+                if math.isfinite(heading):
+                    tel.heading = wrap_yaw(heading)
+            return accept_position(tel, *sample, now)
+        if kind == "ATTITUDE":
+            yaw, rate = float(msg.yaw), float(msg.yawspeed)
+            if not (math.isfinite(yaw) and math.isfinite(rate)):
+                return "non-finite attitude"
+            tel.heading, tel.yaw_rate = wrap_yaw(yaw), rate
+            return None
+        return None  # a message the bridge has no use for (COMMAND_ACK, VFR_HUD, ...)
+
+    def _ignore(self, reason: str) -> None:
+        if self.ignored[reason] == 0:
+            self.events.append((math.nan, f"ignored: {reason} (counted from now on)"))
+        self.ignored[reason] += 1
+
+    def _event(self, now: float, text: str) -> None:
+        self.events.append((now, text))
+
+    # ------------------------------------------------------------ start
+
+    def missing(self) -> list[str]:
+        """Vessels not yet ready to start: no heartbeat, or no position, or no heading."""
+        out = []
+        for tel in self.telemetry:
+            what = [w for w, ok in (("heartbeat", tel.heartbeat_at is not None),
+                                    ("position", tel.position is not None),
+                                    ("heading", tel.heading is not None)) if not ok]
+            if what:
+                out.append(f"{tel.name} (system {tel.sysid}): no {', '.join(what)}")
+        return out
+
+    def start(self, now: float) -> None:
+        """Begin the session at ``now``: the formation is laid out from the reported positions.
+
+        As the offline simulation lays it out from the scenario's start
+        positions (course, slot assignment). A vessel reported inside an
+        obstacle is an error, as in a scenario file.
+        """
+        if self.missing():
+            raise LiveError(f"live: cannot start: {'; '.join(self.missing())}")
+        vessels = tuple(replace(v, position=(float(t.position[0]), float(t.position[1])),
+                                heading=float(t.heading))
+                        for v, t in zip(self.scenario.vessels, self.telemetry, strict=True))
+        scenario = replace(self.scenario, vessels=vessels)
+        try:
+            check_scenario(scenario)
+        except MusvError as exc:
+            raise LiveError(f"live: the vessels' reported positions: {exc}") from None
+        self.scenario = scenario
+        self.started_at = now
+        self._boot0 = [int(t.boot_ms) for t in self.telemetry]
+        self._fleet_time = 0.0
+        self._last_now = now
+        self._full = Guidance.from_scenario(scenario)
+        self._labels = self._full.labels
+        self._goals_full = scenario.goals()
+        self._heading = np.array([t.heading for t in self.telemetry], dtype=float)
+        self._thrust = [thrust_function(self.config, scenario, i) for i in range(scenario.n_vessels)]
+        self._v_max = scenario.v_max()
+        self._safe = float(self._safe_distance(scenario))
+
+    @staticmethod
+    def _safe_distance(scenario: Scenario) -> float:
+        params = scenario.guidance.params.get("collision_avoidance")
+        if params is None:
+            from musv.tasks import TASK_TYPES
+            params = TASK_TYPES["collision_avoidance"].Params()
+        return params.vessel_safe_distance_m
+
+    def _make_plan(self, view: FleetView, obstacles: tuple[Obstacle, ...]) -> _Plan:
+        scenario = view_scenario(self.scenario, view, obstacles)
+        guidance = self._full if scenario is self.scenario else Guidance.from_scenario(scenario)
+        n_obs = len(self.scenario.obstacles)
+        columns = np.array([self._labels.index(full_label(level_key(label, view, n_obs)))
+                            for label in guidance.labels], dtype=int)
+        return _Plan(view=view, scenario=scenario, guidance=guidance, columns=columns,
+                     goals=scenario.goals())
+
+    # ------------------------------------------------------------ one step
+
+    @property
+    def n_steps(self) -> int:
+        """Guidance steps recorded so far."""
+        return len(self._rec["time"])
+
+    @property
+    def session_time(self) -> float:
+        """Session time of the last recorded step, from the start [s]."""
+        return float(self._rec["time"][-1]) if self._rec["time"] else 0.0
+
+    @property
+    def done(self) -> bool:
+        """Every vessel in the formation has arrived (a lost vessel does not hold the session open)."""
+        if self._plan is None or not self._plan.view.members:
+            return False
+        return bool(self._arrived[list(self._plan.view.members)].all())
+
+    def tick(self, now: float) -> list[Command]:
+        """One guidance step at session time ``now`` [s]: a command for every vessel.
+
+        Lost vessels are stopped; the others get the guidance's plan as
+        heading and speed (the speed along the current heading under
+        ``speed_reference = "projected"``, as the offline loop's autopilot
+        takes it), clamped to their limits.
+        """
+        if self.started_at is None:
+            raise RuntimeError("tick() before start()")
+        n = self.scenario.n_vessels
+        changes = []
+        for tel in self.telemetry:
+            change = update_lost(tel, now, self.config)
+            if change:
+                self._event(now, change)
+                changes.append(tel)
+        t = self._advance_fleet_time(now)
+        for tel in changes:
+            self._lost_log.append({"t": t, "vessel": tel.name, "lost": tel.lost})
+        members = tuple(i for i, tel in enumerate(self.telemetry) if not tel.lost)
+        lost = tuple(i for i, tel in enumerate(self.telemetry) if tel.lost)
+        view = FleetView(members=members, lost=lost)
+        obstacles = tuple(lost_obstacle(self.telemetry[j], now, self._safe, self.config.stale_horizon)
+                          for j in lost)
+        previous = self._plan
+        if previous is not None and previous.view == view and not lost:
+            plan = previous  # the same fleet as last time: the same guidance
+        else:
+            plan = self._plan = self._make_plan(view, obstacles)
+        positions = np.stack([tel.position for tel in self.telemetry])
+        headings = np.array([tel.heading for tel in self.telemetry], dtype=float)
+        speeds = np.array([tel.speed for tel in self.telemetry])
+        n_levels = len(self._labels)
+        velocity = np.zeros((n, 2))
+        unbounded = np.zeros((n, 2))
+        task_velocity = np.zeros((n, n_levels, 2))
+        contribution = np.zeros((n, n_levels, 2))
+        active = np.zeros((n, n_levels), dtype=bool)
+        leg = self._memory.leg if self._memory is not None else 0
+        commands: dict[int, Command] = {}
+        if members:
+            rows = list(members)
+            fleet = FleetState(positions[rows], headings[rows], speeds[rows], time=t)
+            if self._memory is None:
+                memory = plan.guidance.initial_memory(fleet)
+            elif previous is not None and previous.view != view:
+                # Another fleet, another stack: the guidance starts afresh on
+                # the leg being sailed. Onset errors (eq. 13) are taken anew,
+                # so an avoidance under way restarts at its full escape speed.
+                memory = replace(plan.guidance.initial_memory(fleet), leg=self._memory.leg)
+            else:
+                memory = self._memory
+            out, memory = plan.guidance.step(fleet, memory)
+            self._memory = memory
+            leg = out.leg
+            self._heading[rows] = out.heading
+            self._scatter(out, rows, plan.columns, velocity, unbounded, task_velocity,
+                          contribution, active)
+            on_final = out.leg == self.scenario.n_legs - 1
+            near = np.linalg.norm(positions[rows] - plan.goals, axis=1) <= (
+                self.scenario.simulation.arrival_tolerance)
+            self._arrived[rows] |= on_final & near
+            projected = self.scenario.simulation.speed_reference == "projected"
+            for r, i in enumerate(rows):
+                heading, speed = float(out.heading[r]), float(out.speed[r])
+                if projected:
+                    # A boat cannot sail sideways: the part of the plan along its bow.
+                    speed = max(0.0, speed * math.cos(heading - headings[i]))
+                commands[i] = clamp_command(i, heading, speed, self._v_max[i],
+                                            fallback_heading=headings[i], thrust_of=self._thrust[i]
+                                            if self.config.command == "attitude" else None)
+        for i in lost:
+            commands[i] = stop_command(i, headings[i])
+        ordered = [commands[i] for i in range(n)]
+        self._record(t, positions, velocity, unbounded, task_velocity, contribution, active, headings,
+                     speeds, ordered, leg)
+        return ordered
+
+    def _advance_fleet_time(self, now: float) -> float:
+        """The fleet's own time since the start [s], for the log and the guidance.
+
+        The median, over the vessels in the formation, of the ``time_boot_ms``
+        elapsed since their first position of the session: the vessels' clocks,
+        not the bridge's, so a bridge that is late (a busy computer) or
+        vessels that are (a starved simulator) do not stretch the logged
+        times. Never runs backwards; with no vessel in the formation it runs
+        on the bridge's clock.
+        """
+        elapsed = []
+        for i, tel in enumerate(self.telemetry):
+            if tel.lost or tel.boot_ms is None:
+                continue
+            if tel.boot_ms < self._boot0[i]:  # rebooted: anchor its new clock to the fleet's
+                self._boot0[i] = tel.boot_ms - int(self._fleet_time * 1000.0)
+            elapsed.append((tel.boot_ms - self._boot0[i]) / 1000.0)
+        if elapsed:
+            t = max(self._fleet_time, float(np.median(elapsed)))
+        else:
+            t = self._fleet_time + max(0.0, now - self._last_now)
+        self._fleet_time, self._last_now = t, now
+        return t
+
+    @staticmethod
+    def _scatter(out: GuidanceOutput, rows: list[int], columns: np.ndarray, velocity: np.ndarray,
+                 unbounded: np.ndarray, task_velocity: np.ndarray, contribution: np.ndarray,
+                 active: np.ndarray) -> None:
+        """Write a view's plan into the full fleet's arrays (rows: vessels, columns: levels)."""
+        r = np.array(rows)[:, None]
+        velocity[rows] = out.velocity
+        unbounded[rows] = out.unbounded_velocity
+        task_velocity[r, columns[None, :]] = out.task_velocity
+        contribution[r, columns[None, :]] = out.contribution
+        active[r, columns[None, :]] = out.active
+
+    def _record(self, t: float, positions: np.ndarray, velocity: np.ndarray, unbounded: np.ndarray,
+                task_velocity: np.ndarray, contribution: np.ndarray, active: np.ndarray,
+                headings: np.ndarray, speeds: np.ndarray, commands: list[Command], leg: int) -> None:
+        s = self.scenario
+        distance, _, _ = boundary(s.obstacles, positions, t)
+        centres = np.array([o.centre_at(t) if o.shape == "circle" else o.vertices[0]
+                            for o in s.obstacles]).reshape(-1, 2)
+        second = [c.thrust if self.config.command == "attitude" else c.speed for c in commands]
+        command = np.column_stack([[c.heading for c in commands], second])
+        yaw_rate = np.array([tel.yaw_rate for tel in self.telemetry])
+        for key, value in (
+            ("time", np.asarray(t)), ("positions", positions), ("velocity", velocity),
+            ("unbounded_velocity", unbounded), ("heading", self._heading.copy()),
+            ("task_velocity", task_velocity), ("contribution", contribution), ("active", active),
+            ("arrived", self._arrived.copy()), ("actual_heading", headings),
+            ("actual_speed", speeds), ("yaw_rate", yaw_rate), ("command", command),
+            ("obstacle_distance", distance), ("obstacle_centres", centres), ("leg", np.asarray(leg)),
+        ):
+            self._rec[key].append(value)
+
+    def stop_commands(self) -> list[Command]:
+        """A stop for every vessel, heading held at its last known heading."""
+        return [stop_command(i, tel.heading if tel.heading is not None else 0.0)
+                for i, tel in enumerate(self.telemetry)]
+
+    # ------------------------------------------------------------ the session log
+
+    def session_log(self, *, interrupted: bool = False, meta: dict[str, Any] | None = None) -> SimLog:
+        """Everything recorded so far as a :class:`~musv.log.SimLog` (``musv run``'s format).
+
+        ``model`` is ``"live"``; ``command`` holds what was sent, heading [rad]
+        and speed [m/s] (``"velocity"``) or heading and thrust (``"attitude"``);
+        ``dt`` is the guidance period. A lost vessel's row holds its last
+        position and a zero plan; ``meta["live"]`` lists when vessels were
+        lost and back, the messages ignored and the settings.
+        """
+        s = self.scenario
+        n_rec = min(len(v) for v in self._rec.values())
+        if n_rec == 0:
+            raise LiveError("live: no guidance step was made, so there is no session to log")
+        arrays = {key: np.stack(v[:n_rec]) for key, v in self._rec.items()}
+        second = "thrust" if self.config.command == "attitude" else "speed"
+        info = {
+            "settings": {**{f.name: getattr(self.config, f.name) for f in dataclasses.fields(self.config)
+                            if f.name != "origin"},
+                         "origin": dataclasses.asdict(self.config.origin) if self.config.origin else None},
+            "sysids": [tel.sysid for tel in self.telemetry],
+            "lost_events": list(self._lost_log),
+            "ignored": dict(self.ignored),
+            "commands_sent": self.commands_sent,
+            **(meta or {}),
+        }
+        return SimLog(
+            scenario=s.name, method=s.guidance.method, model="live",
+            vessel_names=tuple(v.name for v in s.vessels), labels=self._labels,
+            command_names=("heading", second), goals=self._goals_full, waypoints=s.waypoints(),
+            leg_offsets=np.stack([s.leg_scenario(k).slot_offsets() for k in range(s.n_legs)]),
+            target=np.asarray(s.target, dtype=float),
+            obstacle_specs=tuple(dataclasses.asdict(o) for o in s.obstacles),
+            v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.config.period,
+            completed=bool(arrays["arrived"][-1].all()), interrupted=interrupted,
+            meta={"live": info}, **arrays)
+
+
+def _mode_text(mode: int, armed: bool) -> str:
+    try:
+        name = rover.RoverMode(mode).name
+    except ValueError:
+        name = f"mode {mode}"
+    return f"{name}, {'armed' if armed else 'disarmed'}"

@@ -1,0 +1,564 @@
+"""``musv live``: run a scenario's guidance on boats that speak MAVLink as ArduPilot Rover does.
+
+Light to import (the ``musv`` parser imports it to build its subcommands):
+only the standard library at the top; NumPy, the engine and pymavlink are
+imported inside :func:`run`. The guidance, the telemetry table, staleness and
+command clamping are in :mod:`musv.mavlink.live` (:class:`~musv.mavlink.live.Bridge`);
+this module is the network loop around it and the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import select
+import shutil
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from musv.exceptions import MusvError
+
+#: The system id the bridge speaks as: 255, a ground station's, as MAVProxy and QGC use.
+GCS_SYSID = 255
+#: MAV_COMP_ID_MISSIONPLANNER: a ground station's component id.
+GCS_COMPID = 190
+#: How often the bridge sends its heartbeat and repeats arming / mode requests [s of session time].
+HEARTBEAT_PERIOD_S = 1.0
+#: A udpin link stops answering an address silent for this long [s, wall clock].
+UDP_PEER_TIMEOUT_S = 5.0
+#: Stops sent to each vessel on exit, a few times over, for a lossy radio.
+STOP_REPEATS = 5
+
+
+class LiveCliError(MusvError, ValueError):
+    """An option of ``musv live`` is wrong, or a vessel cannot be reached."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the options of ``musv live``.
+
+    Args:
+        parser: the subcommand's parser (filled in place).
+    """
+    parser.description = (
+        "Run a scenario's NSB/ANSB guidance on live vessels over MAVLink (ArduPilot Rover boats, or "
+        "musv vessel-sim for a dry run): read each vessel's position, heading and speed, plan at "
+        "--rate, send each one its velocity and yaw (or heading and thrust) in GUIDED mode, avoid "
+        "vessels whose telemetry goes stale, stop every vessel on exit, and log the session as "
+        "musv run logs a simulation. Nothing is armed or switched to GUIDED without --arm / "
+        "--guided. See docs/live.md.")
+    parser.add_argument("scenario", help="scenario file (TOML); its [live] table gives defaults")
+    link = parser.add_argument_group("vessels")
+    link.add_argument("--connect", action="append", metavar="URL",
+                      help="one MAVLink address per vessel, in [[vessel]] order, repeated "
+                           "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,BAUD); "
+                           "default: [live] connections")
+    link.add_argument("--sysids", metavar="A,B,...",
+                      help="each vessel's MAVLink system id (default: [live] sysids, else 1, 2, ...)")
+    link.add_argument("--position", choices=("local", "global"),
+                      help="read LOCAL_POSITION_NED (every vessel's EKF origin the same) or "
+                           "GLOBAL_POSITION_INT projected about --origin (default: [live] position, "
+                           "else local)")
+    link.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                      help="geodetic origin of the scenario frame, x north, y east [deg, deg, m]")
+    cmd = parser.add_argument_group("commands")
+    cmd.add_argument("--command", choices=("velocity", "attitude"),
+                     help="SET_POSITION_TARGET_LOCAL_NED velocity and yaw, or SET_ATTITUDE_TARGET "
+                          "heading and thrust (default: [live] command, else velocity)")
+    cmd.add_argument("--thrust-map", choices=("rover", "nomoto"),
+                     help="attitude commands: thrust = speed / cruise speed (ArduPilot Rover), or "
+                          "the voltage share of the speed (musv vessel-sim) (default rover)")
+    cmd.add_argument("--cruise-speed", type=float, metavar="MPS",
+                     help="speed at thrust 1 for --thrust-map rover, Rover's WP_SPEED [m/s] "
+                          "(default: each vessel's v_max)")
+    cmd.add_argument("--rate", type=float, metavar="HZ",
+                     help="guidance and command rate [Hz] (default: [live] rate_hz, else 2)")
+    cmd.add_argument("--arm", action="store_true",
+                     help="arm every vessel that is disarmed (never done without this flag)")
+    cmd.add_argument("--guided", action="store_true",
+                     help="switch every vessel to GUIDED at the start and to HOLD on exit (never "
+                          "done without this flag)")
+    safety = parser.add_argument_group("staleness")
+    safety.add_argument("--stale-after", type=float, metavar="S",
+                        help="a vessel with no position for this long is lost [s] (default 3)")
+    safety.add_argument("--stale-horizon", type=float, metavar="S",
+                        help="a lost vessel's radius grows with its last speed for at most this "
+                             "long [s] (default 5)")
+    safety.add_argument("--fresh-samples", type=int, metavar="N",
+                        help="positions a lost vessel must send before it rejoins (default 3)")
+    run_group = parser.add_argument_group("session")
+    run_group.add_argument("--speedup", type=float, default=1.0, metavar="K",
+                           help="session seconds per wall-clock second, for a dry run against "
+                                "musv vessel-sim --speedup K (default 1; real boats: 1)")
+    run_group.add_argument("--wait", type=float, metavar="S",
+                           help="wait this long for every vessel's heartbeat and position [s, wall "
+                                "clock] (default: [live] wait_s, else 30)")
+    run_group.add_argument("--max-time", type=float, metavar="S",
+                           help="end the session after this long [s] (default: the scenario's "
+                                "max_time_s)")
+    run_group.add_argument("--out", help="output folder (default results/<name>-live/)")
+    run_group.add_argument("--save-every", type=float, default=10.0, metavar="S",
+                           help="rewrite the partial session log this often [s, wall clock] "
+                                "(default 10)")
+    run_group.add_argument("--report", action="store_true",
+                           help="also write the figures and report.html at the end, as musv run")
+
+
+@dataclass
+class _Link:
+    """One open MAVLink connection and the vessels on it."""
+
+    address: str
+    connection: Any
+    vessels: list[int] = field(default_factory=list)
+    #: UDP: each datagram is parsed on its own (see :meth:`_Session._read`).
+    datagrams: bool = False
+    #: The parser's expected length when empty, to reset it between datagrams.
+    expected0: int = 0
+
+
+def _settings(args: argparse.Namespace, scenario: Any) -> tuple[list[str], tuple[int, ...], Any]:
+    """Addresses, system ids and :class:`~musv.mavlink.live.LiveConfig` from the options and ``[live]``.
+
+    The command line wins over the scenario's ``[live]`` table, which wins
+    over the defaults.
+    """
+    from musv.mavlink.address import address_problem
+    from musv.mavlink.geo import GeoOrigin
+    from musv.mavlink.live import LiveConfig
+
+    spec = scenario.live
+    n = scenario.n_vessels
+    names = ", ".join(v.name for v in scenario.vessels)
+    addresses = list(args.connect) if args.connect else list(spec.connections)
+    if not addresses:
+        raise LiveCliError(f"live: --connect: no vessel addresses; give --connect URL once per vessel "
+                           f"({n}: {names}) or [live] connections in the scenario")
+    if len(addresses) != n:
+        raise LiveCliError(f"live: --connect: {len(addresses)} address(es) for {n} vessels ({names}); "
+                           "give one per [[vessel]], in order")
+    for k, text in enumerate(addresses):
+        problem = address_problem(text)
+        if problem:
+            raise LiveCliError(f"live: --connect #{k + 1} ({scenario.vessels[k].name}): {problem}")
+    if args.sysids:
+        try:
+            sysids = tuple(int(s) for s in args.sysids.split(","))
+        except ValueError:
+            raise LiveCliError(f"live: --sysids: expected integers A,B,..., got {args.sysids!r}") from None
+    else:
+        sysids = spec.sysids or tuple(range(1, n + 1))
+    if len(sysids) != n or len(set(sysids)) != n or not all(1 <= s <= 255 for s in sysids):
+        raise LiveCliError(f"live: --sysids: expected {n} different system ids 1-255, one per vessel, "
+                           f"got {list(sysids)}")
+    try:
+        origin = GeoOrigin.parse(args.origin) if args.origin else (
+            GeoOrigin(*spec.origin) if spec.origin else None)
+    except ValueError as exc:
+        raise LiveCliError(f"live: --origin: {exc}") from None
+
+    def pick(option: Any, table: Any) -> Any:
+        return table if option is None else option
+
+    config = LiveConfig(
+        rate_hz=pick(args.rate, spec.rate_hz), stale_after=pick(args.stale_after, spec.stale_after),
+        stale_horizon=pick(args.stale_horizon, spec.stale_horizon),
+        fresh_samples=pick(args.fresh_samples, spec.fresh_samples),
+        command=pick(args.command, spec.command), position=pick(args.position, spec.position),
+        origin=origin, thrust_map=pick(args.thrust_map, spec.thrust_map),
+        cruise_speed=pick(args.cruise_speed, spec.cruise_speed))
+    return addresses, sysids, config
+
+
+def _open_links(mavutil: Any, addresses: list[str], names: list[str]) -> list[_Link]:
+    """One connection per distinct address (vessels on one address share it, told apart by system id)."""
+    links: dict[str, _Link] = {}
+    for i, address in enumerate(addresses):
+        if address not in links:
+            try:
+                # udp_timeout: a udpin link sends to every address it has heard
+                # from; one silent for this long (a stray sender) is dropped.
+                conn = mavutil.mavlink_connection(
+                    address, source_system=GCS_SYSID, source_component=GCS_COMPID,
+                    dialect="ardupilotmega", robust_parsing=True, autoreconnect=True,
+                    udp_timeout=UDP_PEER_TIMEOUT_S)
+            except Exception as exc:  # noqa: BLE001 - pymavlink raises whatever the transport raises
+                for link in links.values():
+                    link.connection.close()
+                raise LiveCliError(f"live: --connect #{i + 1} ({names[i]}): cannot open {address}: "
+                                   f"{exc}") from None
+            scheme = address.split(":", 1)[0]
+            links[address] = _Link(address=address, connection=conn,
+                                   datagrams=scheme in ("udpin", "udp", "udpout", "udpbcast"),
+                                   expected0=conn.mav.expected_length)
+        links[address].vessels.append(i)
+    return list(links.values())
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one live session until every vessel has arrived, ``--max-time``, Ctrl-C or SIGTERM.
+
+    Returns:
+        0 when the session ended (arrived or at the time limit), 130 when it
+        was interrupted. A user's mistake raises a :class:`~musv.exceptions.MusvError`,
+        which ``musv``'s ``main`` prints as one line.
+    """
+    # ArduPilot speaks MAVLink 2; pymavlink picks the wire version from this
+    # variable when the dialect is loaded, so it must be set before the import.
+    os.environ.setdefault("MAVLINK20", "1")
+    try:
+        from pymavlink import mavutil
+    except ImportError:
+        raise LiveCliError("live: needs pymavlink: pip install 'musv[live]'") from None
+    from musv.mavlink.live import Bridge
+    from musv.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    addresses, sysids, config = _settings(args, scenario)
+    speedup = args.speedup
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise LiveCliError(f"live: --speedup: expected a finite value > 0, got {speedup}")
+    wait = args.wait if args.wait is not None else scenario.live.wait
+    max_time = args.max_time if args.max_time is not None else scenario.simulation.max_time
+    for name, value in (("--wait", wait), ("--max-time", max_time), ("--save-every", args.save_every)):
+        if not (math.isfinite(value) and value > 0):
+            raise LiveCliError(f"live: {name}: expected a finite value > 0 [s], got {value}")
+    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-live"
+    bridge = Bridge(scenario, config, sysids)
+    names = [v.name for v in scenario.vessels]
+    links = _open_links(mavutil, addresses, names)
+    out.mkdir(parents=True, exist_ok=True)
+    session = _Session(bridge, links, speedup=speedup, wait=wait, max_time=max_time, out=out,
+                       arm=args.arm, guided=args.guided, save_every=args.save_every,
+                       events=(out / "events.log").open("w", buffering=1))
+    stop = {"requested": False}
+
+    def request_stop(signum: int, frame: object) -> None:
+        stop["requested"] = True
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    session.say(f"musv live: {scenario.name} ({scenario.guidance.method.upper()}), "
+                f"{scenario.n_vessels} vessels on {len(links)} link(s), {config.command} commands at "
+                f"{config.rate_hz:g} Hz, positions from {config.position}, speedup {speedup:g}; "
+                f"arm {'yes' if args.arm else 'no'}, set GUIDED {'yes' if args.guided else 'no'}")
+    log = None
+    try:
+        session.run(lambda: stop["requested"])
+    finally:
+        session.stop_all()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        log = session.finish(interrupted=stop["requested"])
+        for link in links:
+            with contextlib.suppress(Exception):
+                link.connection.close()
+    if log is not None:
+        _summary(session, log, out, scenario, args)
+    return 130 if stop["requested"] else 0
+
+
+class _Session:
+    """The network loop: read every link, tick the bridge at its rate, send, log."""
+
+    def __init__(self, bridge: Any, links: list[_Link], *, speedup: float, wait: float,
+                 max_time: float, out: Path, arm: bool, guided: bool, save_every: float,
+                 events: Any) -> None:
+        self.bridge = bridge
+        self.links = links
+        self.speedup = speedup
+        self.wait = wait
+        self.max_time = max_time
+        self.out = out
+        self.arm = arm
+        self.guided = guided
+        self.save_every = save_every
+        self.events = events
+        self.link_of = {i: link for link in links for i in link.vessels}
+        self.dialect = links[0].connection.mav.__class__.__module__
+        self.dialect = sys.modules[self.dialect]
+        self.t0 = time.monotonic()
+        self.sent = 0
+        self.reached_time_limit = False
+        self._saver: threading.Thread | None = None
+
+    def now(self) -> float:
+        """Session time [s]: the wall clock since the start, times the speed-up."""
+        return (time.monotonic() - self.t0) * self.speedup
+
+    def say(self, text: str, t: float | None = None) -> None:
+        stamp = "" if t is None or not math.isfinite(t) else f"[{t:8.1f} s] "
+        line = f"{stamp}{text}"
+        print(line, flush=True)
+        self.events.write(line + "\n")
+
+    def _flush_events(self) -> None:
+        start = self.bridge.started_at or 0.0
+        for t, text in self.bridge.events:
+            self.say(f"musv live: {text}", t - start if math.isfinite(t) else None)
+        self.bridge.events.clear()
+
+    # ------------------------------------------------------------ I/O
+
+    def _read(self, now: float) -> None:
+        for link in self.links:
+            if link.datagrams:
+                self._read_datagrams(link, now)
+                continue
+            allowed = tuple(link.vessels)
+            for _ in range(2000):  # bounded, so a flood cannot starve the guidance
+                try:
+                    msg = link.connection.recv_msg()
+                except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
+                    self.bridge.handle(None, now, allowed)
+                    continue
+                if msg is None:
+                    break
+                self.bridge.handle(msg, now, allowed)
+
+    def _read_datagrams(self, link: _Link, now: float) -> None:
+        """Every pending datagram of a UDP link, each parsed on its own.
+
+        A datagram carries whole MAVLink messages, so bytes left over at its
+        end are garbage, not the start of the next one: the parser is reset
+        between datagrams, and a stray packet claiming a long frame cannot
+        swallow the vessel's next ones (pymavlink's stream parser would wait
+        for the claimed length across datagrams).
+        """
+        conn, mav = link.connection, link.connection.mav
+        allowed = tuple(link.vessels)
+        for _ in range(500):  # bounded, so a flood cannot starve the guidance
+            try:
+                data = conn.recv()
+            except OSError:
+                return
+            if not data:
+                return
+            try:
+                messages = mav.parse_buffer(bytearray(data)) or []
+            except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
+                messages = [None]
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = link.expected0
+            mav.have_prefix_error = False
+            for msg in messages:
+                self.bridge.handle(msg, now, allowed)
+
+    def _send(self, vessel: int, msg: Any) -> None:
+        link = self.link_of[vessel]
+        try:
+            link.connection.mav.send(msg)
+            self.sent += 1
+        except Exception:  # noqa: BLE001 - no peer yet, or it went away: the radio lost it
+            pass
+
+    def _command_message(self, cmd: Any, now: float) -> Any:
+        from musv.mavlink.live import command_message
+
+        tel = self.bridge.telemetry[cmd.vessel]
+        return command_message(self.dialect, cmd, self.bridge.config.command, tel.sysid, tel.compid,
+                               int(now * 1000.0))
+
+    def _send_commands(self, commands: list[Any], now: float) -> None:
+        for cmd in commands:
+            self._send(cmd.vessel, self._command_message(cmd, now))
+        self.bridge.commands_sent += len(commands)
+
+    def _heartbeat(self) -> None:
+        from musv.mavlink import rover
+
+        for link in self.links:
+            with contextlib.suppress(Exception):
+                # MAV_AUTOPILOT_INVALID (8): a ground station, not a vehicle.
+                link.connection.mav.heartbeat_send(rover.MAV_TYPE_GCS, 8, 0, 0, rover.MAV_STATE_ACTIVE)
+
+    def _command_long(self, vessel: int, command: int, *params: float) -> None:
+        tel = self.bridge.telemetry[vessel]
+        p = [*params, *[0.0] * (7 - len(params))]
+        msg = self.link_of[vessel].connection.mav.command_long_encode(tel.sysid, tel.compid, command,
+                                                                      0, *p)
+        self._send(vessel, msg)
+
+    def _request_control(self) -> None:
+        """Ask for GUIDED and arming where the flags allow it and the vessel is not there yet."""
+        from musv.mavlink import rover
+
+        for i, tel in enumerate(self.bridge.telemetry):
+            if tel.heartbeat_at is None:
+                continue
+            in_guided = tel.mode == rover.RoverMode.GUIDED
+            if self.guided and not in_guided:
+                self._command_long(i, rover.MAV_CMD_DO_SET_MODE, rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                   float(rover.RoverMode.GUIDED))
+            elif self.arm and not tel.armed:
+                self._command_long(i, rover.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+    def _control_missing(self) -> list[str]:
+        from musv.mavlink import rover
+
+        out = []
+        for tel in self.bridge.telemetry:
+            if self.guided and tel.mode != rover.RoverMode.GUIDED:
+                out.append(f"{tel.name}: not in GUIDED ({tel.mode_name})")
+            if self.arm and not tel.armed:
+                out.append(f"{tel.name}: not armed")
+        return out
+
+    def _select(self, timeout: float) -> None:
+        fds = []
+        for link in self.links:
+            fd = getattr(link.connection, "fd", None)
+            if isinstance(fd, int) and fd >= 0:
+                fds.append(fd)
+        try:
+            if fds:
+                select.select(fds, [], [], max(timeout, 0.0))
+            else:
+                time.sleep(max(timeout, 0.0))
+        except (OSError, ValueError):
+            time.sleep(max(timeout, 0.0))
+
+    # ------------------------------------------------------------ phases
+
+    def run(self, should_stop: Any) -> None:
+        """Wait for the fleet, then guide it until done, the time limit or ``should_stop()``."""
+        from musv.mavlink import rover
+
+        bridge = self.bridge
+        deadline = time.monotonic() + self.wait
+        next_beat = 0.0
+        while not should_stop():
+            now = self.now()
+            self._read(now)
+            self._flush_events()
+            if now >= next_beat:
+                self._heartbeat()
+                self._request_control()
+                next_beat = now + HEARTBEAT_PERIOD_S
+            missing = bridge.missing() + self._control_missing()
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise LiveCliError(f"live: after waiting {self.wait:g} s: {'; '.join(missing)} "
+                                   f"(links: {', '.join(link.address for link in self.links)})")
+            self._select(min(0.05, max(next_beat - now, 0.0) / self.speedup))
+        if should_stop():
+            return
+        for tel in bridge.telemetry:
+            if tel.mode != rover.RoverMode.GUIDED or not tel.armed:
+                self.say(f"musv live: warning: {tel.name} is {tel.mode_name}, "
+                         f"{'armed' if tel.armed else 'disarmed'}: its commands take effect once it "
+                         "is armed and in GUIDED (--arm / --guided ask for it)")
+        start = self.now()
+        bridge.start(start)
+        self.say("musv live: guidance started; formation laid out from the reported positions", 0.0)
+        period = bridge.config.period
+        next_tick = start
+        last_save = time.monotonic()
+        while not should_stop():
+            now = self.now()
+            self._read(now)
+            if now >= next_beat:
+                self._heartbeat()
+                next_beat = now + HEARTBEAT_PERIOD_S
+            if now >= next_tick:
+                self._send_commands(bridge.tick(now), now)
+                # Keep the rate in session time; after a stall, do not burst.
+                next_tick = max(next_tick + period, now + 0.5 * period)
+                if bridge.done:
+                    self._flush_events()
+                    self.say("musv live: every vessel in the formation has arrived", bridge.session_time)
+                    break
+                if bridge.session_time >= self.max_time:
+                    self.reached_time_limit = True
+                    self.say(f"musv live: time limit {self.max_time:g} s reached", bridge.session_time)
+                    break
+                if time.monotonic() - last_save >= self.save_every:
+                    self._save_in_background()
+                    last_save = time.monotonic()
+            self._flush_events()
+            wake = min(next_tick, next_beat)
+            self._select(min(0.05, max(wake - self.now(), 0.0) / self.speedup))
+
+    def stop_all(self) -> None:
+        """Stop every vessel, a few times over; and HOLD when mode changes are allowed (``--guided``)."""
+        from musv.mavlink import rover
+
+        now = self.now()
+        for k in range(STOP_REPEATS):
+            self._send_commands(self.bridge.stop_commands(), now)
+            if self.guided and k == 0:
+                for i in range(len(self.bridge.telemetry)):
+                    self._command_long(i, rover.MAV_CMD_DO_SET_MODE,
+                                       rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(rover.RoverMode.HOLD))
+            time.sleep(0.02)
+        self.say("musv live: stop sent to every vessel" + (" and HOLD requested" if self.guided else ""),
+                 self.bridge.session_time if self.bridge.started_at is not None else None)
+
+    # ------------------------------------------------------------ the log
+
+    def _save(self, log: Any) -> None:
+        """Write ``log`` into a scratch folder, then move each file into place, so a reader
+        (or a second Ctrl-C) never finds a half-written file."""
+        scratch = self.out / ".partial"
+        log.save(scratch)
+        for name in ("log.npz", "log.csv"):
+            os.replace(scratch / name, self.out / name)
+        shutil.rmtree(scratch, ignore_errors=True)
+
+    def _save_in_background(self) -> None:
+        if self._saver is not None and self._saver.is_alive():
+            return
+        log = self.bridge.session_log(interrupted=True, meta=self._meta())
+        self._saver = threading.Thread(target=self._save, args=(log,), daemon=True)
+        self._saver.start()
+
+    def _meta(self) -> dict[str, Any]:
+        return {"links": [{"address": link.address, "vessels": link.vessels} for link in self.links],
+                "speedup": self.speedup, "packets_sent": self.sent}
+
+    def finish(self, *, interrupted: bool) -> Any:
+        """The final session log, written; ``None`` when the guidance never started."""
+        self._flush_events()
+        if self._saver is not None:
+            self._saver.join()
+        if self.bridge.n_steps == 0:
+            self.events.close()
+            return None
+        log = self.bridge.session_log(interrupted=interrupted, meta=self._meta())
+        self._save(log)
+        self.events.close()
+        return log
+
+
+def _summary(session: _Session, log: Any, out: Path, scenario: Any, args: argparse.Namespace) -> None:
+    from musv.metrics import compute_metrics
+
+    m = compute_metrics(log)
+    m.save(out / "metrics.json")
+    state = "interrupted" if log.interrupted else (
+        "arrived" if session.bridge.done else "time limit")
+    ignored = sum(session.bridge.ignored.values())
+    print(f"{scenario.name} live ({scenario.guidance.method.upper()}): {state} after "
+          f"{log.time[-1]:.0f} s; {log.n_steps} guidance steps, {session.sent} packets sent, "
+          f"{ignored} messages ignored")
+    print(f"  sailing time          {m.sailing_time_s:.0f} s")
+    print(f"  closest vessels       {m.min_inter_vessel_distance_m:.2f} m")
+    print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
+    print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
+    if args.report:
+        from musv.figures import write_run_figures
+        from musv.report import write_report
+
+        figures = write_run_figures(log, scenario, out)
+        command = f"musv live {args.scenario} --out {out}"
+        report = write_report(log, m, scenario, out, figures, command=command)
+        print(f"  report                {report}")
+    print(f"session in {out}/", flush=True)

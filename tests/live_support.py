@@ -1,0 +1,264 @@
+"""Shared by the ``musv live`` tests: a socket-free closed loop, and a fleet of ``musv vessel-sim``.
+
+:func:`closed_loop` runs :class:`musv.mavlink.live.Bridge` against
+:class:`musv.mavlink.vessel_sim.VesselSim` cores in one process, on one
+simulated clock, passing the very pymavlink message objects the network loop
+would send and receive; :func:`fleet` starts one ``musv vessel-sim``
+subprocess per vessel on loopback and always stops them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from musv.mavlink import rover  # noqa: E402
+from musv.mavlink.live import Bridge, LiveConfig, command_message  # noqa: E402
+from musv.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
+from musv.scenario import load_scenario  # noqa: E402
+from musv.scenario.schema import Scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+NOMINAL = ROOT / "scenarios" / "paper" / "nominal" / "ansb-2m.toml"
+#: The nominal ANSB case with the target at half the distance (about 470 s of sailing instead
+#: of 720 s), so that a loopback run at --speedup 20 takes about 25 s; the obstacle at
+#: (150, 50) m is still on the way.
+SHORT_TARGET = (200.0, 150.0)
+ORIGIN = "47.0,8.0,400"
+
+
+def short_scenario_file(tmp_path: Path) -> Path:
+    """A copy of the nominal ANSB scenario with the target moved to :data:`SHORT_TARGET`."""
+    text = NOMINAL.read_text().replace("target_m = [400.0, 300.0]",
+                                       f"target_m = [{SHORT_TARGET[0]}, {SHORT_TARGET[1]}]")
+    assert f"[{SHORT_TARGET[0]}, {SHORT_TARGET[1]}]" in text
+    path = tmp_path / "nominal-short.toml"
+    path.write_text(text)
+    return path
+
+
+def short_scenario(tmp_path: Path) -> Scenario:
+    return load_scenario(short_scenario_file(tmp_path))
+
+
+# ---------------------------------------------------------------- in one process
+
+
+@dataclass
+class LoopResult:
+    bridge: Bridge
+    sims: list[VesselSim]
+    commands: list[list]  # per tick, the commands sent
+
+
+def closed_loop(scenario: Scenario, config: LiveConfig, *, t_end: float,
+                link_up: Callable[[int, float], bool] = lambda i, t: True,
+                on_tick: Callable[[Bridge, float], None] | None = None) -> LoopResult:
+    """The bridge and one VesselSim per vessel, exchanging messages on one simulated clock.
+
+    Args:
+        scenario: the mission; each vessel starts at its scenario position, armed, in GUIDED.
+        config: the bridge's settings.
+        t_end: stop after this much simulated time [s] unless every vessel arrived first.
+        link_up: ``link_up(i, t)`` whether vessel ``i``'s link carries anything at ``t``.
+        on_tick: called after each guidance step.
+    """
+    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
+                           attitude_hz=4.0, vfr_hud_hz=0.0)
+    sims = []
+    for i, v in enumerate(scenario.vessels):
+        sim = VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0],
+                                        start_east_m=v.position[1], start_heading=v.heading,
+                                        initial_mode=rover.RoverMode.GUIDED, rates=rates))
+        sim.handle(mavlink.MAVLink_command_long_message(i + 1, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                        0, 1, 0, 0, 0, 0, 0, 0), 0.0)
+        sims.append(sim)
+    bridge = Bridge(scenario, config)
+    # Every message goes over the wire format and back (float32 fields, headers with the
+    # sender's system id), as on a link.
+    vessel_side = [mavlink.MAVLink(None, srcSystem=i + 1, srcComponent=1) for i in range(len(sims))]
+    gcs_side = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    for mav in (*vessel_side, gcs_side):
+        mav.robust_parsing = True
+
+    def wire(msg, sender, receiver):
+        return receiver.parse_char(bytearray(msg.pack(sender)))
+
+    receivers = [mavlink.MAVLink(None) for _ in sims]
+    sim_receivers = [mavlink.MAVLink(None) for _ in sims]
+    dt, period = 0.1, config.period
+    next_tick = None
+    sent = []
+    k = 0
+    while True:
+        t = round(k * dt, 9)
+        for i, sim in enumerate(sims):
+            sim.advance_to(t)
+            for msg in sim.outgoing(t):
+                if link_up(i, t):
+                    bridge.handle(wire(msg, vessel_side[i], receivers[i]), t, (i,))
+        if next_tick is None and not bridge.missing():
+            bridge.start(t)
+            next_tick = t
+        assert next_tick is not None or t < 10.0, f"the bridge never started: {bridge.missing()}"
+        if next_tick is not None and t >= next_tick - 1e-9:
+            commands = bridge.tick(t)
+            sent.append(commands)
+            for cmd in commands:
+                if link_up(cmd.vessel, t):
+                    msg = command_message(mavlink, cmd, config.command, cmd.vessel + 1, 1, int(t * 1000))
+                    sims[cmd.vessel].handle(wire(msg, gcs_side, sim_receivers[cmd.vessel]), t)
+            if on_tick is not None:
+                on_tick(bridge, t)
+            next_tick += period
+            if bridge.done or bridge.session_time >= t_end:
+                break
+        k += 1
+    return LoopResult(bridge=bridge, sims=sims, commands=sent)
+
+
+# ---------------------------------------------------------------- subprocesses on loopback
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Fleet:
+    """Running ``musv vessel-sim`` processes, one per vessel."""
+
+    ports: list[int]  # where ``musv live`` listens for each vessel (udpin)
+    procs: list[subprocess.Popen]
+    logs: list[Path]  # each simulator's --log JSONL
+    outs: list[Path]
+
+    @property
+    def connect_args(self) -> list[str]:
+        return [a for p in self.ports for a in ("--connect", f"udpin:127.0.0.1:{p}")]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+def env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+
+
+@contextlib.contextmanager
+def fleet(tmp_path: Path, scenario: Scenario, speedup: float, *extra: str) -> Iterator[Fleet]:
+    """One ``musv vessel-sim`` per vessel at its scenario start, pushing telemetry to a free port.
+
+    The simulators use ``udpout:`` towards ``musv live``'s ``udpin:`` ports,
+    the way a boat's companion computer pushes MAVLink to a shore station.
+    Position and attitude at 4 Hz (ArduPilot's SR streams can be set so), no
+    VFR_HUD. They are always stopped, even when the test fails.
+    """
+    ports = [free_udp_port() for _ in scenario.vessels]
+    procs, logs, outs = [], [], []
+    try:
+        for i, (v, port) in enumerate(zip(scenario.vessels, ports, strict=True)):
+            log = tmp_path / f"sim{i + 1}.jsonl"
+            out = tmp_path / f"sim{i + 1}.out"
+            with out.open("w") as stdout:
+                procs.append(subprocess.Popen(
+                    [sys.executable, "-m", "musv", "vessel-sim", "--sysid", str(i + 1),
+                     "--connection", f"udpout:127.0.0.1:{port}", "--origin", ORIGIN,
+                     "--start", f"{v.position[0]},{v.position[1]}",
+                     "--heading", str(math.degrees(v.heading)), "--speedup", str(speedup),
+                     "--rate-position", "4", "--rate-attitude", "4", "--rate-hud", "0",
+                     "--log", str(log), "--seed", str(i + 1), *extra],
+                    cwd=tmp_path, env=env(), stdout=stdout, stderr=subprocess.STDOUT))
+            logs.append(log)
+            outs.append(out)
+        yield Fleet(ports=ports, procs=procs, logs=logs, outs=outs)
+    finally:
+        for proc in procs:
+            _stop(proc)
+
+
+@contextlib.contextmanager
+def live_process(tmp_path: Path, scenario_file: Path, fl: Fleet, speedup: float,
+                 *extra: str) -> Iterator[tuple[subprocess.Popen, Path, Path]]:
+    """``musv live`` on the fleet; yields (process, stdout file, output folder); always stopped."""
+    out_dir = tmp_path / "live"
+    stdout_path = tmp_path / "live.out"
+    with stdout_path.open("w") as stdout:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "musv", "live", str(scenario_file), *fl.connect_args,
+             "--speedup", str(speedup), "--arm", "--guided", "--out", str(out_dir), "--wait", "60",
+             *extra], cwd=tmp_path, env=env(), stdout=stdout, stderr=subprocess.STDOUT)
+    try:
+        yield proc, stdout_path, out_dir
+    finally:
+        _stop(proc)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str, *,
+               proc: subprocess.Popen | None = None, output: Path | None = None) -> None:
+    """Poll ``predicate`` until true; fail after ``timeout`` s, or at once if ``proc`` exits."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if proc is not None and proc.poll() is not None and not predicate():
+            raise AssertionError(f"{what}: the process exited ({proc.returncode}): "
+                                 f"{output.read_text() if output else ''}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what}: not within {timeout} s: {output.read_text() if output else ''}")
+        time.sleep(0.05)
+
+
+def finish(proc: subprocess.Popen, output: Path, timeout: float) -> int:
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"musv live did not end within {timeout} s: {output.read_text()}") from None
+
+
+def read_jsonl(path: Path) -> dict[str, list[dict]]:
+    """A vessel-sim log by kind; a line cut short by a killed process is skipped."""
+    records: dict[str, list[dict]] = {}
+    for line in path.read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        records.setdefault(r.pop("kind"), []).append(r)
+    return records
+
+
+def true_tracks(logs: list[Path]) -> list[np.ndarray]:
+    """Each simulator's true track, rows (t, north, east) from its control cycles."""
+    tracks = []
+    for path in logs:
+        a = read_jsonl(path).get("actuator", [])
+        tracks.append(np.array([(r["t"], r["north"], r["east"]) for r in a]).reshape(-1, 3))
+    return tracks
+
+
+def with_target(scenario: Scenario, target: tuple[float, float]) -> Scenario:
+    return replace(scenario, target=target)

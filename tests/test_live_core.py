@@ -1,0 +1,375 @@
+"""``musv live``'s core without sockets: clamping, staleness, message conversion, the closed loop.
+
+The closed-loop tests run :class:`musv.mavlink.live.Bridge` against
+:class:`musv.mavlink.vessel_sim.VesselSim` cores on one simulated clock
+(``live_support.closed_loop``), every message through the MAVLink wire format.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+os.environ.setdefault("MAVLINK20", "1")
+pytest.importorskip("pymavlink")
+
+from live_support import closed_loop, short_scenario  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from musv.cli import main  # noqa: E402
+from musv.dynamics import NomotoParams, speed_map  # noqa: E402
+from musv.exceptions import ScenarioError  # noqa: E402
+from musv.log import SimLog  # noqa: E402
+from musv.mavlink import rover  # noqa: E402
+from musv.mavlink.geo import GeoOrigin  # noqa: E402
+from musv.mavlink.live import (  # noqa: E402
+    Bridge,
+    FleetView,
+    LiveConfig,
+    LiveError,
+    Telemetry,
+    accept_position,
+    clamp_command,
+    command_message,
+    full_label,
+    level_key,
+    local_from_message,
+    lost_obstacle,
+    lost_radius,
+    quaternion_from_yaw,
+    stop_command,
+    thrust_function,
+    update_lost,
+    view_scenario,
+    wrap_yaw,
+)
+from musv.metrics import compute_metrics  # noqa: E402
+from musv.scenario import load_scenario, parse_scenario  # noqa: E402
+from musv.simulate import simulate  # noqa: E402
+
+finite = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+# ---------------------------------------------------------------- commands
+
+
+@given(heading=finite, speed=finite, v_max=st.floats(0.01, 5.0), thrust_scale=finite)
+def test_every_command_lies_within_the_limits(heading: float, speed: float, v_max: float,
+                                              thrust_scale: float) -> None:
+    cmd = clamp_command(0, heading, speed, v_max, fallback_heading=0.3,
+                        thrust_of=lambda s: s * thrust_scale)
+    assert 0.0 <= cmd.speed <= v_max
+    assert -math.pi <= cmd.heading < math.pi
+    assert 0.0 <= cmd.thrust <= 1.0
+    if not (math.isfinite(heading) and math.isfinite(speed)):
+        assert cmd.stop and cmd.speed == 0.0 and cmd.heading == pytest.approx(0.3)
+
+
+def test_clamping_keeps_what_is_within_and_cuts_what_is_not() -> None:
+    assert clamp_command(1, 0.5, 0.7, 1.0, fallback_heading=0.0).speed == pytest.approx(0.7)
+    assert clamp_command(1, 0.5, 3.0, 1.0, fallback_heading=0.0).speed == 1.0
+    assert clamp_command(1, 0.5, -0.2, 1.0, fallback_heading=0.0).speed == 0.0
+    assert clamp_command(1, math.pi, 0.5, 1.0, fallback_heading=0.0).heading == pytest.approx(-math.pi)
+    assert clamp_command(1, 3 * math.pi / 2, 0.5, 1.0, fallback_heading=0.0).heading == pytest.approx(
+        -math.pi / 2)
+    assert wrap_yaw(-math.pi) == pytest.approx(-math.pi)
+    stop = stop_command(2, 7.0)
+    assert stop.stop and stop.speed == 0.0 and stop.thrust == 0.0 and stop.heading == pytest.approx(
+        wrap_yaw(7.0))
+
+
+def test_velocity_command_message_is_what_rover_takes_in_guided() -> None:
+    cmd = clamp_command(0, math.radians(30), 0.8, 1.0, fallback_heading=0.0)
+    msg = command_message(mavlink, cmd, "velocity", 3, 1, 1234)
+    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+    assert (msg.target_system, msg.target_component) == (3, 1)
+    assert msg.coordinate_frame == rover.MAV_FRAME_LOCAL_NED
+    assert msg.type_mask == rover.TYPE_MASK_VELOCITY_YAW == 0x09C7
+    assert math.hypot(msg.vx, msg.vy) == pytest.approx(0.8)
+    assert math.atan2(msg.vy, msg.vx) == pytest.approx(math.radians(30))
+    assert msg.yaw == pytest.approx(math.radians(30))
+
+
+def test_attitude_command_message_carries_the_heading_in_its_quaternion() -> None:
+    for yaw in (-3.0, -1.0, 0.0, 0.4, 2.9):
+        w, x, y, z = quaternion_from_yaw(yaw)
+        # The yaw of a quaternion as ArduPilot (and musv vessel-sim) reads it.
+        assert math.atan2(2 * (w * z + x * y), w * w + x * x - y * y - z * z) == pytest.approx(yaw)
+    cmd = clamp_command(0, 1.0, 0.5, 1.0, fallback_heading=0.0, thrust_of=lambda s: s / 1.0)
+    msg = command_message(mavlink, cmd, "attitude", 2, 1, 0)
+    assert msg.get_type() == "SET_ATTITUDE_TARGET" and msg.type_mask == rover.TYPE_MASK_ATTITUDE_THRUST
+    assert msg.thrust == pytest.approx(0.5)
+
+
+def test_thrust_maps(tmp_path: Path) -> None:
+    s = short_scenario(tmp_path)
+    rover_map = thrust_function(LiveConfig(command="attitude"), s, 0)
+    assert rover_map(0.5) == pytest.approx(0.5)  # v_max 1 m/s is the cruise speed
+    assert thrust_function(LiveConfig(command="attitude", cruise_speed=2.0), s, 0)(0.5) == pytest.approx(0.25)
+    nomoto = thrust_function(LiveConfig(command="attitude", thrust_map="nomoto"), s, 0)
+    p = NomotoParams()
+    assert nomoto(0.0) == 0.0
+    assert nomoto(float(p.max_speed)) == pytest.approx(1.0)
+    thrust = nomoto(0.6)  # the voltage share whose speed, on the speed map, is 0.6 m/s
+    volts = p.voltage_min + thrust * (p.voltage_max - p.voltage_min)
+    assert float(speed_map(p, volts)) == pytest.approx(0.6)
+
+
+# ---------------------------------------------------------------- telemetry and staleness
+
+
+def test_positions_are_refused_when_not_finite_or_out_of_order_and_a_reboot_is_taken() -> None:
+    tel = Telemetry(name="USV1", sysid=1)
+    assert accept_position(tel, 1.0, 2.0, 0.5, 0.0, 1000, now=1.0) is None
+    assert "non-finite" in accept_position(tel, math.nan, 2.0, 0.5, 0.0, 1100, now=1.1)
+    assert "older" in accept_position(tel, 3.0, 2.0, 0.5, 0.0, 900, now=1.2)
+    assert "older" in accept_position(tel, 3.0, 2.0, 0.5, 0.0, 1000, now=1.2)  # repeated
+    assert tel.position.tolist() == [1.0, 2.0] and tel.position_at == 1.0
+    tel.boot_ms = 50_000
+    assert accept_position(tel, 5.0, 6.0, 0.0, 0.0, 10, now=2.0) is None  # rebooted autopilot
+    assert tel.position.tolist() == [5.0, 6.0]
+
+
+def test_staleness_rule_lost_then_back_after_fresh_samples() -> None:
+    cfg = LiveConfig(stale_after=3.0, fresh_samples=3)
+    tel = Telemetry(name="USV2", sysid=2)
+    accept_position(tel, 0.0, 0.0, 0.8, 0.6, 0, now=0.0)
+    assert update_lost(tel, 2.9, cfg) is None and not tel.lost
+    assert "lost" in update_lost(tel, 3.1, cfg) and tel.lost
+    # Its radius: the safe distance plus its last speed (1 m/s) times the age, capped.
+    assert lost_radius(tel, 4.0, 2.0, horizon=5.0) == pytest.approx(2.0 + 1.0 * 4.0)
+    assert lost_radius(tel, 60.0, 2.0, horizon=5.0) == pytest.approx(7.0)
+    obstacle = lost_obstacle(tel, 4.0, 2.0, 5.0)
+    assert obstacle.centre == (0.0, 0.0) and obstacle.radius == pytest.approx(6.0)
+    assert obstacle.influence_radius == pytest.approx(0.2 * 6.0)
+    for k in range(2):
+        accept_position(tel, 1.0, 0.0, 0.0, 0.0, 10_000 + k, now=10.0 + k)
+        assert update_lost(tel, 10.0 + k, cfg) is None and tel.lost  # back, not yet trusted
+    accept_position(tel, 1.0, 0.0, 0.0, 0.0, 10_002, now=12.0)
+    assert "rejoins" in update_lost(tel, 12.0, cfg) and not tel.lost
+
+
+def test_global_position_is_projected_into_the_scenario_frame() -> None:
+    origin = GeoOrigin(47.0, 8.0, 400.0)
+    cfg = LiveConfig(position="global", origin=origin)
+    for north, east in ((0.0, 0.0), (400.0, 300.0), (-1234.5, 987.6)):
+        lat, lon = origin.to_geodetic(north, east)
+        msg = mavlink.MAVLink_global_position_int_message(
+            5000, int(round(lat * 1e7)), int(round(lon * 1e7)), 400_000, 0, 80, -60, 0, 9000)
+        n, e, vn, ve, boot = local_from_message(msg, cfg)
+        # 1e-7 deg is 1.1 cm of latitude: the wire's resolution.
+        assert (n, e) == pytest.approx((north, east), abs=0.02)
+        assert (vn, ve, boot) == pytest.approx((0.8, -0.6, 5000))
+    local = mavlink.MAVLink_local_position_ned_message(10, 1.0, 2.0, 0.0, 0.1, 0.2, 0.0)
+    assert local_from_message(local, cfg) is None  # only the configured source is read
+    with pytest.raises(LiveError, match="origin"):
+        LiveConfig(position="global")
+
+
+def _heartbeat(mode: int = rover.RoverMode.GUIDED, armed: bool = True,
+               kind: int = rover.MAV_TYPE_SURFACE_BOAT):
+    base = rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (rover.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return mavlink.MAVLink_heartbeat_message(kind, rover.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(mode),
+                                             rover.MAV_STATE_ACTIVE, 3)
+
+
+def _from(msg, sysid: int):
+    """``msg`` as received from system ``sysid`` (through the wire format)."""
+    sender = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    receiver = mavlink.MAVLink(None)
+    return receiver.parse_char(bytearray(msg.pack(sender)))
+
+
+def test_the_bridge_ignores_what_is_malformed_unexpected_or_from_another_system(tmp_path: Path) -> None:
+    s = short_scenario(tmp_path)
+    bridge = Bridge(s, LiveConfig())
+    nan_position = mavlink.MAVLink_local_position_ned_message(10, math.nan, 2.0, 0.0, 0.1, 0.2, 0.0)
+    good = mavlink.MAVLink_local_position_ned_message(20, 1.0, 2.0, 0.0, 0.1, 0.2, 0.0)
+    nan_attitude = mavlink.MAVLink_attitude_message(30, 0.0, 0.0, math.inf, 0.0, 0.0, 0.0)
+    garbage = mavlink.MAVLink(None)
+    garbage.robust_parsing = True
+    bad = garbage.parse_char(bytearray(b"\xfd\x09\x00\x00\x00\x01\x01\x00\x00\x00" + bytes(11)))
+    for msg, link in [(None, None), ("text", (0,)), (bad, (0,)), (_from(good, 42), (0,)),
+                      (_from(good, 2), (0,)), (_from(nan_position, 1), (0,)),
+                      (_from(nan_attitude, 1), (0,)), (_from(_heartbeat(kind=rover.MAV_TYPE_GCS), 1), (0,))]:
+        bridge.handle(msg, 1.0, link)
+    tel = bridge.telemetry[0]
+    assert tel.position is None and tel.heading is None and tel.heartbeat_at is None
+    assert sum(bridge.ignored.values()) == 7
+    assert any("system 42" in r for r in bridge.ignored) and any("system 2" in r for r in bridge.ignored)
+    assert any("non-finite position" in r for r in bridge.ignored)
+    bridge.handle(_from(good, 1), 1.0, (0,))
+    bridge.handle(_from(_heartbeat(), 1), 1.0, (0,))
+    assert tel.position.tolist() == [1.0, 2.0] and tel.heartbeat_at == 1.0 and tel.armed
+    with pytest.raises(LiveError, match="cannot start"):
+        bridge.start(1.0)
+
+
+# ---------------------------------------------------------------- the fleet the guidance sees
+
+
+def test_a_lost_vessel_leaves_the_formation_and_becomes_an_obstacle(tmp_path: Path) -> None:
+    s = short_scenario(tmp_path)
+    view = FleetView(members=(0, 1, 3, 4), lost=(2,))
+    tel = Telemetry(name="USV3", sysid=3)
+    accept_position(tel, 50.0, 40.0, 1.0, 0.0, 0, now=0.0)
+    obstacle = lost_obstacle(tel, 4.0, 2.0, 5.0)
+    sub = view_scenario(s, view, (obstacle,))
+    assert [v.name for v in sub.vessels] == ["USV1", "USV2", "USV4", "USV5"]
+    assert sub.obstacles == (*s.obstacles, obstacle)
+    # The members keep their slots: the same offsets between them, re-centred.
+    full = s.slot_offsets()[[0, 1, 3, 4]]
+    assert np.allclose(sub.slot_offsets(), full - full.mean(axis=0))
+    assert view_scenario(s, FleetView(members=(0, 1, 2, 3, 4)), ()) is s
+    # Levels of the view's stack map to the full fleet's log columns.
+    assert full_label(level_key("avoid_obstacle_1", view, 1)) == "avoid_obstacle_1"
+    assert full_label(level_key("avoid_obstacle_2", view, 1)) == "avoid_usv_3"  # the lost vessel
+    assert full_label(level_key("avoid_usv_3", view, 1)) == "avoid_usv_4"
+    assert full_label(level_key("formation", view, 1)) == "formation"
+
+
+# ---------------------------------------------------------------- closed loop, in one process
+
+
+def test_closed_loop_matches_the_offline_simulation(tmp_path: Path) -> None:
+    """The bridge at 2 Hz on five simulated Rovers, against ``musv.simulate`` at 10 Hz.
+
+    Tolerances as docs/live.md states them for the loopback test.
+    """
+    s = short_scenario(tmp_path)
+    offline = compute_metrics(simulate(s))
+    result = closed_loop(s, LiveConfig(), t_end=1000.0)
+    log = result.bridge.session_log()
+    live = compute_metrics(log)
+    assert log.completed and result.bridge.done
+    assert live.sailing_time_s == pytest.approx(offline.sailing_time_s, rel=0.05)
+    assert live.formation_rms_error_m == pytest.approx(offline.formation_rms_error_m, rel=0.10)
+    assert live.min_inter_vessel_distance_m == pytest.approx(offline.min_inter_vessel_distance_m, abs=0.5)
+    assert live.min_obstacle_clearance_m == pytest.approx(offline.min_obstacle_clearance_m, abs=0.5)
+    assert live.speed_bound_violations == 0
+    for sim in result.sims:
+        for r in sim.commands:
+            assert r.accepted and 0.0 <= r.speed_requested <= 1.0 + 1e-6
+    # The session log is musv run's format.
+    log.save(tmp_path / "session")
+    again = SimLog.load(tmp_path / "session")
+    assert again.model == "live" and again.n_steps == log.n_steps
+    assert compute_metrics(again).sailing_time_s == live.sailing_time_s
+
+
+def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path) -> None:
+    """USV 3's link is dead from 100 s to 200 s: it coasts until Rover's guided timeout, then
+    stops; USV 2, sailing behind it, keeps clear of it; back, it is stopped until three fresh
+    positions have come in, then rejoins, and every vessel arrives."""
+    s = short_scenario(tmp_path)
+    dead = (100.0, 200.0)
+    seen: list[tuple[float, list]] = []
+
+    def on_tick(bridge: Bridge, t: float) -> None:
+        seen.append((t, [tel.lost for tel in bridge.telemetry]))
+
+    result = closed_loop(s, LiveConfig(), t_end=1000.0, link_up=lambda i, t: i != 2 or not (
+        dead[0] <= t < dead[1]), on_tick=on_tick)
+    bridge = result.bridge
+    log = bridge.session_log()
+    assert bridge.done and log.completed  # every vessel, USV 3 too, arrived
+    events = log.meta["live"]["lost_events"]
+    assert [(e["vessel"], e["lost"]) for e in events] == [("USV3", True), ("USV3", False)]
+    lost_at, back_at = events[0]["t"], events[1]["t"]
+    assert lost_at == pytest.approx(dead[0] + 3.0, abs=0.6)  # --stale-after 3 s
+    assert dead[1] < back_at <= dead[1] + 1.5  # three positions at 4 Hz
+    # While lost, the others keep clear of where it really was.
+    sim3 = {round(a.t, 1): (a.north, a.east) for a in result.sims[2].actuators}
+    for i in (0, 1, 3, 4):
+        for a in result.sims[i].actuators:
+            if lost_at <= a.t <= back_at:
+                p3 = sim3[round(a.t, 1)]
+                assert math.hypot(a.north - p3[0], a.east - p3[1]) > 2.0 + 0.5
+    # USV 2 sails behind USV 3 and is the one that had to avoid it.
+    usv3 = log.labels.index("avoid_usv_3")
+    k = (log.time >= lost_at) & (log.time < back_at)
+    assert log.active[k, 1, usv3].any()
+    # Back on the link but not yet trusted: only stops.
+    back_cmds = [r for r in result.sims[2].commands if dead[1] <= r.t < back_at]
+    assert back_cmds and all(r.speed_requested == 0.0 for r in back_cmds)
+
+
+# ---------------------------------------------------------------- [live] table and command line
+
+
+def _scenario_text(tmp_path: Path, live: str) -> Path:
+    path = tmp_path / "s.toml"
+    path.write_text("[mission]\ntarget_m = [100.0, 0.0]\n[[vessel]]\nposition_m = [0.0, -10.0]\n"
+                    "[[vessel]]\nposition_m = [0.0, 10.0]\n" + live)
+    return path
+
+
+def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
+    ok = _scenario_text(tmp_path, '[live]\nconnections = ["udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600"]\n'
+                        'sysids = [3, 4]\nrate_hz = 4\ncommand = "attitude"\nposition = "global"\n'
+                        'origin_lat_deg = 47.0\norigin_lon_deg = 8.0\nstale_after_s = 2.0\n')
+    live = load_scenario(ok).live
+    assert live.connections == ("udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600")
+    assert live.sysids == (3, 4) and live.rate_hz == 4.0 and live.command == "attitude"
+    assert live.origin == (47.0, 8.0, 0.0) and live.stale_after == 2.0 and live.fresh_samples == 3
+    bad = {
+        'connections = ["udpin:0.0.0.0:14550"]': "live.connections: expected 2 MAVLink addresses",
+        'connections = ["udpin:0.0.0.0:14550", "udpin:host:0"]': "live.connections[1]: expected a port",
+        'connections = ["udpin:0.0.0.0:14550", "bluetooth"]': "live.connections[1]: expected udpin",
+        "sysids = [1, 1]": "live.sysids: expected a different",
+        'position = "global"': "live.position",
+        'comand = "velocity"': "did you mean 'command'",
+        "rate_hz = 0": "live.rate_hz",
+    }
+    for line, message in bad.items():
+        with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
+            parse_scenario({"mission": {"target_m": [100.0, 0.0]},
+                            "vessel": [{"position_m": [0.0, -10.0]}, {"position_m": [0.0, 10.0]}],
+                            "live": __import__("tomllib").loads(line)})
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    ([], "--connect: no vessel addresses"),
+    (["--connect", "udpin:127.0.0.1:14550"], "--connect: 1 address(es) for 2 vessels (USV1, USV2)"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:x"], "--connect #2 (USV2)"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--sysids", "1"],
+     "--sysids: expected 2 different"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--rate", "0"],
+     "rate: expected a rate"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--position", "global"],
+     "needs the frame's origin"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:203.0.113.300:14551"], "cannot open"),
+])
+def test_command_line_mistakes_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture, args: list,
+                                            message: str) -> None:
+    path = _scenario_text(tmp_path, "")
+    assert main(["live", str(path), "--out", str(tmp_path / "out"), "--wait", "1", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("musv: error: live: ") and message in err and "\n" not in err
+
+
+def test_missing_pymavlink_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pymavlink", None)
+    path = _scenario_text(tmp_path, "")
+    assert main(["live", str(path), "--connect", "udpin:127.0.0.1:1", "--connect", "udpin:127.0.0.1:2"]) == 2
+    assert capsys.readouterr().err.strip() == "musv: error: live: needs pymavlink: pip install 'musv[live]'"
+
+
+def test_a_vessel_that_never_answers_is_named(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from live_support import free_udp_port
+
+    path = _scenario_text(tmp_path, "")
+    ports = [free_udp_port(), free_udp_port()]
+    code = main(["live", str(path), "--out", str(tmp_path / "out"), "--wait", "0.5",
+                 *[a for p in ports for a in ("--connect", f"udpin:127.0.0.1:{p}")]])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "USV1 (system 1): no heartbeat, position, heading" in err and "\n" not in err
