@@ -1,32 +1,48 @@
-"""Benchmark: cost of one guidance step against fleet size, and ORCA on the same fleets.
+"""Benchmark: the guidance engine against fleet size and batch size, and ORCA on the same fleets.
 
-Prints, for each fleet size N: nanoseconds per vessel-step of musv's guidance
-step (target reaching, formation and collision avoidance active, random
-obstacles), the same for the ORCA step of the ``pyrvo`` package (RVO2) when it
-is installed, their ratio, and the peak memory of the process. Also prints the
-microseconds per step of one 5-vessel fleet (the paper's).
+Prints:
 
-Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000] [--repeat 5]``.
+* ns per vessel-step of one guidance step (target reaching, formation and
+  collision avoidance active, random obstacles) for fleets of N vessels, the
+  ORCA step of the ``pyrvo`` package (RVO2, an optional benchmark
+  dependency: ``pip install pyrvo``) on the same N, their ratio, and the
+  peak memory of the process so far;
+* µs per guidance step of one 5-vessel fleet, called from Python and inside
+  the compiled run loop (paper condition 1, ANSB);
+* ns per vessel-step of batches of 1000 and 10 000 five-vessel fleets;
+* the wall time of randomised runs of paper condition 1 (ANSB, kinematic,
+  to arrival).
+
+Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000 10000 100000] [--runs 10000]``.
 Not a test: numbers depend on the machine; docs/performance.md records them
-with the machine they came from.
+with the machine they came from. The first call of each kernel compiles it
+(or loads it from Numba's cache); every figure is taken after a warm-up.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
+import numba
 import numpy as np
 
-from musv.fleet import FleetState
+from musv.engine import Batch, Memory, plan
+from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
-from musv.scenario import GuidanceSpec, ObstacleSpec, Scenario, VesselSpec
+from musv.scenario import FormationSpec, GuidanceSpec, ObstacleSpec, Scenario, VesselSpec, load_scenario
 from musv.tasks import TASK_TYPES
 
+CONDITION1 = Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "condition1.toml"
 
-def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, FleetState]:
-    """N vessels spread over a square with 25 m per vessel, a few obstacles, a far target."""
+
+def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, np.ndarray, np.ndarray, np.ndarray]:
+    """N vessels spread over a square with 25 m per vessel, one obstacle per 50, a far target."""
     rng = np.random.default_rng(seed)
     side = 25.0 * np.sqrt(n)
     positions = rng.uniform(0.0, side, size=(n, 2))
@@ -38,21 +54,34 @@ def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, FleetState]:
         vessels=tuple(VesselSpec(f"USV{i + 1}", tuple(p), 0.0, 1.5) for i, p in enumerate(positions)),
         target=(side + 500.0, side / 2),
         obstacles=obstacles,
+        # A grid of slots 25 m apart, vessel k in slot k: an optimal assignment
+        # of 100 000 slots is a study of its own, not the step's cost.
+        formation=FormationSpec(shape="line_abreast", size=25.0, assignment="fixed"),
         guidance=GuidanceSpec(method="ansb", params=params),
     )
-    fleet = FleetState(positions, rng.uniform(-np.pi, np.pi, n), rng.uniform(0.0, 1.5, n))
-    return scenario, fleet
+    return scenario, positions, rng.uniform(-np.pi, np.pi, n), rng.uniform(0.0, 1.5, n)
 
 
-def time_musv(n: int, repeat: int) -> float:
-    """Seconds per guidance step for a fleet of ``n``."""
-    scenario, fleet = random_fleet(n)
-    guidance = Guidance.from_scenario(scenario)
-    memory = guidance.initial_memory(fleet)
-    _, memory = guidance.step(fleet, memory)  # warm-up
+def _spatial_obstacles(n: int) -> bool:
+    return n > 1000
+
+
+def time_engine(n: int, repeat: int) -> float:
+    """Seconds per guidance step (no diagnostics) for a random fleet of ``n``."""
+    scenario, pos, head, spd = random_fleet(n)
+    if _spatial_obstacles(n):
+        # Obstacles are few and far between in the field: keep those within
+        # reach of someone (the benchmark's stand-in for a chart query).
+        scenario = replace(scenario, obstacles=scenario.obstacles[:20])
+    g = Guidance.from_scenario(scenario)
+    batch = Batch.pack([g.tasks], g.v_max)
+    memory = Memory.initial(batch, head[None])
+    obstacles = batch.obstacles_at(0.0)
+    args = (batch, pos[None], head[None], spd[None], 0.0)
+    _, memory = plan(*args, memory, obstacles=obstacles)  # compile / load, warm up
     t0 = time.perf_counter()
     for _ in range(repeat):
-        _, memory = guidance.step(fleet, memory)
+        _, memory = plan(*args, memory, obstacles=obstacles)
     return (time.perf_counter() - t0) / repeat
 
 
@@ -62,13 +91,13 @@ def time_orca(n: int, repeat: int) -> float | None:
         import pyrvo
     except ImportError:
         return None
-    scenario, fleet = random_fleet(n)
+    scenario, pos, _, _ = random_fleet(n)
     # time step, neighbour distance, max neighbours, time horizons, radius, max speed
     sim = pyrvo.RVOSimulator(1.0, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
     goal = np.asarray(scenario.target)
-    for p in fleet.positions:
+    for p in pos:
         sim.add_agent((float(p[0]), float(p[1])))
-    for k, p in enumerate(fleet.positions):
+    for k, p in enumerate(pos):
         d = goal - p
         v = 1.5 * d / np.linalg.norm(d)
         sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
@@ -79,6 +108,41 @@ def time_orca(n: int, repeat: int) -> float | None:
     return (time.perf_counter() - t0) / repeat
 
 
+def time_batch(n_fleets: int, repeat: int) -> float:
+    """Seconds per guidance step of ``n_fleets`` randomised condition-1 fleets at their start."""
+    runs = randomised_condition1(n_fleets, seed=1)
+    guidances = [Guidance.from_scenario(s) for s in runs]
+    batch = Batch.pack([g.tasks for g in guidances], np.stack([g.v_max for g in guidances]))
+    pos = np.stack([s.initial_positions() for s in runs])
+    head, spd = np.zeros((n_fleets, 5)), np.zeros((n_fleets, 5))
+    memory = Memory.initial(batch, head)
+    obstacles = batch.obstacles_at(0.0)
+    plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles)
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles)
+    return (time.perf_counter() - t0) / repeat
+
+
+def randomised_condition1(n_runs: int, seed: int = 0) -> list[Scenario]:
+    """Paper condition 1 (ANSB) with every start position moved by up to 5 m and the
+    obstacle by up to 10 m per axis, uniformly at random."""
+    base = load_scenario(CONDITION1)
+    rng = np.random.default_rng(seed)
+    shift_v = rng.uniform(-5.0, 5.0, (n_runs, len(base.vessels), 2))
+    shift_o = rng.uniform(-10.0, 10.0, (n_runs, len(base.obstacles), 2))
+    out = []
+    for r in range(n_runs):
+        vessels = tuple(replace(v, position=(v.position[0] + shift_v[r, i, 0],
+                                             v.position[1] + shift_v[r, i, 1]))
+                        for i, v in enumerate(base.vessels))
+        obstacles = tuple(replace(o, centre=(o.centre[0] + shift_o[r, k, 0],
+                                             o.centre[1] + shift_o[r, k, 1]))
+                          for k, o in enumerate(base.obstacles))
+        out.append(replace(base, vessels=vessels, obstacles=obstacles))
+    return out
+
+
 def peak_memory_mb() -> float:
     """Peak resident memory of this process so far [MB] (Linux ru_maxrss is in kB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -86,21 +150,57 @@ def peak_memory_mb() -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000, 10_000, 100_000])
+    parser.add_argument("--batches", type=int, nargs="+", default=[1000, 10_000])
+    parser.add_argument("--runs", type=int, default=10_000,
+                        help="randomised condition-1 runs to arrival (0: skip)")
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
+    print(f"musv engine benchmark: {os.cpu_count()} CPUs, Numba {numba.__version__} "
+          f"({numba.get_num_threads()} threads), NumPy {np.__version__}, Python "
+          f"{sys.version.split()[0]}", flush=True)
 
-    single = time_musv(5, 2000)
-    print(f"one 5-vessel fleet: {single * 1e6:.1f} us per guidance step")
-    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA ns/vessel-step':>20} {'musv/ORCA':>10} "
-          f"{'peak MB':>9}")
+    single = time_engine(5, 20_000)
+    base = load_scenario(CONDITION1)
+    run_kinematic([base])  # warm-up
+    t0 = time.perf_counter()
+    alone = run_kinematic([base] * 50, parallel=False)
+    in_loop = (time.perf_counter() - t0) / alone.steps.sum()
+    print(f"one 5-vessel fleet: {single * 1e6:.1f} us per guidance step called from Python, "
+          f"{in_loop * 1e6:.2f} us per step in the compiled run loop (condition 1, ANSB)", flush=True)
+
+    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA ns/vessel-step':>20} {'ORCA/musv':>10} "
+          f"{'peak MB':>9}", flush=True)
     for n in args.sizes:
-        repeat = max(1, min(args.repeat * 100, 20000 // n))
-        t_musv = time_musv(n, repeat)
-        t_orca = time_orca(n, repeat)
+        repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
+        t_musv = time_engine(n, repeat)
+        t_orca = time_orca(n, max(1, repeat // 10))
         orca = f"{t_orca / n * 1e9:20.0f}" if t_orca is not None else f"{'(no pyrvo)':>20}"
-        ratio = f"{t_musv / t_orca:10.1f}" if t_orca else f"{'':>10}"
-        print(f"{n:8d} {t_musv / n * 1e9:20.0f} {orca} {ratio} {peak_memory_mb():9.0f}")
+        ratio = f"{t_orca / t_musv:10.1f}" if t_orca else f"{'':>10}"
+        print(f"{n:8d} {t_musv / n * 1e9:20.1f} {orca} {ratio} {peak_memory_mb():9.0f}", flush=True)
+
+    for n_fleets in args.batches:
+        t = time_batch(n_fleets, max(3, 20_000 // n_fleets))
+        print(f"batch of {n_fleets} five-vessel fleets: {t * 1e3:.2f} ms per step, "
+              f"{t / (5 * n_fleets) * 1e9:.1f} ns per vessel-step", flush=True)
+
+    if args.runs:
+        t0 = time.perf_counter()
+        runs = randomised_condition1(args.runs)
+        t1 = time.perf_counter()
+        summary = run_kinematic(runs)
+        t2 = time.perf_counter()
+        ok = summary.arrived
+        print(f"{args.runs} randomised runs of condition 1 (ANSB, kinematic, to arrival): "
+              f"{t2 - t1:.1f} s to run ({t1 - t0:.1f} s to build the scenarios), "
+              f"{summary.steps.sum() / (t2 - t1) / 1e6:.2f} M fleet-steps/s; "
+              f"{ok.mean() * 100:.1f} % arrived, sailing time median "
+              f"{np.nanmedian(summary.sailing_time_s):.0f} s "
+              f"(5-95 %: {np.nanpercentile(summary.sailing_time_s, 5):.0f}-"
+              f"{np.nanpercentile(summary.sailing_time_s, 95):.0f} s), closest two vessels "
+              f"{np.nanmin(summary.min_inter_vessel_distance_m):.2f} m, closest to the obstacle "
+              f"{np.nanmin(summary.min_obstacle_clearance_m):.2f} m; peak memory "
+              f"{peak_memory_mb():.0f} MB", flush=True)
 
 
 if __name__ == "__main__":

@@ -104,13 +104,31 @@ def test_onset_distance_taken_at_start_and_released_at_end():
     fleet = FleetState.at_rest(np.array([[0.0, 22.0]]))
     mem = g.initial_memory(fleet)
     out, mem = g.step(fleet, mem)
-    assert np.isclose(mem.onset_error[0][0, 0], 2.0)  # d - D_a0 = 24 - 22
+    assert mem.instance[0, 0] == 0  # obstacle 1
+    assert np.isclose(mem.onset[0, 0], 2.0)  # d - D_a0 = 24 - 22
     assert np.isclose(out.task_velocity[0, 0, 1], 1.5)  # v_max at onset
     out, mem = g.step(FleetState.at_rest(np.array([[0.0, 23.0]])), mem)
-    assert np.isclose(mem.onset_error[0][0, 0], 2.0)  # kept while active
+    assert np.isclose(mem.onset[0, 0], 2.0)  # kept while active
     assert np.isclose(out.task_velocity[0, 0, 1], 0.75)
     out, mem = g.step(FleetState.at_rest(np.array([[0.0, 25.0]])), mem)
-    assert np.isnan(mem.onset_error[0][0, 0])  # released
+    assert mem.instance[0, 0] == -1 and np.isnan(mem.onset[0, 0])  # released
+
+
+def test_vessel_onset_follows_the_other_vessel_not_its_slot():
+    # USV3 starts avoiding USV2, then USV1 comes close too: USV1 takes the
+    # first slot (ascending numbers) and USV2's onset must move with it.
+    s = make_scenario([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]], target=(100, 0), safe=5.0)
+    g = Guidance.from_scenario(s)
+    p = np.array([[50.0, 0.0], [0.0, 4.0], [0.0, 0.0]])
+    mem = g.initial_memory(FleetState.at_rest(p))
+    _, mem = g.step(FleetState.at_rest(p), mem)
+    assert list(mem.instance[2, :2]) == [1, -1]  # no obstacle: vessel j is j
+    assert np.isclose(mem.onset[2, 0], 1.0)  # d - D_a0 = 5 - 4
+    p[0] = [0.0, -2.0]
+    _, mem = g.step(FleetState.at_rest(p), mem)
+    assert list(mem.instance[2, :2]) == [0, 1]
+    assert np.isclose(mem.onset[2, 0], 3.0)  # USV1's own onset, 5 - 2
+    assert np.isclose(mem.onset[2, 1], 1.0)  # USV2's kept
 
 
 def test_several_avoidances_at_once_are_all_in_the_stack():

@@ -1,19 +1,20 @@
 """The guidance law on its own: fleet state in, planned velocities out.
 
 :class:`Guidance` is everything the NSB/ANSB guidance needs that does not change
-during a mission (the ordered tasks, the fusion, the bound). Its
-:meth:`Guidance.step` is a pure function of the fleet's state and a
+during a mission (the ordered tasks per mission leg, the fusion, the bound).
+Its :meth:`Guidance.step` is a pure function of the fleet's state and a
 :class:`GuidanceMemory`, the only thing carried between calls (the onset
-errors ``d - D_a0`` of eq. 13 and the last heading command). The simulator is
-one caller; a bridge to real boats is another.
+errors ``d - D_a0`` of eq. 13, the last heading command and the mission leg).
+The simulator is one caller; a bridge to real boats is another.
 
-One step, for all vessels at once:
+One step, for all vessels at once, is one call of the engine
+(:mod:`musv.engine`) on a batch of one fleet:
 
 1. every task is evaluated (eq. 8) with its gain law;
 2. the active instances are fused in priority order by null-space projection
-   (eq. 4, :func:`musv.nsb.fuse`);
+   (eq. 4, :mod:`musv.nsb.fusion`);
 3. under ANSB the fused speed is bounded by each vessel's ``v_max`` keeping
-   priority (:func:`musv.nsb.bound_speed`);
+   priority (:mod:`musv.nsb.speed_bound`);
 4. the expected heading (eq. 7) and speed are derived.
 """
 
@@ -23,12 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from musv.commands import heading_speed_command
+from musv.engine import Batch, Memory, plan
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
-from musv.nsb import FusionResult, bound_speed, fuse
 from musv.scenario.schema import GuidanceSpec, Scenario
-from musv.tasks import TASK_TYPES, Task, TaskEval
+from musv.tasks import TASK_TYPES, Task
 
 
 @dataclass(frozen=True)
@@ -36,14 +36,17 @@ class GuidanceMemory:
     """What the guidance remembers between steps.
 
     Attributes:
-        onset_error: one (N, K_task) array per task: the error norm each
-            instance had when it became active (``d - D_a0`` for avoidance,
-            eq. 13), NaN while inactive.
+        instance: (N, K) the avoidance instances acting on each vessel, in
+            stack order: obstacle ``k`` as ``k``, vessel ``j`` as ``M + j``
+            (-1: an empty slot).
+        onset: (N, K) their onset errors ``d - D_a0`` (eq. 13), taken when
+            each became active.
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
         leg: the mission leg being sailed (0 first; the last leg is the target).
     """
 
-    onset_error: tuple[FloatArray, ...]
+    instance: np.ndarray
+    onset: FloatArray
     heading: FloatArray
     leg: int = 0
 
@@ -114,6 +117,14 @@ class Guidance:
         return cls(leg_tasks=tuple(legs), v_max=scenario.v_max(), spec=spec,
                    waypoints=scenario.waypoints(), arrival_radii=np.array(radii))
 
+    def __post_init__(self) -> None:
+        # The engine's packed form of each leg (a batch of one fleet).
+        batches = tuple(
+            Batch.pack([tasks], self.v_max, projection=self.spec.projection,
+                       bounded=self.spec.bounded, hold_speed=self.spec.heading_hold_speed)
+            for tasks in self.leg_tasks)
+        object.__setattr__(self, "_batches", batches)
+
     @property
     def tasks(self) -> tuple[Task, ...]:
         """The behaviours of the first leg (every leg has the same kinds, in the same order)."""
@@ -126,9 +137,8 @@ class Guidance:
 
     def initial_memory(self, fleet: FleetState) -> GuidanceMemory:
         """Memory for the first step: nothing active yet, headings as the fleet's."""
-        n = fleet.n_vessels
-        onset = tuple(np.full((n, t.n_instances), np.nan) for t in self.tasks)
-        return GuidanceMemory(onset_error=onset, heading=fleet.headings.copy())
+        m = Memory.initial(self._batches[0], fleet.headings[None])
+        return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0])
 
     def step(
         self, fleet: FleetState, memory: GuidanceMemory
@@ -142,64 +152,20 @@ class Guidance:
         Returns:
             The plan, and the memory to pass to the next call.
         """
-        evals: list[TaskEval] = []
-        onsets: list[FloatArray] = []
-        tasks = self.leg_tasks[memory.leg]
-        for task, onset in zip(tasks, memory.onset_error, strict=True):
-            ev = task.evaluate(fleet, onset, self.v_max)
-            # An instance's onset error is taken when it becomes active and
-            # released when it ends (D_a0 of eq. 13).
-            onsets.append(np.where(ev.active, np.where(np.isnan(onset), ev.error, onset), np.nan))
-            evals.append(ev)
-        # Every instance is a level of its own, in task order then instance order.
-        jacobians = [ev.jacobian[:, k] for ev in evals for k in range(ev.jacobian.shape[1])]
-        velocities = [ev.velocity[:, k] for ev in evals for k in range(ev.velocity.shape[1])]
-        active = np.concatenate([ev.active for ev in evals], axis=1)
-        # A level no vessel has active is exactly a no-op (J = 0, v = 0: its
-        # projector is I, its contribution 0), so it is left out of the fusion.
-        kept = np.flatnonzero(active.any(axis=0))
-        if kept.size == 0:
-            kept = np.array([len(velocities) - 1])
-        fused_kept = fuse([jacobians[k] for k in kept], [velocities[k] for k in kept],
-                          self.spec.projection)
-        n, n_levels = active.shape
-        contributions = np.zeros((n, n_levels, 2))
-        contributions[:, kept] = fused_kept.contributions
-        if self.spec.bounded and self.spec.projection == "weighted":
-            # A weight-based helm has no priorities to keep: scale the whole sum.
-            size = np.linalg.norm(fused_kept.velocity, axis=-1)
-            factor = np.minimum(1.0, self.v_max / np.maximum(size, 1e-300))
-            scale = np.broadcast_to(factor[:, None], (n, n_levels)).copy()
-            velocity = fused_kept.velocity * factor[:, None]
-        elif self.spec.bounded:
-            scale_kept, velocity = bound_speed(fused_kept.contributions, self.v_max)
-            # A left-out level is scaled as the bound would have scaled a zero
-            # contribution there: whole while nothing above it was cut, else dropped.
-            scale = np.ones((n, n_levels))
-            cut = np.zeros(n, dtype=bool)
-            j = 0
-            for k in range(n_levels):
-                if j < kept.size and kept[j] == k:
-                    scale[:, k] = scale_kept[:, j]
-                    cut |= scale_kept[:, j] < 1.0
-                    j += 1
-                else:
-                    scale[:, k] = np.where(cut, 0.0, 1.0)
-        else:
-            scale, velocity = np.ones((n, n_levels)), fused_kept.velocity
-        fused = FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))
-        heading, speed = heading_speed_command(
-            velocity, memory.heading, self.spec.heading_hold_speed
-        )
+        batch = self._batches[memory.leg]
+        engine_memory = Memory(instance=memory.instance[None], onset=memory.onset[None],
+                               heading=memory.heading[None])
+        p, m = plan(batch, fleet.positions[None], fleet.headings[None], fleet.speeds[None],
+                    fleet.time, engine_memory, diagnostics=True)
         out = GuidanceOutput(
-            velocity=velocity,
-            heading=heading,
-            speed=speed,
-            unbounded_velocity=fused_kept.velocity,
-            task_velocity=np.stack(velocities, axis=1),
-            contribution=fused.contributions * scale[..., None],
-            active=active,
-            scale=scale,
+            velocity=p.velocity[0],
+            heading=p.heading[0],
+            speed=p.speed[0],
+            unbounded_velocity=p.unbounded_velocity[0],
+            task_velocity=p.task_velocity[0],
+            contribution=p.contribution[0],
+            active=p.active[0],
+            scale=p.scale[0],
             labels=self.labels,
             leg=memory.leg,
         )
@@ -208,4 +174,5 @@ class Guidance:
             centre = fleet.positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
-        return out, GuidanceMemory(onset_error=tuple(onsets), heading=heading, leg=leg)
+        return out, GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0],
+                                   leg=leg)

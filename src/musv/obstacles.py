@@ -14,18 +14,24 @@ waypoints (linear between them, held after the last), e.g. a vessel that is
 not part of the formation. Its velocity feeds the same moving-obstacle
 compensation as other vessels (:mod:`musv.tasks.avoidance`).
 
-Shapely, the standard geometry library, checks polygons (a self-intersecting
-outline is refused) and answers point-in-polygon; distances are plain NumPy,
-vectorised over vessels and edges.
+Shapely, the standard geometry library, checks polygons when a scenario is
+read (a self-intersecting outline is refused). The distance itself is
+:func:`obstacle_boundary`, compiled, for one point and one obstacle: the
+guidance engine calls it per vessel, and :func:`boundary` maps it over a fleet.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from musv.geometry import TINY, FloatArray
+
+#: Engine codes of the obstacle shapes.
+CIRCLE, POLYGON = 0, 1
 
 #: Closer than this to a polygon's outline counts as on it [m]: the edge normal is used.
 ON_BOUNDARY = 1e-9
@@ -89,6 +95,116 @@ def spec_moves(spec: dict) -> bool:
     return spec["shape"] == "circle" and (bool(spec["track"]) or tuple(spec["velocity"]) != (0, 0))
 
 
+@njit(cache=True)
+def obstacle_boundary(px: float, py: float, shape: int, cx: float, cy: float, radius: float,
+                      poly: np.ndarray, start: int, stop: int) -> tuple[float, float, float]:
+    """Signed boundary distance and outward normal of one obstacle, seen from ``(px, py)``.
+
+    Args:
+        shape: :data:`CIRCLE` (centre ``(cx, cy)``, ``radius``) or :data:`POLYGON`
+            (outline ``poly[start:stop]``, not repeated at the end).
+
+    Returns:
+        ``(distance, nx, ny)``: [m], negative inside; the unit vector pointing
+        away from the obstacle (toward the nearest boundary point from
+        inside). On a circle's centre it is +x; on a polygon's outline, the
+        edge's own outward normal.
+    """
+    if shape == CIRCLE:
+        return circle_boundary(px, py, cx, cy, radius)
+    return polygon_boundary_point(px, py, poly, start, stop)
+
+
+@njit(cache=True)
+def circle_boundary(px: float, py: float, cx: float, cy: float,
+                    radius: float) -> tuple[float, float, float]:
+    """:func:`obstacle_boundary` of a circle: ``|p - c| - r`` and the radial unit vector (+x on c)."""
+    rx, ry = px - cx, py - cy
+    r = math.sqrt(rx * rx + ry * ry)
+    if r > TINY:
+        return r - radius, rx / r, ry / r
+    return r - radius, 1.0, 0.0
+
+
+@njit(cache=True)
+def polygon_boundary_point(px: float, py: float, poly: np.ndarray, start: int,
+                           stop: int) -> tuple[float, float, float]:
+    """:func:`obstacle_boundary` of the polygon ``poly[start:stop]``."""
+    n = stop - start
+    best, gx, gy, ex, ey = math.inf, 0.0, 0.0, 0.0, 0.0
+    inside = False
+    area2 = 0.0
+    for k in range(n):
+        ax, ay = poly[start + k, 0], poly[start + k, 1]
+        bx, by = poly[start + (k + 1) % n, 0], poly[start + (k + 1) % n, 1]
+        abx, aby = bx - ax, by - ay
+        area2 += ax * by - bx * ay
+        t = ((px - ax) * abx + (py - ay) * aby) / max(abx * abx + aby * aby, TINY)
+        t = min(max(t, 0.0), 1.0)
+        qx, qy = px - (ax + t * abx), py - (ay + t * aby)
+        dist = math.sqrt(qx * qx + qy * qy)
+        if dist < best:
+            best, gx, gy, ex, ey = dist, qx, qy, abx, aby
+        # Even-odd ray casting toward +x: which side of the outline the point is on.
+        if (ay > py) != (by > py) and px < ax + (py - ay) * abx / (by - ay):
+            inside = not inside
+    if best > ON_BOUNDARY:
+        # Away from the outline the normal is the direction from the nearest
+        # boundary point to the point, reversed inside.
+        sign = -1.0 if inside else 1.0
+        return sign * best, sign * gx / best, sign * gy / best
+    # On the outline: the edge's outward normal; the orientation decides which side is out.
+    ox, oy = (ey, -ex) if area2 > 0.0 else (-ey, ex)
+    size = max(math.sqrt(ox * ox + oy * oy), TINY)
+    return best, ox / size, oy / size
+
+
+@njit(cache=True)
+def _boundary_fleet(points: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
+                    index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n, m = points.shape[0], shapes.shape[0]
+    dist = np.empty((n, m))
+    normal = np.empty((n, m, 2))
+    for i in range(n):
+        for k in range(m):
+            dist[i, k], normal[i, k, 0], normal[i, k, 1] = obstacle_boundary(
+                points[i, 0], points[i, 1], shapes[k], circles[k, 0], circles[k, 1], circles[k, 2],
+                poly, index[k], index[k + 1])
+    return dist, normal
+
+
+def pack_obstacles(obstacles: tuple[Obstacle, ...], t: float) -> tuple[np.ndarray, np.ndarray,
+                                                                       np.ndarray, np.ndarray,
+                                                                       np.ndarray]:
+    """The obstacles at time ``t`` as the arrays :func:`obstacle_boundary` reads.
+
+    Returns:
+        ``(shapes, circles, velocities, poly, index)``: (M,) shape codes;
+        (M, 4) ``(cx, cy, radius, safe distance)`` [m] (a polygon's safe
+        distance is its influence radius beyond the outline); (M, 2) [m/s]
+        velocities; (V, 2) every polygon's outline, obstacle ``k`` at
+        ``poly[index[k]:index[k + 1]]``.
+    """
+    m = len(obstacles)
+    shapes = np.array([POLYGON if o.shape == "polygon" else CIRCLE for o in obstacles], dtype=np.int64)
+    circles = np.zeros((m, 4))
+    velocities = np.zeros((m, 2))
+    outlines = []
+    index = np.zeros(m + 1, dtype=np.int64)
+    for k, o in enumerate(obstacles):
+        if o.shape == "polygon":
+            outlines.append(np.asarray(o.vertices, dtype=float).reshape(-1, 2))
+            index[k + 1] = index[k] + len(o.vertices)
+        else:
+            circles[k, :2] = o.centre_at(t)
+            velocities[k] = o.velocity_at(t)
+            index[k + 1] = index[k]
+        circles[k, 2] = o.radius
+        circles[k, 3] = o.safe_distance
+    poly = np.concatenate(outlines) if outlines else np.zeros((0, 2))
+    return shapes, circles, velocities, poly, index
+
+
 def polygon_boundary(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Signed distance to a polygon's boundary and the outward unit normal.
 
@@ -101,32 +217,11 @@ def polygon_boundary(points: FloatArray, vertices: FloatArray) -> tuple[FloatArr
         pointing away from the polygon (toward the nearest boundary point from
         inside). On the boundary itself the edge's outward normal is used.
     """
-    import shapely
-
-    a = vertices
-    b = np.roll(vertices, -1, axis=0)
-    ab = b - a  # (V, 2)
-    ap = points[:, None, :] - a[None, :, :]  # (N, V, 2)
-    t = np.clip(np.sum(ap * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), TINY), 0.0, 1.0)
-    nearest = a[None] + t[..., None] * ab[None]  # (N, V, 2)
-    gap = points[:, None, :] - nearest
-    dist = np.sqrt(np.sum(gap * gap, axis=-1))
-    k = np.argmin(dist, axis=1)
-    rows = np.arange(points.shape[0])
-    d = dist[rows, k]
-    g = gap[rows, k]
-    inside = shapely.contains_xy(shapely.Polygon(vertices), points[:, 0], points[:, 1])
-    # The edge's own outward normal, for points on the boundary (g = 0); the
-    # outline's orientation decides which side is out.
-    edge = ab[k]
-    signed_area = 0.5 * np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])
-    out = np.column_stack([edge[:, 1], -edge[:, 0]]) * (1.0 if signed_area > 0 else -1.0)
-    out = out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), TINY)
-    # Away from the boundary the normal is the direction from the nearest
-    # boundary point to the vessel, reversed inside; on it, the edge's own.
-    toward = g / np.maximum(d, TINY)[:, None]
-    normal = np.where(d[:, None] > ON_BOUNDARY, np.where(inside[:, None], -toward, toward), out)
-    return np.where(inside, -d, d), normal
+    v = np.ascontiguousarray(vertices, dtype=float)
+    dist, normal = _boundary_fleet(
+        np.ascontiguousarray(points, dtype=float).reshape(-1, 2), np.array([POLYGON]),
+        np.zeros((1, 4)), v, np.array([0, len(v)]))
+    return dist[:, 0], normal[:, 0]
 
 
 def boundary(obstacles: tuple[Obstacle, ...], points: FloatArray, t: float
@@ -141,18 +236,7 @@ def boundary(obstacles: tuple[Obstacle, ...], points: FloatArray, t: float
     Returns:
         ``(distance, normal, velocity)``: (N, M) [m], (N, M, 2), (M, 2) [m/s].
     """
-    n, m = points.shape[0], len(obstacles)
-    dist = np.empty((n, m))
-    normal = np.empty((n, m, 2))
-    vel = np.zeros((m, 2))
-    for k, o in enumerate(obstacles):
-        if o.shape == "polygon":
-            dist[:, k], normal[:, k] = polygon_boundary(points, np.asarray(o.vertices, dtype=float))
-            continue
-        rel = points - o.centre_at(t)
-        r = np.sqrt(np.sum(rel * rel, axis=-1))
-        # On the centre itself there is no direction: push along +x.
-        normal[:, k] = np.where(r[:, None] > TINY, rel / np.maximum(r, TINY)[:, None], [1.0, 0.0])
-        dist[:, k] = r - o.radius
-        vel[k] = o.velocity_at(t)
-    return dist, normal, vel
+    shapes, circles, velocities, poly, index = pack_obstacles(tuple(obstacles), t)
+    dist, normal = _boundary_fleet(np.ascontiguousarray(points, dtype=float).reshape(-1, 2),
+                                   shapes, circles, poly, index)
+    return dist, normal, velocities

@@ -18,7 +18,7 @@ def jacobians(rows: int):
 
 
 @settings(max_examples=200, deadline=None)
-@given(jac=st.one_of(jacobians(1), jacobians(2), jacobians(3)))
+@given(jac=st.one_of(jacobians(1), jacobians(2)))
 def test_projector_is_symmetric_idempotent_and_annihilated_by_j(jac):
     n = null_projector(jac)
     assert np.allclose(n @ n, n, atol=1e-9)
@@ -27,7 +27,7 @@ def test_projector_is_symmetric_idempotent_and_annihilated_by_j(jac):
 
 
 @settings(max_examples=200, deadline=None)
-@given(jac=st.one_of(jacobians(1), jacobians(2), jacobians(3)))
+@given(jac=st.one_of(jacobians(1), jacobians(2)))
 def test_pinv_satisfies_penrose_conditions(jac):
     jp = pinv(jac)
     tol = 1e-7 * (1 + np.abs(jac).max()) ** 2
@@ -53,3 +53,23 @@ def test_matches_numpy_on_full_rank():
     rng = np.random.default_rng(1)
     j = rng.normal(size=(5, 2, 2))
     assert np.allclose(pinv(j), np.linalg.pinv(j))
+
+
+@settings(max_examples=200, deadline=None)
+@given(jac=st.one_of(jacobians(1), jacobians(2)))
+def test_matches_numpy_svd_pinv(jac):
+    # The closed forms against LAPACK's SVD, rank-deficient stacks included.
+    assert np.allclose(pinv(jac), np.linalg.pinv(jac, rcond=1e-12), atol=1e-7)
+
+
+def test_rank_one_square_matrix_is_not_inverted():
+    j = np.array([[[1.0, 2.0], [2.0, 4.0]]])
+    assert np.allclose(pinv(j), np.linalg.pinv(j))
+    assert np.allclose(null_projector(j)[0], np.eye(2) - np.outer([1, 2], [1, 2]) / 5.0)
+
+
+def test_a_task_of_more_than_two_rows_is_refused():
+    import pytest
+
+    with pytest.raises(ValueError, match="m in"):
+        pinv(np.zeros((1, 3, 2)))

@@ -2,23 +2,36 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+from types import SimpleNamespace
+
 import numpy as np
 from helpers import make_scenario
 
-from musv.fleet import FleetState
+from musv.engine import Batch, Memory, plan
 from musv.guidance import Guidance
 from musv.scenario import ObstacleSpec
 from musv.tasks import CollisionAvoidance, CooperativeFormation, TargetReaching
 from musv.tasks.gains import ConstantGain, OnsetGain, SoftSaturationGain
+from musv.tasks.target import target_distance
 
 
 def _eval(task, positions, onset=None, v_max=1.5, headings=None, speeds=None):
-    n = len(positions)
-    fleet = FleetState(np.asarray(positions, float),
-                       np.zeros(n) if headings is None else headings,
-                       np.zeros(n) if speeds is None else speeds)
-    onset = np.full((n, task.n_instances), np.nan) if onset is None else onset
-    return task.evaluate(fleet, onset, np.full(n, v_max))
+    """One task alone through the engine: each instance's own velocity (eq. 8) and activity."""
+    p = np.asarray(positions, float)
+    n = len(p)
+    batch = Batch.pack([[task]], np.full(n, v_max), bounded=False)
+    head = np.zeros(n) if headings is None else np.asarray(headings, float)
+    spd = np.zeros(n) if speeds is None else np.asarray(speeds, float)
+    memory = Memory.initial(batch, head[None])
+    if onset is not None:  # obstacle k's onset error (eq. 13's d - D_a0), in slot k
+        onset = np.asarray(onset, float)[:, : batch.n_obstacles]
+        instance, value = memory.instance.copy(), memory.onset.copy()
+        instance[0, :, : onset.shape[1]] = np.arange(onset.shape[1])
+        value[0, :, : onset.shape[1]] = onset
+        memory = replace(memory, instance=instance, onset=value)
+    out, _ = plan(batch, p[None], head[None], spd[None], 0.0, memory, diagnostics=True)
+    return SimpleNamespace(velocity=out.task_velocity[0], active=out.active[0])
 
 
 def test_target_nsb_is_eq9_with_constant_gain():
@@ -31,21 +44,20 @@ def test_target_ansb_speed_is_eq10():
     # D = 30 m, r_c = 40 m: |v_c| = 1.5 * 30 / 50 = 0.9 m/s toward the goal.
     t = TargetReaching(goals=np.array([[30.0, 0.0]]), gain_law=SoftSaturationGain(40.0))
     ev = _eval(t, [[0.0, 0.0]])
-    assert np.allclose(ev.velocity[0, 0], [0.9, 0.0])
-    assert np.isclose(ev.gain[0, 0], 1.5 / 50.0)
+    assert np.allclose(ev.velocity[0, 0], [0.9, 0.0])  # lambda_c = 1.5 / 50 1/s
 
 
 def test_target_on_goal_is_finite_and_unconstrained():
     t = TargetReaching(goals=np.array([[5.0, 5.0]]), gain_law=SoftSaturationGain(40.0))
     ev = _eval(t, [[5.0, 5.0]])
     assert np.array_equal(ev.velocity, np.zeros((1, 1, 2)))
-    assert np.array_equal(ev.jacobian, np.zeros((1, 1, 1, 2)))
+    assert target_distance(5.0, 5.0, 5.0, 5.0) == (0.0, 0.0, 0.0)
 
 
 def _avoid(law, safe=24.0, centre=(0.0, 0.0)):
     return CollisionAvoidance(
         obstacles=(ObstacleSpec(centre, safe - 4.0, 4.0),),
-        vessel_safe_distance=5.0, mask=np.zeros((1, 1), bool), gain_law=law)
+        vessel_safe_distance=5.0, n_vessels=1, gain_law=law)
 
 
 def test_avoidance_nsb_is_eq12_radially_out():
@@ -68,7 +80,6 @@ def test_avoidance_inactive_outside_safe_distance():
     ev = _eval(_avoid(OnsetGain()), [[24.5, 0.0]])
     assert not ev.active[0, 0]
     assert np.array_equal(ev.velocity[0, 0], np.zeros(2))
-    assert np.array_equal(ev.jacobian[0, 0], np.zeros((1, 2)))
 
 
 def test_formation_is_eq15_with_sign_toward_slot():
@@ -93,8 +104,7 @@ def test_formation_error_is_translation_invariant():
 def test_vessel_motion_compensation_adds_closing_speed():
     a = CollisionAvoidance(
         obstacles=(),
-        vessel_safe_distance=5.0, mask=np.array([[False, False], [True, False]]),
-        gain_law=ConstantGain(0.025))
+        vessel_safe_distance=5.0, n_vessels=2, rule="logical", gain_law=ConstantGain(0.025))
     # USV1 at the origin sailing +x at 1 m/s toward USV2 at (4, 0).
     ev = _eval(a, [[0.0, 0.0], [4.0, 0.0]], headings=np.zeros(2), speeds=np.array([1.0, 0.0]))
     assert np.allclose(ev.velocity[1, 0], [1.0 + 0.025, 0.0])

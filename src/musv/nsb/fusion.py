@@ -22,8 +22,13 @@ velocities ``v_k``, the fused velocity is a sum of *contributions*
     the priority analysis compares against.
 
 An inactive task enters with ``J = 0`` and ``v = 0``: its pseudo-inverse is 0,
-its projector the identity, so it is exactly a no-op and every vessel can share
-one stack shape.
+its projector the identity, so it is exactly a no-op; the engine therefore
+leaves a vessel's inactive levels out of its own stack.
+
+:func:`project_step` is one step down the stack (``P_{k-1} -> P_k``) on
+scalars, compiled: the guidance engine (:mod:`musv.engine.plan`) calls it per
+vessel and level, :func:`fuse_levels` runs it down one vessel's stack, and
+:func:`fuse` maps that over a fleet for NumPy callers.
 """
 
 from __future__ import annotations
@@ -31,11 +36,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from musv.geometry import FloatArray
-from musv.nsb.pinv import null_projector
+from musv.nsb.pinv import RANK_TOL, rowspace_projector_2x2
 
 PROJECTIONS = ("successive", "augmented", "weighted")
+#: Engine codes of :data:`PROJECTIONS`, in that order.
+SUCCESSIVE, AUGMENTED, WEIGHTED = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -52,6 +60,66 @@ class FusionResult:
     velocity: FloatArray
 
 
+@njit(cache=True)
+def project_step(p00: float, p01: float, p10: float, p11: float, a: float, b: float, c: float,
+                 d: float, projection: int) -> tuple[float, float, float, float]:
+    """The projector below a level, from the one above it (``P_{k-1}``) and its Jacobian ``J_k``.
+
+    Args:
+        p00, p01, p10, p11: ``P_{k-1}``, row-major (``I`` above the first level).
+        a, b, c, d: ``J_k``, row-major (a rank-1 task's second row is zero).
+        projection: :data:`SUCCESSIVE` or :data:`AUGMENTED`.
+
+    Returns:
+        ``P_k``, row-major.
+    """
+    if projection == SUCCESSIVE:
+        # P_k = P_{k-1} N_k with N_k = I - J_k^+ J_k.
+        r00, r01, r10, r11 = rowspace_projector_2x2(a, b, c, d, RANK_TOL)
+        n00, n01, n10, n11 = 1.0 - r00, -r01, -r10, 1.0 - r11
+        return (p00 * n00 + p01 * n10, p00 * n01 + p01 * n11,
+                p10 * n00 + p11 * n10, p10 * n01 + p11 * n11)
+    # P_k = P_{k-1} - (J_k P_{k-1})^+ (J_k P_{k-1}): remove the row space of J_k P.
+    q00, q01 = a * p00 + b * p10, a * p01 + b * p11
+    q10, q11 = c * p00 + d * p10, c * p01 + d * p11
+    r00, r01, r10, r11 = rowspace_projector_2x2(q00, q01, q10, q11, RANK_TOL)
+    return p00 - r00, p01 - r01, p10 - r10, p11 - r11
+
+
+@njit(cache=True)
+def fuse_levels(jac: np.ndarray, vel: np.ndarray, n_levels: int, projection: int,
+                contrib: np.ndarray) -> None:
+    """Fuse one vessel's first ``n_levels`` levels (eq. 4) into ``contrib``.
+
+    Args:
+        jac: (L, 2, 2) Jacobians, highest priority first (a rank-1 task's
+            second row is zero).
+        vel: (L, 2) [m/s] each level's own velocity (eq. 8).
+        n_levels: how many of the L levels are in use.
+        projection: :data:`SUCCESSIVE`, :data:`AUGMENTED` or :data:`WEIGHTED`.
+        contrib: (L, 2) output, the contribution ``c_k = P_{k-1} v_k`` of each level.
+    """
+    # P, the projector onto what the levels above leave free, row-major.
+    p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0
+    for k in range(n_levels):
+        vx, vy = vel[k, 0], vel[k, 1]
+        contrib[k, 0] = p00 * vx + p01 * vy
+        contrib[k, 1] = p10 * vx + p11 * vy
+        if projection == WEIGHTED or k == n_levels - 1:
+            continue  # nothing projected (weighted), or nothing below the last level
+        p00, p01, p10, p11 = project_step(p00, p01, p10, p11, jac[k, 0, 0], jac[k, 0, 1],
+                                          jac[k, 1, 0], jac[k, 1, 1], projection)
+
+
+@njit(cache=True)
+def _fuse_fleet(jac: np.ndarray, vel: np.ndarray, projection: int) -> np.ndarray:
+    n, n_levels = vel.shape[0], vel.shape[1]
+    contrib = np.zeros((n, n_levels, 2))
+    for i in range(n):
+        fuse_levels(jac[i], vel[i], n_levels, projection, contrib[i])
+    return contrib
+
+
 def fuse(
     jacobians: list[FloatArray], velocities: list[FloatArray], projection: str = "successive"
 ) -> FusionResult:
@@ -59,7 +127,7 @@ def fuse(
 
     Args:
         jacobians: L arrays (N, m_k, 2), highest priority first; a level's
-            dimension ``m_k`` may differ from the others'.
+            dimension ``m_k`` (1 or 2) may differ from the others'.
         velocities: L arrays (N, 2) [m/s], each level's own velocity
             ``v_k = J_k^+ lambda_k (sigma_d - sigma)``.
         projection: ``"successive"`` (eq. 4 as written), ``"augmented"``, or
@@ -75,29 +143,13 @@ def fuse(
     if not velocities:
         raise ValueError("the task stack is empty")
     n = velocities[0].shape[0]
-    n_levels = len(velocities)
-    if projection == "successive":
-        # The levels' own projectors do not depend on each other: compute them
-        # in one batched SVD per task dimension m instead of one call per level.
-        own = [np.empty(0)] * n_levels
-        for m in {jac.shape[1] for jac in jacobians}:
-            idx = [k for k, jac in enumerate(jacobians) if jac.shape[1] == m]
-            batch = null_projector(np.stack([jacobians[k] for k in idx], axis=1))
-            for pos, k in enumerate(idx):
-                own[k] = batch[:, pos]
-    if projection == "weighted":
-        contributions = np.stack(velocities, axis=1)
-        return FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))
-    proj = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
-    contributions = np.empty((n, n_levels, 2))
-    for k, (jac, vel) in enumerate(zip(jacobians, velocities, strict=True)):
-        contributions[:, k] = np.einsum("nij,nj->ni", proj, vel)
-        if k == n_levels - 1:
-            break  # nothing below the last level: skip its projector
-        if projection == "successive":
-            proj = proj @ own[k]
-        else:
-            # Subtract the projector onto the row space of J_k P (from its
-            # SVD, well conditioned even when J_k nearly loses rank).
-            proj = proj - (np.eye(2) - null_projector(jac @ proj))
+    jac = np.zeros((n, len(jacobians), 2, 2))
+    for k, j in enumerate(jacobians):
+        j = np.asarray(j, dtype=float)
+        if j.shape[1] not in (1, 2) or j.shape[2] != 2:
+            raise ValueError(f"level {k}: expected an (N, m, 2) Jacobian with m in (1, 2), "
+                             f"got {j.shape}")
+        jac[:, k, : j.shape[1]] = j
+    vel = np.ascontiguousarray(np.stack(velocities, axis=1), dtype=float)
+    contributions = _fuse_fleet(jac, vel, PROJECTIONS.index(projection))
     return FusionResult(contributions=contributions, velocity=contributions.sum(axis=1))

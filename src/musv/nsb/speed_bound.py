@@ -10,13 +10,78 @@ break the bound is scaled by the largest ``s_k`` in ``[0, 1]`` that keeps
 ``|sum| <= v_max``, and every level below it is dropped for that step
 (``s = 0``). Higher-priority motion is never reduced to make room for a lower
 one, and the direction of the highest-priority contribution is never changed.
+
+:func:`bound_factor` is one level's factor on scalars, compiled (the guidance
+engine calls it per vessel and level); :func:`bound_levels` bounds one
+vessel's stack with it and :func:`bound_speed` maps that over a fleet.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from musv.geometry import FloatArray
+
+
+@njit(cache=True)
+def bound_factor(tx: float, ty: float, bx: float, by: float, v_max: float) -> float:
+    """The largest ``s`` in ``[0, 1]`` with ``|t + s b| <= v_max``, for a running sum ``t``
+    already within ``v_max`` and the next contribution ``b``."""
+    bb = bx * bx + by * by
+    if bb <= 0.0:
+        return 1.0
+    ab = tx * bx + ty * by
+    aa = tx * tx + ty * ty
+    # Root of bb s^2 + 2 ab s + (aa - v^2); aa <= v^2 holds by construction,
+    # so the discriminant is >= 0.
+    s = (-ab + math.sqrt(max(ab * ab - bb * (aa - v_max * v_max), 0.0))) / bb
+    return min(max(s, 0.0), 1.0)
+
+
+@njit(cache=True)
+def bound_levels(contrib: np.ndarray, n_levels: int, v_max: float,
+                 scale: np.ndarray) -> tuple[float, float]:
+    """Bound one vessel's first ``n_levels`` contributions (L, 2) top-down to ``v_max``.
+
+    Writes each level's factor in ``[0, 1]`` to ``scale`` (L,) and returns the
+    bounded velocity ``(vx, vy)`` [m/s].
+    """
+    # Fast path, exact: while no running sum exceeds v_max every level is added whole.
+    vv = v_max * v_max
+    tx, ty = 0.0, 0.0
+    whole = True
+    for k in range(n_levels):
+        tx += contrib[k, 0]
+        ty += contrib[k, 1]
+        if tx * tx + ty * ty > vv:
+            whole = False
+            break
+    if whole:
+        for k in range(n_levels):
+            scale[k] = 1.0
+        return tx, ty
+    tx, ty = 0.0, 0.0
+    open_ = True  # False once a level has been scaled
+    for k in range(n_levels):
+        s = bound_factor(tx, ty, contrib[k, 0], contrib[k, 1], v_max) if open_ else 0.0
+        scale[k] = s
+        tx += s * contrib[k, 0]
+        ty += s * contrib[k, 1]
+        open_ = open_ and s >= 1.0
+    return tx, ty
+
+
+@njit(cache=True)
+def _bound_fleet(contrib: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n, n_levels = contrib.shape[0], contrib.shape[1]
+    scales = np.zeros((n, n_levels))
+    velocity = np.zeros((n, 2))
+    for i in range(n):
+        velocity[i, 0], velocity[i, 1] = bound_levels(contrib[i], n_levels, v_max[i], scales[i])
+    return scales, velocity
 
 
 def bound_speed(contributions: FloatArray, v_max: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -30,26 +95,6 @@ def bound_speed(contributions: FloatArray, v_max: FloatArray) -> tuple[FloatArra
         ``(scales, velocity)``: (N, L) factors in ``[0, 1]`` applied to each
         contribution, and the bounded fused velocity (N, 2) [m/s].
     """
-    n, n_levels, _ = contributions.shape
-    vmax = np.asarray(v_max, dtype=float).reshape(n)
-    # Fast path, exact: if no running sum exceeds v_max, every level is added whole.
-    partial = np.cumsum(contributions, axis=1)
-    if np.all(np.sum(partial * partial, axis=2) <= (vmax * vmax)[:, None]):
-        return np.ones((n, n_levels)), partial[:, -1]
-    total = np.zeros((n, 2))
-    scales = np.zeros((n, n_levels))
-    open_ = np.ones(n, dtype=bool)  # False once a level has been scaled
-    for k in range(n_levels):
-        b = contributions[:, k]
-        bb = np.sum(b * b, axis=1)
-        ab = np.sum(total * b, axis=1)
-        aa = np.sum(total * total, axis=1)
-        # Largest s >= 0 with |total + s b| = v_max: root of bb s^2 + 2 ab s + (aa - v^2).
-        # aa <= v^2 holds by construction, so the discriminant is >= 0.
-        disc = np.maximum(ab * ab - bb * (aa - vmax * vmax), 0.0)
-        s_max = np.where(bb > 0.0, (-ab + np.sqrt(disc)) / np.where(bb > 0.0, bb, 1.0), np.inf)
-        s = np.where(open_, np.clip(s_max, 0.0, 1.0), 0.0)
-        scales[:, k] = s
-        total = total + s[:, None] * b
-        open_ &= s >= 1.0
-    return scales, total
+    c = np.ascontiguousarray(contributions, dtype=float)
+    vmax = np.ascontiguousarray(np.broadcast_to(np.asarray(v_max, dtype=float), c.shape[:1]))
+    return _bound_fleet(c, vmax)

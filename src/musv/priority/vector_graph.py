@@ -159,16 +159,16 @@ def _per_behaviour(values: FloatArray, levels: tuple[str, ...], kinds: tuple[str
 
 def order_memory(memory: GuidanceMemory, reference: Sequence[str],
                  order: Sequence[str]) -> GuidanceMemory:
-    """The reference run's memory re-indexed for another order of the same behaviours.
+    """The reference run's memory for another order of the same behaviours.
 
-    The memory holds one onset-error array per task (eq. 13's ``d - D_a0``),
-    in stack order, and the last heading command; only the former depends on
-    the order.
+    The memory holds the avoidance onset errors (eq. 13's ``d - D_a0``), keyed
+    by obstacle and by vessel, the last heading command and the mission leg;
+    none depends on where avoidance sits in the stack, so it carries over
+    whole. ``reference`` and ``order`` must name the same behaviours.
     """
-    reference = tuple(reference)
-    onset = tuple(memory.onset_error[reference.index(kind)] for kind in order)
-    # replace() keeps whatever else the memory holds (the heading, the mission leg).
-    return replace(memory, onset_error=onset)
+    if sorted(reference) != sorted(order):
+        raise ValueError(f"orders {tuple(reference)} and {tuple(order)} name different behaviours")
+    return memory
 
 
 def sample_indices(log: SimLog, n_samples: int, every: int = 1) -> tuple[int, ...]:

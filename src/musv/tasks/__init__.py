@@ -2,7 +2,8 @@
 
 Every module of this package is imported here so that each :class:`Task`
 subclass registers itself; adding a behaviour means adding a module with one
-class, nothing else.
+class and its compiled geometry, and its branch in
+:func:`musv.engine.plan.plan_vessels`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from musv.tasks.base import TASK_TYPES, Task, TaskEval
+from musv.tasks.base import TASK_TYPES, Task
 from musv.tasks.gains import ConstantGain, GainLaw, OnsetGain, SoftSaturationGain
 
 for _module in pkgutil.iter_modules(__path__):
@@ -31,7 +32,6 @@ __all__ = [
     "SoftSaturationGain",
     "TargetReaching",
     "Task",
-    "TaskEval",
     "avoidance_mask",
     "formation_centre",
 ]

@@ -50,14 +50,15 @@ Gains: NSB, a constant ``lambda_a`` (IV.A: 0.025 1/s); ANSB, eq. 13,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from numba import njit
 
-from musv.fleet import FleetState
-from musv.geometry import FloatArray, norm, unit
-from musv.obstacles import Obstacle, boundary
+from musv.geometry import TINY
+from musv.obstacles import Obstacle
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, OnsetGain, method_gain
 
@@ -65,16 +66,55 @@ if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
 
 INTER_VESSEL_RULES = ("logical", "symmetric")
+#: Engine codes of :data:`INTER_VESSEL_RULES`, in that order.
+LOGICAL, SYMMETRIC = 0, 1
+#: Engine code of collision avoidance.
+CODE = 1
+
+
+@njit(cache=True, inline="always")
+def avoids(i: int, j: int, rule: int) -> bool:
+    """Whether vessel ``i`` treats vessel ``j`` as an obstacle under ``rule``."""
+    if rule == LOGICAL:
+        return j < i
+    return j != i
 
 
 def avoidance_mask(n_vessels: int, rule: str) -> np.ndarray:
     """(N, N) bool: ``mask[i, j]`` if vessel ``i`` treats vessel ``j`` as an obstacle."""
+    if rule not in INTER_VESSEL_RULES:
+        raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, got {rule!r}")
     i, j = np.indices((n_vessels, n_vessels))
-    if rule == "logical":
-        return j < i
-    if rule == "symmetric":
-        return j != i
-    raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, got {rule!r}")
+    return (j < i) if rule == "logical" else (j != i)
+
+
+@njit(cache=True)
+def vessel_distance(pix: float, piy: float, pjx: float, pjy: float, i: int,
+                    j: int) -> tuple[float, float, float]:
+    """``(D_a, J_a)`` of eq. 14 for vessel ``i`` avoiding vessel ``j``.
+
+    Returns:
+        ``(D_a, ux, uy)``: the distance [m] and the Jacobian row, the unit
+        vector from ``j`` to ``i``. Two vessels on one point push apart: the
+        higher-numbered one along +x and the other along -x.
+    """
+    rx, ry = pix - pjx, piy - pjy
+    d = math.sqrt(rx * rx + ry * ry)
+    if d > TINY:
+        return d, rx / d, ry / d
+    return d, (1.0 if i >= j else -1.0), 0.0
+
+
+@njit(cache=True, inline="always")
+def closing_speed(ux: float, uy: float, vx: float, vy: float) -> float:
+    """Speed [m/s] at which a vessel or obstacle moving at ``(vx, vy)`` closes in along ``u``.
+
+    Another vessel j (or a moving obstacle) changes ``D_a`` by ``-u . v_j`` on
+    its own (``u`` the unit vector from it to i). Where it closes in
+    (``u . v_j > 0``) vessel i adds that speed to its escape; one moving away
+    is not followed.
+    """
+    return max(ux * vx + uy * vy, 0.0)
 
 
 @dataclass(frozen=True)
@@ -84,13 +124,15 @@ class CollisionAvoidance(Task):
     Attributes:
         obstacles: the M obstacles (circles, polygons, fixed or moving).
         vessel_safe_distance: [m] ``d`` between two vessels.
-        mask: (N, N) which vessels each vessel avoids (:func:`avoidance_mask`).
+        n_vessels: N, the fleet's size (one instance per other vessel).
+        rule: which vessels each vessel avoids (:data:`INTER_VESSEL_RULES`).
         gain_law: constant (NSB) or :class:`OnsetGain` (ANSB).
         compensate_vessel_motion: add the closing speed of moving vessels and
             obstacles to the escape rate.
     """
 
     kind = "collision_avoidance"
+    code = CODE
 
     @dataclass(frozen=True)
     class Params:
@@ -107,19 +149,31 @@ class CollisionAvoidance(Task):
 
     obstacles: tuple[Obstacle, ...]
     vessel_safe_distance: float
-    mask: np.ndarray
+    n_vessels: int
     gain_law: GainLaw
+    rule: str = "logical"
     compensate_vessel_motion: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rule not in INTER_VESSEL_RULES:
+            raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, "
+                             f"got {self.rule!r}")
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
         return cls(
             obstacles=tuple(scenario.obstacles),
             vessel_safe_distance=params.vessel_safe_distance_m,
-            mask=avoidance_mask(len(scenario.vessels), params.inter_vessel_rule),
+            n_vessels=len(scenario.vessels),
+            rule=params.inter_vessel_rule,
             gain_law=method_gain(scenario.guidance.method, params.gain_per_s, OnsetGain()),
             compensate_vessel_motion=params.compensate_vessel_motion,
         )
+
+    @property
+    def rule_code(self) -> int:
+        """The engine code of :attr:`rule`."""
+        return INTER_VESSEL_RULES.index(self.rule)
 
     @property
     def n_obstacles(self) -> int:
@@ -128,72 +182,8 @@ class CollisionAvoidance(Task):
 
     @property
     def n_instances(self) -> int:
-        return self.n_obstacles + int(self.mask.shape[0])
+        return self.n_obstacles + self.n_vessels
 
     def labels(self) -> tuple[str, ...]:
         obstacles = tuple(f"avoid_obstacle_{k + 1}" for k in range(self.n_obstacles))
-        return obstacles + tuple(f"avoid_usv_{j + 1}" for j in range(self.mask.shape[0]))
-
-    def _geometry(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Distances (N, K) [m], unit directions of increase (N, K, 2) and obstacle velocities (M, 2).
-
-        Obstacles first (a circle's distance from its centre, eq. 14; a
-        polygon's signed distance from its boundary), then the other vessels.
-        """
-        p = fleet.positions
-        n = fleet.n_vessels
-        dist_b, normal, vel = boundary(self.obstacles, p, fleet.time)
-        radius = np.array([o.radius for o in self.obstacles]).reshape(1, -1)
-        rel = p[:, None, :] - p[None, :, :]
-        # Two vessels on one point push apart: the higher-numbered one along
-        # +x and the other along -x, so the pair separates.
-        i, j = np.indices((n, n))
-        fallback = np.zeros((n, n, 2))
-        fallback[..., 0] = np.where(i >= j, 1.0, -1.0)
-        dist = np.concatenate([dist_b + radius, norm(rel)], axis=1)
-        direction = np.concatenate([normal.reshape(n, -1, 2), unit(rel, fallback)], axis=1)
-        return dist, direction, vel
-
-    def _safe_distances(self, n: int) -> FloatArray:
-        """(1, K) [m] ``d`` of every instance."""
-        obstacles = [o.safe_distance for o in self.obstacles]
-        return np.array(obstacles + [self.vessel_safe_distance] * n).reshape(1, -1)
-
-    def terms(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray,
-                                                 FloatArray | None]:
-        dist, u, v_obstacles = self._geometry(fleet)
-        n = fleet.n_vessels
-        safe = self._safe_distances(n)
-        desired = np.broadcast_to(safe[..., None], (n, self.n_instances, 1)).copy()
-        allowed = np.concatenate([np.ones((n, self.n_obstacles), dtype=bool), self.mask], axis=1)
-        active = (dist < safe) & allowed
-        ff = self._closing(fleet, u, v_obstacles) if self.compensate_vessel_motion else None
-        return dist[..., None], u[:, :, None, :], desired, active, ff
-
-    def _closing(self, fleet: FleetState, u: FloatArray, v_obstacles: FloatArray) -> FloatArray:
-        # Another vessel j (or a moving obstacle) changes D_a by -u . v_j on
-        # its own (u the unit vector from it to i). Where it closes in
-        # (u . v_j > 0), vessel i adds that closing speed to its escape; one
-        # moving away is not followed.
-        v_vessels = fleet.speeds[:, None] * np.column_stack(
-            [np.cos(fleet.headings), np.sin(fleet.headings)]
-        )
-        v_other = np.concatenate([v_obstacles, v_vessels], axis=0)  # (K, 2)
-        return np.maximum(np.einsum("ikd,kd->ik", u, v_other), 0.0)[..., None]
-
-    def sigma(self, fleet: FleetState) -> FloatArray:
-        # eq. 14: D_a = |p_a - p_i| (a polygon: distance from its boundary)
-        return self._geometry(fleet)[0][..., None]
-
-    def jacobian(self, fleet: FleetState) -> FloatArray:
-        return self._geometry(fleet)[1][:, :, None, :]
-
-    def desired(self, fleet: FleetState) -> FloatArray:
-        n = fleet.n_vessels
-        return np.broadcast_to(self._safe_distances(n)[..., None], (n, self.n_instances, 1)).copy()
-
-    def feedforward(self, fleet: FleetState) -> FloatArray | None:
-        return self.terms(fleet)[4]
-
-    def active(self, fleet: FleetState) -> np.ndarray:
-        return self.terms(fleet)[3]
+        return obstacles + tuple(f"avoid_usv_{j + 1}" for j in range(self.n_vessels))

@@ -7,31 +7,32 @@ Its velocity is eq. 8,
 .. math:: v = J^{+} \\lambda (\\sigma_d - \\sigma),
 
 and, because ``sigma_dot = J v``, following ``v`` drives the task error to zero
-at rate ``lambda``.
+at rate ``lambda``. :func:`task_velocity` is eq. 8 for one vessel and one task
+instance, compiled: the guidance engine (:mod:`musv.engine`) calls it for
+every level of every vessel's stack.
 
-A task is evaluated for the whole fleet at once. It may have several
-*instances* per vessel (collision avoidance has one per obstacle and one per
-other vessel); each instance is a level of the priority stack of its own.
-Arrays are shaped (N vessels, K instances, m task dimension[, 2]).
+A task may have several *instances* per vessel (collision avoidance has one
+per obstacle and one per other vessel); each instance is a level of the
+priority stack of its own.
 
-Adding a behaviour means writing one subclass of :class:`Task` in a module of
-this package: it declares ``kind`` (the name used in a scenario's
-``guidance.priority``), a frozen ``Params`` dataclass for its
-``[guidance.<kind>]`` table, :meth:`Task.from_scenario`, and the three maths
-methods. It is found by name; nothing else needs to change.
+A behaviour is one subclass of :class:`Task` in a module of this package: it
+declares ``kind`` (the name used in a scenario's ``guidance.priority``) and
+``code`` (its branch in the engine's per-vessel stack,
+:func:`musv.engine.plan.plan_vessels`), a frozen ``Params`` dataclass for its
+``[guidance.<kind>]`` table and :meth:`Task.from_scenario`; its geometry (the
+task value and Jacobian of one vessel) is a compiled function beside it in the
+same module.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
+from numba import njit
 
-from musv.fleet import FleetState
-from musv.geometry import FloatArray
-from musv.nsb.pinv import pinv
+from musv.nsb.pinv import RANK_TOL, pinv_apply_2x2
 from musv.tasks.gains import GainLaw
 
 if TYPE_CHECKING:
@@ -41,28 +42,29 @@ if TYPE_CHECKING:
 TASK_TYPES: dict[str, type[Task]] = {}
 
 
-@dataclass(frozen=True)
-class TaskEval:
-    """One task evaluated for the fleet.
+@njit(cache=True)
+def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1: float,
+                  gain: float, feedforward: float, cap: bool, v_max: float) -> tuple[float, float]:
+    """Eq. 8 for one task instance: ``v = J^+ (lambda (sigma_d - sigma) + f)``.
 
-    Attributes:
-        sigma: (N, K, m) task value.
-        jacobian: (N, K, m, 2) ``d sigma / d p`` with respect to the vessel's
-            own position; all zero where the instance is inactive.
-        desired: (N, K, m) desired value ``sigma_d``.
-        active: (N, K) whether the instance is in the stack this step.
-        error: (N, K) error norm ``|sigma_d - sigma|``.
-        gain: (N, K) [1/s] ``lambda``.
-        velocity: (N, K, 2) [m/s] eq. 8; zero where inactive.
+    Args:
+        j00, j01, j10, j11: the Jacobian, row-major (a rank-1 task's second row is 0).
+        e0, e1: the error ``sigma_d - sigma`` (``e1 = 0`` for a scalar task).
+        gain: ``lambda`` [1/s].
+        feedforward: a scalar task's rate that cancels its reference's own
+            motion (a closing obstacle, :mod:`musv.tasks.avoidance`), 0 if none.
+        cap: whether the gain law promises ``|rate| <= v_max`` (ANSB): a
+            feed-forward then may not break that promise (eqs. 10, 13, 16).
+        v_max: [m/s] the vessel's maximum speed.
     """
-
-    sigma: FloatArray
-    jacobian: FloatArray
-    desired: FloatArray
-    active: np.ndarray
-    error: FloatArray
-    gain: FloatArray
-    velocity: FloatArray
+    r0 = gain * e0 + feedforward
+    r1 = gain * e1
+    if cap and feedforward != 0.0:
+        size = math.sqrt(r0 * r0 + r1 * r1)
+        f = min(1.0, v_max / max(size, 1e-300))
+        r0 *= f
+        r1 *= f
+    return pinv_apply_2x2(j00, j01, j10, j11, r0, r1, RANK_TOL)
 
 
 class Task(ABC):
@@ -70,6 +72,8 @@ class Task(ABC):
 
     #: Name in scenario files (``guidance.priority``) and logs.
     kind: ClassVar[str]
+    #: Its branch in the engine's per-vessel stack (:mod:`musv.engine.plan`).
+    code: ClassVar[int]
     #: Frozen dataclass of the parameters read from ``[guidance.<kind>]``.
     Params: ClassVar[type]
     #: Gain law in use (constant for NSB, adaptive for ANSB).
@@ -90,71 +94,9 @@ class Task(ABC):
 
     @property
     def n_instances(self) -> int:
-        """K, the number of instances per vessel (levels this task occupies)."""
+        """K, the number of instances (stack levels) per vessel."""
         return 1
 
     def labels(self) -> tuple[str, ...]:
         """A readable name for each instance, used in logs."""
         return (self.kind,)
-
-    @abstractmethod
-    def sigma(self, fleet: FleetState) -> FloatArray:
-        """Task value, (N, K, m)."""
-
-    @abstractmethod
-    def jacobian(self, fleet: FleetState) -> FloatArray:
-        """``d sigma / d p_i``, (N, K, m, 2)."""
-
-    @abstractmethod
-    def desired(self, fleet: FleetState) -> FloatArray:
-        """Desired value ``sigma_d``, (N, K, m)."""
-
-    def active(self, fleet: FleetState) -> np.ndarray:
-        """Which instances act this step, (N, K) bool. Always, unless overridden."""
-        return np.ones((fleet.n_vessels, self.n_instances), dtype=bool)
-
-    def feedforward(self, fleet: FleetState) -> FloatArray | None:
-        """Rate (N, K, m) by which the task must move to cancel its reference's own motion.
-
-        ``None`` (the default) for tasks whose reference is fixed. For a moving
-        reference ``sigma`` changes by itself at ``d sigma / dt``; adding its
-        negative to the rate keeps ``sigma_dot = lambda (sigma_d - sigma)``.
-        """
-        return None
-
-    def terms(self, fleet: FleetState) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray,
-                                                 FloatArray | None]:
-        """``(sigma, jacobian, desired, active, feedforward)`` in one call.
-
-        The default calls the five methods; a task whose methods share costly
-        geometry overrides this to compute it once.
-        """
-        return (self.sigma(fleet), self.jacobian(fleet), self.desired(fleet), self.active(fleet),
-                self.feedforward(fleet))
-
-    def evaluate(self, fleet: FleetState, onset_error: FloatArray, v_max: FloatArray) -> TaskEval:
-        """Evaluate eq. 8 for every vessel and instance.
-
-        Args:
-            fleet: the fleet's state.
-            onset_error: (N, K) error norm when each instance became active
-                (NaN where it was not active), kept by the caller between steps.
-            v_max: (N,) [m/s] maximum speed of each vessel.
-        """
-        sigma, jac, desired, active, ff = self.terms(fleet)
-        jac = np.where(active[..., None, None], jac, 0.0)
-        err_vec = desired - sigma
-        error = np.sqrt(np.sum(err_vec * err_vec, axis=-1))
-        vmax = np.asarray(v_max, dtype=float)[:, None]
-        gain = self.gain_law(error, onset_error, vmax)
-        rate = gain[..., None] * err_vec
-        if ff is not None:
-            rate = rate + ff
-            if self.gain_law.bounds_speed:
-                # Keep the adaptive law's promise |rate| <= v_max (eqs. 10, 13, 16).
-                size = np.sqrt(np.sum(rate * rate, axis=-1))
-                rate = rate * np.minimum(1.0, vmax / np.maximum(size, 1e-300))[..., None]
-        # eq. 8: v = J^+ lambda (sigma_d - sigma)  (+ feed-forward of a moving reference)
-        velocity = np.einsum("nkim,nkm->nki", pinv(jac), rate)
-        velocity = np.where(active[..., None], velocity, 0.0)
-        return TaskEval(sigma, jac, desired, active, error, gain, velocity)

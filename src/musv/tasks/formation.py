@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
-from musv.fleet import FleetState
 from musv.geometry import FloatArray
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
@@ -31,10 +31,24 @@ from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
 
+#: Engine code of the cooperative formation.
+CODE = 2
+
 
 def formation_centre(positions: FloatArray) -> FloatArray:
     """(2,) [m] the centre ``c`` of the formation: the mean of ``positions`` (N, 2)."""
     return np.mean(positions, axis=0)
+
+
+@njit(cache=True)
+def formation_error(px: float, py: float, cx: float, cy: float, ox: float,
+                    oy: float) -> tuple[float, float]:
+    """``delta_f,d - delta_f`` (eq. 15 with the sign toward the slot) for a vessel at ``(px, py)``.
+
+    ``delta_f = p_i - c`` with ``c = (cx, cy)`` the centre, ``delta_f,d = (ox, oy)``
+    the slot offset; the Jacobian is ``J_f = I``.
+    """
+    return ox - (px - cx), oy - (py - cy)
 
 
 @dataclass(frozen=True)
@@ -48,6 +62,7 @@ class CooperativeFormation(Task):
     """
 
     kind = "formation"
+    code = CODE
 
     @dataclass(frozen=True)
     class Params:
@@ -68,13 +83,3 @@ class CooperativeFormation(Task):
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.threshold_m))
         return cls(offsets=scenario.slot_offsets(), gain_law=law)
-
-    def sigma(self, fleet: FleetState) -> FloatArray:
-        # delta_f: each vessel's offset from the centre
-        return (fleet.positions - formation_centre(fleet.positions))[:, None, :]
-
-    def jacobian(self, fleet: FleetState) -> FloatArray:
-        return np.broadcast_to(np.eye(2), (fleet.n_vessels, 1, 2, 2)).copy()
-
-    def desired(self, fleet: FleetState) -> FloatArray:
-        return self.offsets[:, None, :].copy()

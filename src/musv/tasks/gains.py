@@ -12,28 +12,68 @@ stays within ``v_max``:
 * :class:`OnsetGain`, eq. 13: ``lambda = v_max / e0``, so the avoidance speed is
   ``v_max`` when avoidance starts and falls to 0 at the safe distance.
 
-All arrays are shaped ``(N, K)`` (vessels, task instances); ``v_max`` is
-``(N, 1)`` so it broadcasts.
+Each law is a small frozen dataclass (what a scenario configures) with an
+engine ``code`` and one parameter; :func:`gain_value` is the compiled formula
+the guidance engine evaluates per vessel and instance, and calling a law maps
+it over arrays for NumPy callers (``(N, K)`` errors, ``v_max`` ``(N, 1)``).
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from musv.geometry import TINY, FloatArray
+
+#: Engine codes of the gain laws.
+CONSTANT, SOFT_SATURATION, ONSET = 0, 1, 2
+
+
+@njit(cache=True)
+def gain_value(code: int, parameter: float, error: float, onset_error: float,
+               v_max: float) -> float:
+    """``lambda`` [1/s] of one task instance under law ``code``.
+
+    Args:
+        code: :data:`CONSTANT` (``parameter`` is the gain), :data:`SOFT_SATURATION`
+            (``parameter`` is the radius ``r`` of eqs. 10 and 16) or :data:`ONSET` (eq. 13).
+        error: current error norm ``e = |sigma_d - sigma|``.
+        onset_error: ``e0``, the error norm when the instance became active (NaN: now).
+        v_max: [m/s] the vessel's maximum speed.
+    """
+    if code == CONSTANT:
+        return parameter
+    if code == SOFT_SATURATION:
+        return v_max / math.sqrt(error * error + parameter * parameter)
+    e0 = error if math.isnan(onset_error) else onset_error
+    return v_max / max(max(e0, error), TINY)
+
+
+_gain_array = np.vectorize(lambda code, parameter, e, e0, v: gain_value(code, parameter, e, e0, v),
+                           otypes=[float])
 
 
 class GainLaw(ABC):
     """A rule giving ``lambda`` [1/s] for every task instance."""
 
-    #: Whether the law promises ``lambda e <= v_max`` (the ANSB laws do); a
-    #: task adding a feed-forward rate then caps its total rate at ``v_max``.
-    bounds_speed: bool = True
+    #: Engine code (:func:`gain_value`).
+    code: int
 
+    @property
     @abstractmethod
+    def parameter(self) -> float:
+        """The law's one parameter, as :func:`gain_value` takes it."""
+
+    @property
+    def bounds_speed(self) -> bool:
+        """Whether the law promises ``lambda e <= v_max`` (the ANSB laws do); a task
+        adding a feed-forward rate then caps its total rate at ``v_max``."""
+        return self.code != CONSTANT
+
     def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
         """Gain [1/s] shaped like ``error``.
 
@@ -43,6 +83,7 @@ class GainLaw(ABC):
                 (NaN where it is inactive).
             v_max: (N, 1) [m/s] each vessel's maximum speed.
         """
+        return _gain_array(self.code, self.parameter, error, onset_error, v_max)
 
 
 @dataclass(frozen=True)
@@ -50,10 +91,11 @@ class ConstantGain(GainLaw):
     """Traditional NSB: a constant ``lambda`` [1/s] (section IV.A)."""
 
     value: float
-    bounds_speed = False
+    code = CONSTANT
 
-    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
-        return np.full(np.shape(error), self.value)
+    @property
+    def parameter(self) -> float:
+        return self.value
 
 
 @dataclass(frozen=True)
@@ -66,9 +108,11 @@ class SoftSaturationGain(GainLaw):
     """
 
     radius: float
+    code = SOFT_SATURATION
 
-    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
-        return v_max / np.sqrt(error * error + self.radius * self.radius)
+    @property
+    def parameter(self) -> float:
+        return self.radius
 
 
 @dataclass(frozen=True)
@@ -87,9 +131,11 @@ class OnsetGain(GainLaw):
     exceeds ``v_max`` (the paper's claim ``|v_a| <= v_max``).
     """
 
-    def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
-        e0 = np.where(np.isnan(onset_error), error, onset_error)
-        return v_max / np.maximum(np.maximum(e0, error), TINY)
+    code = ONSET
+
+    @property
+    def parameter(self) -> float:
+        return 0.0
 
 
 def method_gain(method: str, constant: float, adaptive: GainLaw) -> GainLaw:

@@ -20,18 +20,37 @@ Gains: NSB, a constant ``lambda_c`` (IV.A: 0.001 1/s); ANSB, eq. 10,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numpy as np
+from numba import njit
 
-from musv.fleet import FleetState
-from musv.geometry import TINY, FloatArray, norm
+from musv.geometry import TINY, FloatArray
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
+
+#: Engine code of target reaching.
+CODE = 0
+
+
+@njit(cache=True)
+def target_distance(px: float, py: float, gx: float, gy: float) -> tuple[float, float, float]:
+    """``(D_c, J_c)`` of eq. 11 for a vessel at ``(px, py)`` and its goal ``(gx, gy)``.
+
+    Returns:
+        ``(D_c, jx, jy)``: the distance [m] and the Jacobian row
+        ``-(p_t - p_i)^T / D_c``; on the goal itself the distance is not
+        differentiable and the task is met, so the honest row is zero.
+    """
+    dx, dy = gx - px, gy - py
+    d = math.sqrt(dx * dx + dy * dy)
+    if d > TINY:
+        return d, -dx / d, -dy / d
+    return d, 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -44,6 +63,7 @@ class TargetReaching(Task):
     """
 
     kind = "target_reaching"
+    code = CODE
 
     @dataclass(frozen=True)
     class Params:
@@ -62,18 +82,3 @@ class TargetReaching(Task):
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.regulation_radius_m))
         return cls(goals=scenario.goals(), gain_law=law)
-
-    def sigma(self, fleet: FleetState) -> FloatArray:
-        # eq. 11: D_c = |p_t - p_i|
-        return norm(self.goals - fleet.positions)[:, None, None]
-
-    def jacobian(self, fleet: FleetState) -> FloatArray:
-        diff = self.goals - fleet.positions
-        d = norm(diff)[:, None]
-        # On the goal the distance is not differentiable and the task is met:
-        # a zero row (no constraint) is the honest Jacobian there.
-        jac = np.where(d > TINY, -diff / np.where(d > TINY, d, 1.0), 0.0)
-        return jac[:, None, None, :]
-
-    def desired(self, fleet: FleetState) -> FloatArray:
-        return np.zeros((fleet.n_vessels, 1, 1))

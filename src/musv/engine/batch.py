@@ -1,0 +1,295 @@
+"""The engine's Python face: a batch of fleets packed into arrays, planned in one call.
+
+:class:`Batch` is what does not change during a mission leg, for B fleets of
+N vessels that share one priority stack (the same behaviours in the same
+order): each fleet's goals, slot offsets, gains, obstacles, safe distances and
+limits. :func:`plan` runs :func:`musv.engine.plan.plan_batch` on the fleets'
+states and returns the plan and the memory for the next step.
+
+:class:`musv.guidance.Guidance` is a batch of one; Monte-Carlo studies and the
+benchmark pack thousands.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from musv.engine.neighbours import table_size
+from musv.engine.plan import (
+    BOUNDED,
+    COMPENSATE,
+    MAX_NEIGHBOURS,
+    MAX_OBSTACLES,
+    N_OPTIONS,
+    PROJECTION,
+    RULE,
+    plan_batch,
+    plan_batch_serial,
+)
+from musv.geometry import FloatArray
+from musv.nsb.fusion import PROJECTIONS
+from musv.obstacles import Obstacle, pack_obstacles
+from musv.tasks.avoidance import CollisionAvoidance
+from musv.tasks.base import Task
+from musv.tasks.formation import CooperativeFormation
+from musv.tasks.target import TargetReaching
+
+#: Batches of fewer vessels (fleets x vessels) than this are planned on one thread.
+PARALLEL_ABOVE = 2048
+#: Vessel-avoidance instances a vessel carries at once, by default (see :mod:`musv.engine.plan`).
+MAX_NEIGHBOURS_DEFAULT = 16
+#: Obstacle-avoidance instances a vessel carries at once, by default; also how
+#: many candidate obstacles the grid lists per vessel before it checks them all.
+MAX_OBSTACLES_DEFAULT = 16
+
+
+@dataclass(frozen=True)
+class Batch:
+    """B fleets of N vessels under one priority stack, packed for the engine.
+
+    Attributes:
+        tasks: per fleet, its behaviours, highest priority first.
+        stack: (T,) the behaviours' engine codes.
+        gains: (B, T, 2) each behaviour's gain law ``(code, parameter)``.
+        goals: (B, N, 2) [m] target-reaching goals (zero without the behaviour).
+        offsets: (B, N, 2) [m] formation slot offsets (zero without it).
+        v_max: (B, N) [m/s].
+        obstacles: per fleet, its M obstacles.
+        vessel_safe: (B,) [m] inter-vessel safe distance (0 without avoidance).
+        options: (6,) int: inter-vessel rule, compensation, projection, bounded, max
+            neighbours, max obstacles (:mod:`musv.engine.plan`).
+        hold_speed: [m/s] plans slower than this hold the last heading (eq. 7).
+        labels: names of the dense levels (one per possible instance).
+    """
+
+    tasks: tuple[tuple[Task, ...], ...]
+    stack: np.ndarray
+    gains: FloatArray
+    goals: FloatArray
+    offsets: FloatArray
+    v_max: FloatArray
+    obstacles: tuple[tuple[Obstacle, ...], ...]
+    vessel_safe: FloatArray
+    options: np.ndarray
+    hold_speed: float
+    labels: tuple[str, ...]
+
+    @classmethod
+    def pack(cls, tasks: Sequence[Sequence[Task]], v_max: FloatArray, *, projection: str = "successive",
+             bounded: bool = True, hold_speed: float = 1e-3,
+             max_neighbours: int = MAX_NEIGHBOURS_DEFAULT,
+             max_obstacles: int = MAX_OBSTACLES_DEFAULT) -> Batch:
+        """Pack B fleets' task stacks.
+
+        Args:
+            tasks: per fleet, its behaviours highest first; every fleet has the
+                same kinds in the same order, the same number of vessels and
+                obstacles, and its polygons the same numbers of vertices.
+            v_max: (B, N) [m/s], or (N,) shared.
+            projection: one of :data:`musv.nsb.fusion.PROJECTIONS`.
+            bounded: enforce the ANSB speed bound.
+            hold_speed: [m/s] see :attr:`hold_speed`.
+            max_neighbours: vessel-avoidance instances per vessel at once.
+            max_obstacles: obstacle-avoidance instances per vessel at once.
+        """
+        tasks = tuple(tuple(t) for t in tasks)
+        if not tasks or not tasks[0]:
+            raise ValueError("a batch needs at least one fleet with at least one behaviour")
+        kinds = tuple(t.kind for t in tasks[0])
+        if any(tuple(t.kind for t in fleet) != kinds for fleet in tasks):
+            raise ValueError(f"every fleet of a batch must have the stack {kinds}")
+        if projection not in PROJECTIONS:
+            raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+        if max_neighbours < 1 or max_obstacles < 1:
+            raise ValueError(f"max_neighbours and max_obstacles must be at least 1, got "
+                             f"{max_neighbours} and {max_obstacles}")
+        n_batch = len(tasks)
+        vm = np.asarray(v_max, dtype=float)
+        n = vm.shape[-1]
+        vm = np.ascontiguousarray(np.broadcast_to(vm, (n_batch, n)))
+        goals = np.zeros((n_batch, n, 2))
+        offsets = np.zeros((n_batch, n, 2))
+        gains = np.zeros((n_batch, len(kinds), 2))
+        vessel_safe = np.zeros(n_batch)
+        obstacles: list[tuple[Obstacle, ...]] = [() for _ in range(n_batch)]
+        options = np.zeros(N_OPTIONS, dtype=np.int64)
+        options[PROJECTION] = PROJECTIONS.index(projection)
+        options[BOUNDED] = int(bounded)
+        options[MAX_NEIGHBOURS] = max_neighbours
+        options[MAX_OBSTACLES] = max_obstacles
+        for b, fleet in enumerate(tasks):
+            for t, task in enumerate(fleet):
+                gains[b, t] = (task.gain_law.code, task.gain_law.parameter)
+                if isinstance(task, TargetReaching):
+                    goals[b] = task.goals
+                elif isinstance(task, CooperativeFormation):
+                    offsets[b] = task.offsets
+                elif isinstance(task, CollisionAvoidance):
+                    if task.n_vessels != n:
+                        raise ValueError(f"fleet {b}: avoidance is set for {task.n_vessels} "
+                                         f"vessels, the fleet has {n}")
+                    vessel_safe[b] = task.vessel_safe_distance
+                    obstacles[b] = task.obstacles
+                    options[RULE] = task.rule_code
+                    options[COMPENSATE] = int(task.compensate_vessel_motion)
+        shapes = [tuple((o.shape, len(o.vertices)) for o in obs) for obs in obstacles]
+        if any(s != shapes[0] for s in shapes):
+            raise ValueError("every fleet of a batch must have obstacles of the same shapes")
+        return cls(tasks=tasks, stack=np.array([t.code for t in tasks[0]], dtype=np.int64),
+                   gains=gains, goals=goals, offsets=offsets, v_max=vm,
+                   obstacles=tuple(obstacles), vessel_safe=vessel_safe, options=options,
+                   hold_speed=float(hold_speed),
+                   labels=tuple(label for task in tasks[0] for label in task.labels()))
+
+    @property
+    def n_batch(self) -> int:
+        """B, the number of fleets."""
+        return self.goals.shape[0]
+
+    @property
+    def n_vessels(self) -> int:
+        """N, vessels per fleet."""
+        return self.goals.shape[1]
+
+    @property
+    def n_obstacles(self) -> int:
+        """M, obstacles per fleet."""
+        return len(self.obstacles[0])
+
+    @property
+    def max_neighbours(self) -> int:
+        """K, vessel-avoidance instances a vessel carries at once."""
+        return int(self.options[MAX_NEIGHBOURS])
+
+    @property
+    def max_obstacles(self) -> int:
+        """Obstacle-avoidance instances a vessel carries at once."""
+        return int(self.options[MAX_OBSTACLES])
+
+    @property
+    def slots(self) -> int:
+        """Avoidance instances a vessel carries at once: obstacles, then vessels."""
+        return self.max_obstacles + self.max_neighbours
+
+    @property
+    def max_levels(self) -> int:
+        """The most levels one vessel's stack can hold."""
+        avoid = min(self.max_obstacles, self.n_obstacles) + min(self.max_neighbours, self.n_vessels)
+        return sum(avoid if isinstance(t, CollisionAvoidance) else 1 for t in self.tasks[0])
+
+    def obstacles_at(self, t: float | FloatArray) -> tuple[np.ndarray, ...]:
+        """``(shapes, circles, velocities, poly, index)`` of every fleet at time ``t`` (see
+        :func:`musv.obstacles.pack_obstacles`), stacked over the batch."""
+        times = np.broadcast_to(np.asarray(t, dtype=float), (self.n_batch,))
+        packed = [pack_obstacles(obs, float(tb)) for obs, tb in zip(self.obstacles, times, strict=True)]
+        shapes, index = packed[0][0], packed[0][4]
+        return (shapes, np.stack([p[1] for p in packed]), np.stack([p[2] for p in packed]),
+                np.stack([p[3] for p in packed]), index)
+
+
+@dataclass(frozen=True)
+class Memory:
+    """What the engine carries between steps, for B fleets of N vessels.
+
+    Attributes:
+        instance: (B, N, K) the avoidance instances acting on each vessel: obstacle
+            ``k`` as ``k``, vessel ``j`` as ``M + j`` (-1 for an empty slot).
+        onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
+        heading: (B, N) [rad] last heading command.
+    """
+
+    instance: np.ndarray
+    onset: FloatArray
+    heading: FloatArray
+
+    @classmethod
+    def initial(cls, batch: Batch, headings: FloatArray) -> Memory:
+        """Nothing active yet; headings as the fleets' own (B, N)."""
+        b, n, k = batch.n_batch, batch.n_vessels, batch.slots
+        return cls(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
+                   heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float))
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One step's plan for B fleets of N vessels (L dense levels when diagnostics were asked).
+
+    Attributes:
+        velocity: (B, N, 2) [m/s] planned (fused, bounded) velocity.
+        heading: (B, N) [rad] expected heading, eq. 7.
+        speed: (B, N) [m/s] ``|velocity|``.
+        unbounded_velocity: (B, N, 2) [m/s] before the speed bound.
+        left_out: (B, N) vessel-avoidance instances left out for want of slots.
+        task_velocity, contribution: (B, N, L, 2) [m/s] each level's own
+            velocity and what it adds (None without diagnostics).
+        active, scale: (B, N, L) which levels act and their bound factor.
+    """
+
+    velocity: FloatArray
+    heading: FloatArray
+    speed: FloatArray
+    unbounded_velocity: FloatArray
+    left_out: np.ndarray
+    task_velocity: FloatArray | None = None
+    contribution: FloatArray | None = None
+    active: np.ndarray | None = None
+    scale: FloatArray | None = None
+
+
+def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
+         time: float | FloatArray, memory: Memory, *, diagnostics: bool = False,
+         obstacles: tuple[np.ndarray, ...] | None = None) -> tuple[Plan, Memory]:
+    """Plan every vessel of every fleet for this instant.
+
+    Args:
+        batch: the fleets' stacks.
+        positions: (B, N, 2) [m]; headings, speeds: (B, N) [rad, m/s] (the
+            speeds and headings feed the moving-vessel compensation).
+        time: [s], one for all or (B,) (moving obstacles).
+        memory: from :meth:`Memory.initial` or the previous step.
+        diagnostics: also return every dense level's velocity, contribution,
+            activity and bound factor (memory O(N L); for logs of small fleets).
+        obstacles: the fleets' obstacles already packed for ``time``
+            (:meth:`Batch.obstacles_at`), to skip packing them again.
+
+    Returns:
+        The plan and the memory for the next step.
+    """
+    b, n = batch.n_batch, batch.n_vessels
+    pos = np.ascontiguousarray(np.broadcast_to(positions, (b, n, 2)), dtype=float)
+    head = np.ascontiguousarray(np.broadcast_to(headings, (b, n)), dtype=float)
+    spd = np.ascontiguousarray(np.broadcast_to(speeds, (b, n)), dtype=float)
+    shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
+    instance = np.empty_like(memory.instance)
+    onset = np.empty_like(memory.onset)
+    size = table_size(n)
+    start = np.zeros((b, size + 1), dtype=np.int64)
+    order = np.zeros((b, n if size > 1 else 0), dtype=np.int64)
+    cand = np.empty((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int64)
+    n_cand = np.empty((b, n), dtype=np.int64)
+    centre = np.empty((b, 2))
+    vel, unb = np.empty((b, n, 2)), np.empty((b, n, 2))
+    heading, speed = np.empty((b, n)), np.empty((b, n))
+    left_out = np.zeros((b, n), dtype=np.int64)
+    n_dense = len(batch.labels) if diagnostics else 0
+    d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
+    d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
+    parallel = b * n > PARALLEL_ABOVE
+    run = plan_batch if parallel else plan_batch_serial
+    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, shapes, circles, obs_vel,
+               poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options,
+               batch.hold_speed, memory.heading, memory.instance, memory.onset, instance, onset, start,
+               order, cand, n_cand, centre, vel, heading, speed,
+               unb, left_out, d_task, d_contrib, d_active, d_scale, max(batch.max_levels, 1),
+               8 * numba.get_num_threads() if parallel else 1)
+    out = Plan(velocity=vel, heading=heading, speed=speed, unbounded_velocity=unb,
+               left_out=left_out)
+    if diagnostics:
+        out = Plan(velocity=vel, heading=heading, speed=speed, unbounded_velocity=unb,
+                   left_out=left_out, task_velocity=d_task, contribution=d_contrib,
+                   active=d_active, scale=d_scale)
+    return out, Memory(instance=instance, onset=onset, heading=heading)

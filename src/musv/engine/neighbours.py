@@ -1,0 +1,124 @@
+"""Which vessels are near which: a uniform grid, rebuilt every step, for large fleets.
+
+An avoidance instance between two vessels acts only while they are closer
+than the inter-vessel safe distance ``d`` (eq. 14), so a vessel needs only the
+others within ``d``. Binning the fleet into square cells of side ``2 d`` puts
+every such neighbour in one of the (at most) 2 x 2 cells that the disc of
+radius ``d`` around the vessel overlaps, and the cost per vessel stays flat
+as the fleet grows (the dense all-pairs loop costs N per vessel).
+
+The grid is a spatial hash: cell ``(cx, cy)`` goes to bucket
+``hash(cx, cy) mod T`` with ``T`` a power of two at least twice the fleet, and
+a counting sort lists each bucket's vessels contiguously. Two cells may share
+a bucket; that only adds candidates, which the distance test then drops.
+Everything is O(N) and allocation-free after the first step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Below this many vessels the dense loop over every other vessel is cheaper than a grid.
+GRID_ABOVE = 32
+
+
+def table_size(n_vessels: int) -> int:
+    """Buckets of the spatial hash for ``n_vessels``: a power of two >= 2 N (1 for a dense fleet)."""
+    if n_vessels <= GRID_ABOVE:
+        return 1
+    return 1 << int(math.ceil(math.log2(2 * n_vessels)))
+
+
+@njit(cache=True, inline="always")
+def cell_of(x: float, cell: float) -> int:
+    """Integer cell coordinate of ``x`` [m] on a grid of side ``cell`` [m]."""
+    return int(math.floor(x / cell))
+
+
+@njit(cache=True, inline="always")
+def bucket_of(cx: int, cy: int, mask: int) -> int:
+    """Bucket of cell ``(cx, cy)`` in a table of ``mask + 1`` (a power of two) buckets."""
+    return ((cx * 73856093) ^ (cy * 19349663)) & mask
+
+
+@njit(cache=True)
+def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray) -> None:
+    """Bin ``pos`` (N, 2) into the hash table ``start`` (T + 1,), ``order`` (N,), in place.
+
+    After the call, the vessels of bucket ``h`` are ``order[start[h]:start[h + 1]]``,
+    in ascending number.
+    """
+    n = pos.shape[0]
+    mask = start.shape[0] - 2
+    start[:] = 0
+    for i in range(n):
+        h = bucket_of(cell_of(pos[i, 0], cell), cell_of(pos[i, 1], cell), mask)
+        start[h + 1] += 1
+    for h in range(mask + 1):
+        start[h + 1] += start[h]
+    fill = start[:-1].copy()
+    for i in range(n):
+        h = bucket_of(cell_of(pos[i, 0], cell), cell_of(pos[i, 1], cell), mask)
+        order[fill[h]] = i
+        fill[h] += 1
+
+
+@njit(cache=True)
+def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
+                        poly_index: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
+                        cand: np.ndarray, n_cand: np.ndarray) -> None:
+    """For each vessel, the obstacles it may be within the safe distance of, in scenario order.
+
+    Each obstacle's zone of influence (its safe distance around a circle's
+    centre, its influence radius around a polygon) is boxed, and the vessels
+    in the grid cells under the box (``build_grid`` with side ``cell``) get
+    it as a candidate; the distance test itself is the planner's. A vessel
+    with more candidates than ``cand`` (N, C) holds, and every vessel when a
+    box covers more cells than the fleet has vessels, gets ``n_cand = -1``:
+    check every obstacle.
+
+    Args:
+        pos: (N, 2) [m] one fleet's positions.
+        shapes, circles, poly, poly_index: the fleet's obstacles
+            (:func:`musv.obstacles.pack_obstacles`).
+        cell, start, order: the fleet's grid.
+        cand, n_cand: (N, C) and (N,) outputs.
+    """
+    n, m, c_max = pos.shape[0], shapes.shape[0], cand.shape[1]
+    mask = start.shape[0] - 2
+    n_cand[:] = 0
+    for k in range(m):
+        safe = circles[k, 3]
+        if shapes[k] == 0:  # a circle: its safe distance from the centre
+            x0, x1 = circles[k, 0] - safe, circles[k, 0] + safe
+            y0, y1 = circles[k, 1] - safe, circles[k, 1] + safe
+        else:  # a polygon: its outline's box, widened by the influence radius
+            x0, x1, y0, y1 = math.inf, -math.inf, math.inf, -math.inf
+            for v in range(poly_index[k], poly_index[k + 1]):
+                x0, x1 = min(x0, poly[v, 0]), max(x1, poly[v, 0])
+                y0, y1 = min(y0, poly[v, 1]), max(y1, poly[v, 1])
+            x0, x1, y0, y1 = x0 - safe, x1 + safe, y0 - safe, y1 + safe
+        cx0, cx1 = cell_of(x0, cell), cell_of(x1, cell)
+        cy0, cy1 = cell_of(y0, cell), cell_of(y1, cell)
+        if (cx1 - cx0 + 1) * (cy1 - cy0 + 1) > n:
+            n_cand[:] = -1  # a zone larger than the fleet is cheaper checked by everyone
+            return
+        for cx in range(cx0, cx1 + 1):
+            for cy in range(cy0, cy1 + 1):
+                h = bucket_of(cx, cy, mask)
+                for slot in range(start[h], start[h + 1]):
+                    j = order[slot]
+                    if n_cand[j] < 0:
+                        continue
+                    if not (x0 <= pos[j, 0] <= x1 and y0 <= pos[j, 1] <= y1):
+                        continue
+                    if n_cand[j] > 0 and cand[j, n_cand[j] - 1] == k:
+                        continue  # two cells of the box share a bucket: listed already
+                    if n_cand[j] == c_max:
+                        n_cand[j] = -1  # too many to list: this vessel checks every obstacle
+                        continue
+                    cand[j, n_cand[j]] = k
+                    n_cand[j] += 1

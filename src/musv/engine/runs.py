@@ -1,0 +1,290 @@
+"""Many kinematic runs to arrival, stepped in compiled code: the engine of Monte-Carlo studies.
+
+The loop of :func:`musv.simulate.simulate` for the kinematic vessel of the
+paper's section IV.A-C (``p <- p + v dt``, the plan's heading and speed as
+the command), with every fleet of a :class:`~musv.engine.batch.Batch` run to
+arrival (or ``max_time``) in parallel over the fleets. The guidance is the
+engine's own :func:`~musv.engine.plan.plan_vessels`, the same function
+:class:`musv.guidance.Guidance` calls; only the stepping and the metrics
+are here, and nothing is logged but each run's summary:
+
+* sailing time (the last vessel within the arrival tolerance of its goal) and
+  each vessel's arrival time;
+* the largest planned speed, and whether any plan exceeded ``v_max``;
+* the closest approach of two vessels and to any obstacle's boundary (at the
+  samples and, as in :mod:`musv.metrics`, on the straight segments between
+  them for vessel pairs and fixed circles);
+* the RMS formation error (distance to ``c + delta_f,d``, eq. 17).
+
+A fleet's result is the same whether it runs alone or in a batch of
+thousands (tests/test_engine.py checks it to 1e-9, and against
+:func:`musv.simulate.simulate`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from musv.engine.batch import Batch
+from musv.engine.neighbours import table_size
+from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
+from musv.geometry import FloatArray
+from musv.guidance import Guidance
+from musv.obstacles import CIRCLE, obstacle_boundary
+from musv.scenario.schema import Scenario
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """One row per run (B runs of N vessels). Times [s], distances [m], speeds [m/s].
+
+    Attributes:
+        sailing_time_s: (B,) when the last vessel arrived; NaN if not by ``max_time``.
+        arrival_time_s: (B, N) each vessel's first time at its goal (NaN: never).
+        steps: (B,) samples taken (the last one is the arrival).
+        max_planned_speed_mps: (B,) largest planned speed of any vessel.
+        bound_exceeded: (B,) whether any plan exceeded its ``v_max`` (by 1e-9).
+        min_inter_vessel_distance_m: (B,) closest approach of two vessels (NaN for one vessel).
+        min_obstacle_clearance_m: (B,) closest approach to an obstacle's boundary (NaN: none).
+        formation_rms_error_m: (B,) RMS over samples and vessels of the formation error.
+        left_out: (B,) vessel-avoidance instances left out for want of slots (0 for small fleets).
+    """
+
+    sailing_time_s: FloatArray
+    arrival_time_s: FloatArray
+    steps: np.ndarray
+    max_planned_speed_mps: FloatArray
+    bound_exceeded: np.ndarray
+    min_inter_vessel_distance_m: FloatArray
+    min_obstacle_clearance_m: FloatArray
+    formation_rms_error_m: FloatArray
+    left_out: np.ndarray
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """(B,) whether every vessel of the run reached its goal."""
+        return np.isfinite(self.sailing_time_s)
+
+
+@njit(cache=True, inline="always")
+def _segment_min(sx: float, sy: float, ex: float, ey: float) -> float:
+    """Closest approach to the origin of a point moving straight from ``s`` to ``e``."""
+    dx, dy = ex - sx, ey - sy
+    dd = dx * dx + dy * dy
+    tau = 0.0 if dd <= 0.0 else min(max(-(sx * dx + sy * dy) / dd, 0.0), 1.0)
+    cx, cy = sx + tau * dx, sy + tau * dy
+    return math.sqrt(cx * cx + cy * cy)
+
+
+@njit(cache=True)
+def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
+               poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
+               guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
+               id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+               d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
+               out_pair, out_clear, out_ferr, out_left):
+    n, m = pos.shape[1], shapes.shape[0]
+    jac, lvel, contrib, scale, level, near, near_d, near_u = scratch(max_levels, options[MAX_NEIGHBOURS])
+    prev = np.empty((n, 2))
+    arrived = np.zeros(n, dtype=np.bool_)
+    out_arrival[b] = math.nan
+    out_time[b] = math.nan
+    peak, exceeded, pair, clear, ferr2, samples, dropped = 0.0, False, math.inf, math.inf, 0.0, 0, 0
+    for k in range(max_steps + 1):
+        t = k * dt
+        for q in range(m):  # obstacles where they are now (constant velocity)
+            circles[b, q, 0] = circles0[b, q, 0] + t * obs_vel[b, q, 0]
+            circles[b, q, 1] = circles0[b, q, 1] + t * obs_vel[b, q, 1]
+        if k % guidance_every == 0:
+            prepare_fleet(b, pos, vessel_safe, centre, start, order, shapes, circles, poly, poly_index,
+                          cand, n_cand)
+            # The memory alternates between two buffers: read one, write the other.
+            if (k // guidance_every) % 2 == 0:
+                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre,
+                             shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe,
+                             options, hold_speed, heading, id_a, nbo_a, id_b, nbo_b, start, order,
+                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task,
+                             d_contrib, d_active, d_scale, jac, lvel, contrib, scale, level, near,
+                             near_d, near_u)
+            else:
+                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre,
+                             shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe,
+                             options, hold_speed, heading, id_b, nbo_b, id_a, nbo_a, start, order,
+                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task,
+                             d_contrib, d_active, d_scale, jac, lvel, contrib, scale, level, near,
+                             near_d, near_u)
+            for i in range(n):
+                dropped += left_out[b, i]
+        # The sample at time t: arrivals, speeds, formation error, clearances.
+        cx, cy = 0.0, 0.0
+        for i in range(n):
+            cx += pos[b, i, 0]
+            cy += pos[b, i, 1]
+        cx, cy = cx / n, cy / n
+        all_in = True
+        for i in range(n):
+            px, py = pos[b, i, 0], pos[b, i, 1]
+            gx, gy = goals[b, i, 0] - px, goals[b, i, 1] - py
+            if not arrived[i] and math.sqrt(gx * gx + gy * gy) <= tolerance:
+                arrived[i] = True
+                out_arrival[b, i] = t
+            all_in = all_in and arrived[i]
+            peak = max(peak, speed[b, i])
+            exceeded = exceeded or speed[b, i] > v_max[b, i] + 1e-9
+            fx, fy = px - cx - slots[b, i, 0], py - cy - slots[b, i, 1]
+            ferr2 += fx * fx + fy * fy
+            for q in range(m):
+                db, _, _ = obstacle_boundary(px, py, shapes[q], circles[b, q, 0], circles[b, q, 1],
+                                             circles[b, q, 2], poly[b], poly_index[q],
+                                             poly_index[q + 1])
+                clear = min(clear, db)
+                fixed = shapes[q] == CIRCLE and obs_vel[b, q, 0] == 0.0 and obs_vel[b, q, 1] == 0.0
+                if k > 0 and fixed:
+                    ox, oy = circles[b, q, 0], circles[b, q, 1]
+                    seg = _segment_min(prev[i, 0] - ox, prev[i, 1] - oy, px - ox, py - oy)
+                    clear = min(clear, seg - circles[b, q, 2])
+            for j in range(i):
+                rx, ry = px - pos[b, j, 0], py - pos[b, j, 1]
+                if k > 0:
+                    pair = min(pair, _segment_min(prev[i, 0] - prev[j, 0], prev[i, 1] - prev[j, 1],
+                                                  rx, ry))
+                else:
+                    pair = min(pair, math.sqrt(rx * rx + ry * ry))
+        samples += 1
+        if all_in:
+            out_time[b] = t
+            break
+        if k == max_steps:
+            break
+        # The kinematic vessel sails the plan (musv.dynamics.kinematic): the
+        # command is the heading (wrapped to (-pi, pi]) and the speed (>= 0).
+        for i in range(n):
+            prev[i, 0], prev[i, 1] = pos[b, i, 0], pos[b, i, 1]
+            h = heading[b, i]
+            if h <= -math.pi or h > math.pi:
+                h -= 2.0 * math.pi * math.floor((h + math.pi) / (2.0 * math.pi))
+            h = math.pi if h == -math.pi else h
+            s = max(speed[b, i], 0.0)
+            head[b, i], spd[b, i] = h, s
+            pos[b, i, 0] += dt * (s * math.cos(h))
+            pos[b, i, 1] += dt * (s * math.sin(h))
+    out_steps[b] = samples
+    out_speed[b] = peak
+    out_exceeded[b] = exceeded
+    out_pair[b] = pair if n > 1 else math.nan
+    out_clear[b] = clear if m > 0 else math.nan
+    out_ferr[b] = math.sqrt(ferr2 / (samples * n))
+    out_left[b] = dropped
+
+
+@njit(cache=True, parallel=True)
+def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
+                  poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
+                  guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
+                  id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                  d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
+                  out_pair, out_clear, out_ferr, out_left):
+    for b in prange(pos.shape[0]):
+        _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
+                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
+                   guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
+                   id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
+                   out_pair, out_clear, out_ferr, out_left)
+
+
+@njit(cache=True)
+def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
+                poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
+                guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
+                id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
+                out_pair, out_clear, out_ferr, out_left):
+    for b in range(pos.shape[0]):
+        _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
+                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
+                   guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
+                   id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
+                   out_pair, out_clear, out_ferr, out_left)
+
+
+def _check(scenario: Scenario, first: Scenario) -> None:
+    sim = scenario.simulation
+    problems = []
+    if sim.model != "kinematic":
+        problems.append(f"model {sim.model!r} (only the kinematic model runs here)")
+    if scenario.n_legs != 1:
+        problems.append("mission waypoints (one leg only)")
+    if scenario.environment.active:
+        problems.append("a current or wind drift")
+    if any(o.track for o in scenario.obstacles):
+        problems.append("an obstacle on a timed track (constant velocities only)")
+    if (sim.dt, sim.max_time, sim.guidance_every, sim.arrival_tolerance) != (
+            first.simulation.dt, first.simulation.max_time, first.simulation.guidance_every,
+            first.simulation.arrival_tolerance):
+        problems.append("[simulation] settings unlike the first scenario's")
+    if problems:
+        raise ValueError(f"scenario {scenario.name!r} cannot run in a kinematic batch: "
+                         + "; ".join(problems))
+
+
+def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> RunSummary:
+    """Run every scenario to arrival with the kinematic vessel; one summary row each.
+
+    The scenarios must share the vessel count, the behaviours and their order,
+    the obstacle shapes and the ``[simulation]`` settings (they are usually
+    perturbations of one base scenario); they may differ in start positions,
+    goals, obstacle placement, gains and safe distances.
+
+    Args:
+        scenarios: B scenarios.
+        parallel: run the fleets on every core (else on one thread; the
+            results are the same).
+    """
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ValueError("no scenarios to run")
+    first = scenarios[0]
+    for s in scenarios:
+        _check(s, first)
+    guidances = [Guidance.from_scenario(s) for s in scenarios]
+    spec = first.guidance
+    batch = Batch.pack([g.tasks for g in guidances], np.stack([g.v_max for g in guidances]),
+                       projection=spec.projection, bounded=spec.bounded,
+                       hold_speed=spec.heading_hold_speed)
+    sim = first.simulation
+    b, n = batch.n_batch, batch.n_vessels
+    pos = np.ascontiguousarray(np.stack([s.initial_positions() for s in scenarios]), dtype=float)
+    head = np.ascontiguousarray(np.stack([s.initial_headings() for s in scenarios]), dtype=float)
+    spd = np.zeros((b, n))
+    slots = np.ascontiguousarray(np.stack([s.slot_offsets() for s in scenarios]), dtype=float)
+    shapes, circles0, obs_vel, poly, index = batch.obstacles_at(0.0)
+    k = batch.slots
+    size = table_size(n)
+    out = {name: np.empty(b) for name in ("time", "speed", "pair", "clear", "ferr")}
+    arrival = np.full((b, n), np.nan)
+    steps, exceeded, left = np.zeros(b, np.int64), np.zeros(b, np.bool_), np.zeros(b, np.int64)
+    run = _run_parallel if parallel and b > 1 else _run_serial
+    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, slots, shapes, circles0, obs_vel,
+        poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed,
+        sim.dt, int(np.floor(sim.max_time / sim.dt + 1e-9)), sim.guidance_every,
+        sim.arrival_tolerance, np.zeros((b, size + 1), np.int64),
+        np.zeros((b, n if size > 1 else 0), np.int64),
+        np.zeros((b, n if size > 1 else 0, batch.max_obstacles), np.int64), np.zeros((b, n), np.int64),
+        np.empty((b, 2)), circles0.copy(),
+        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan),
+        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan),
+        np.empty((b, n, 2)), head.copy(), np.zeros((b, n)), np.empty((b, n, 2)),
+        np.zeros((b, n), np.int64), np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
+        np.empty((b, n, 0), np.bool_), np.empty((b, n, 0)), max(batch.max_levels, 1), out["time"],
+        arrival, steps, out["speed"], exceeded, out["pair"], out["clear"], out["ferr"], left)
+    return RunSummary(sailing_time_s=out["time"], arrival_time_s=arrival, steps=steps,
+                      max_planned_speed_mps=out["speed"], bound_exceeded=exceeded,
+                      min_inter_vessel_distance_m=out["pair"], min_obstacle_clearance_m=out["clear"],
+                      formation_rms_error_m=out["ferr"], left_out=left)

@@ -1,0 +1,166 @@
+"""The compiled engine: batches equal single fleets, the grid equals the dense loop, runs equal simulate()."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from helpers import make_scenario
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import musv.engine.batch as engine_batch
+from musv.engine import Batch, Memory, plan
+from musv.engine.runs import run_kinematic
+from musv.guidance import Guidance
+from musv.metrics import compute_metrics
+from musv.scenario import ObstacleSpec, load_scenario
+from musv.simulate import simulate
+
+CONDITION1 = "scenarios/paper/condition1.toml"
+
+
+def perturbed(base, seed, n_runs, spread=5.0):
+    """``n_runs`` copies of ``base`` with start positions and the obstacle moved at random."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_runs):
+        vessels = tuple(replace(v, position=tuple(np.add(v.position, rng.uniform(-spread, spread, 2))))
+                        for v in base.vessels)
+        obstacles = tuple(replace(o, centre=tuple(np.add(o.centre, rng.uniform(-10, 10, 2))))
+                          for o in base.obstacles)
+        out.append(replace(base, vessels=vessels, obstacles=obstacles))
+    return out
+
+
+def _plan(scenarios, positions, headings, speeds, memory=None):
+    guidances = [Guidance.from_scenario(s) for s in scenarios]
+    spec = scenarios[0].guidance
+    batch = Batch.pack([g.tasks for g in guidances], np.stack([g.v_max for g in guidances]),
+                       projection=spec.projection, bounded=spec.bounded)
+    memory = memory or Memory.initial(batch, headings)
+    return plan(batch, positions, headings, speeds, 0.0, memory, diagnostics=True)
+
+
+def test_a_batched_step_equals_each_fleet_alone():
+    runs = perturbed(load_scenario(CONDITION1), 1, 6)
+    rng = np.random.default_rng(2)
+    pos = np.stack([s.initial_positions() for s in runs])
+    head, spd = rng.uniform(-3, 3, (6, 5)), rng.uniform(0, 1.5, (6, 5))
+    together, mem = _plan(runs, pos, head, spd)
+    for b, s in enumerate(runs):
+        alone, mem_b = _plan([s], pos[b:b + 1], head[b:b + 1], spd[b:b + 1])
+        for field in ("velocity", "heading", "task_velocity", "contribution", "scale"):
+            assert np.allclose(getattr(together, field)[b], getattr(alone, field)[0], atol=1e-9,
+                               rtol=0), field
+        assert np.array_equal(together.active[b], alone.active[0])
+        assert np.array_equal(mem.instance[b], mem_b.instance[0])
+
+
+def test_batched_runs_equal_runs_one_at_a_time():
+    runs = perturbed(load_scenario(CONDITION1), 3, 8)
+    together = run_kinematic(runs)
+    serial = run_kinematic(runs, parallel=False)
+    for b, s in enumerate(runs):
+        alone = run_kinematic([s])
+        for field in ("sailing_time_s", "max_planned_speed_mps", "min_inter_vessel_distance_m",
+                      "min_obstacle_clearance_m", "formation_rms_error_m"):
+            for other in (together, serial):
+                assert abs(getattr(other, field)[b] - getattr(alone, field)[0]) <= 1e-9, field
+        assert together.steps[b] == alone.steps[0]
+    assert together.arrived.all()
+
+
+@pytest.mark.parametrize("path", ["scenarios/paper/condition2.toml", "scenarios/paper/condition3.toml"])
+@pytest.mark.parametrize("method", ["ansb", "nsb"])
+def test_compiled_runs_reproduce_the_simulator(path, method):
+    s = load_scenario(path)
+    s = replace(s, guidance=replace(s.guidance, method=method))
+    m = compute_metrics(simulate(s))
+    r = run_kinematic([s])
+    assert r.sailing_time_s[0] == m.sailing_time_s
+    assert r.steps[0] == m.steps
+    assert np.isclose(r.max_planned_speed_mps[0], m.max_expected_speed_mps, atol=1e-9)
+    # The two loops add the same terms in a different order; over a run the
+    # positions drift apart by round-off only.
+    assert np.isclose(r.min_inter_vessel_distance_m[0], m.min_inter_vessel_distance_m, atol=1e-5)
+    assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-5)
+    assert np.isclose(r.formation_rms_error_m[0], m.formation_rms_error_m, atol=1e-5)
+
+
+def _crowd(n, seed, safe=5.0):
+    rng = np.random.default_rng(seed)
+    side = 6.0 * np.sqrt(n)  # dense enough that many pairs are inside the safe distance
+    pos = rng.uniform(0, side, (n, 2))
+    obstacles = [(tuple(rng.uniform(0, side, 2)), 4.0, 2.0) for _ in range(12)]
+    s = make_scenario(pos, target=(side + 100, side / 2), obstacles=obstacles, safe=safe,
+                      rule="symmetric")
+    # and a polygon (the grid lists its candidates from its box)
+    square = ObstacleSpec(shape="polygon", influence_radius=3.0, vertices=(
+        (10.0, 10.0), (30.0, 10.0), (30.0, 30.0), (10.0, 30.0)))
+    s = replace(s, obstacles=(*s.obstacles, square))
+    return s, pos, rng.uniform(-3, 3, n), rng.uniform(0, 1.5, n)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_grid_finds_exactly_the_neighbours_of_the_dense_loop(monkeypatch, seed):
+    s, pos, head, spd = _crowd(300, seed)
+    grid, mem_grid = _plan([s], pos[None], head[None], spd[None])
+    assert grid.left_out.sum() == 0
+    assert grid.active[0, :, :13].any()  # some vessels avoid obstacles
+    monkeypatch.setattr(engine_batch, "table_size", lambda n: 1)  # force the dense loop
+    dense, mem_dense = _plan([s], pos[None], head[None], spd[None])
+    assert np.array_equal(mem_grid.instance, mem_dense.instance)
+    assert np.array_equal(grid.velocity, dense.velocity)
+    assert np.array_equal(grid.active, dense.active)
+
+
+def test_a_vessel_short_of_slots_keeps_the_lowest_numbered_and_counts_the_rest():
+    s = make_scenario([[0, 0], [0, 1], [1, 0], [1, 1], [0.5, 0.5]], safe=5.0)
+    g = Guidance.from_scenario(s)
+    batch = Batch.pack([g.tasks], g.v_max, max_neighbours=2)
+    pos = s.initial_positions()[None]
+    out, mem = plan(batch, pos, np.zeros((1, 5)), np.zeros((1, 5)), 0.0,
+                    Memory.initial(batch, np.zeros((1, 5))))
+    assert list(mem.instance[0, 4, :2]) == [0, 1]  # USV5 avoids USV1 and USV2 of USV1-4 (M = 0)
+    assert out.left_out[0, 4] == 2
+
+
+def test_a_batch_refuses_fleets_with_different_stacks():
+    a = make_scenario([[0, 0], [5, 5]])
+    b = replace(a, guidance=replace(a.guidance, priority=("target_reaching", "formation")))
+    with pytest.raises(ValueError, match="stack"):
+        Batch.pack([Guidance.from_scenario(a).tasks, Guidance.from_scenario(b).tasks],
+                   np.ones((2, 2)))
+
+
+def test_runs_refuse_what_the_kinematic_batch_cannot_step():
+    s = load_scenario("scenarios/paper/nominal/ansb-2m.toml")
+    with pytest.raises(ValueError, match="kinematic"):
+        run_kinematic([s])
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 60), method=st.sampled_from(["ansb", "nsb"]))
+def test_any_fleet_plans_finite_and_ansb_within_vmax(seed, n, method):
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-40, 40, (n, 2))
+    obstacles = [(tuple(rng.uniform(-40, 40, 2)), 5.0, 1.0)]
+    s = make_scenario(pos, obstacles=obstacles, method=method, rule="symmetric")
+    out, _ = _plan([s], pos[None], rng.uniform(-3, 3, (1, n)), rng.uniform(0, 1.5, (1, n)))
+    assert np.all(np.isfinite(out.velocity))
+    if method == "ansb":
+        assert np.all(out.speed <= 1.5 * (1 + 1e-12))
+    # the fused plan is the sum of what each level adds
+    assert np.allclose(out.contribution.sum(axis=2), out.velocity, atol=1e-12)
+
+
+def test_a_moving_obstacle_is_compensated_in_the_runs_as_in_the_simulator():
+    s = make_scenario([[0, 0], [0, 10]], target=(200, 5))
+    s = replace(s, obstacles=(ObstacleSpec((120.0, -40.0), 5.0, 5.0, velocity=(0.0, 0.5)),))
+    s = replace(s, simulation=replace(s.simulation, dt=1.0, max_time=1000.0))
+    m = compute_metrics(simulate(s))
+    r = run_kinematic([s])
+    assert r.sailing_time_s[0] == m.sailing_time_s
+    assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-6)
