@@ -16,7 +16,8 @@ Prints:
 Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000 10000 100000] [--runs 10000]``.
 Not a test: numbers depend on the machine; docs/performance.md records them
 with the machine they came from. The first call of each kernel compiles it
-(or loads it from Numba's cache); every figure is taken after a warm-up.
+(or loads it from Numba's cache); every figure is taken after a warm-up, and
+each per-step figure (musv and ORCA alike) is the best of five rounds.
 """
 
 from __future__ import annotations
@@ -32,12 +33,14 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from musv.engine import Batch, Memory, plan
+from musv.engine import Batch, Memory, Workspace, plan
 from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
 from musv.scenario import FormationSpec, GuidanceSpec, ObstacleSpec, Scenario, VesselSpec, load_scenario
 from musv.tasks import TASK_TYPES
 
+#: Each step timing is the best of this many rounds (the machine's other load only slows a round).
+ROUNDS = 5
 CONDITION1 = Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "condition1.toml"
 
 
@@ -62,27 +65,32 @@ def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, np.ndarray, np.ndarra
     return scenario, positions, rng.uniform(-np.pi, np.pi, n), rng.uniform(0.0, 1.5, n)
 
 
-def _spatial_obstacles(n: int) -> bool:
-    return n > 1000
+def time_engine(n: int, repeat: int, part: str = "all") -> float:
+    """Seconds per guidance step (no diagnostics) for a random fleet of ``n``.
 
-
-def time_engine(n: int, repeat: int) -> float:
-    """Seconds per guidance step (no diagnostics) for a random fleet of ``n``."""
+    ``part``: ``"all"``; ``"no obstacles"``; ``"no avoidance"`` (target reaching
+    and formation only).
+    """
     scenario, pos, head, spd = random_fleet(n)
-    if _spatial_obstacles(n):
-        # Obstacles are few and far between in the field: keep those within
-        # reach of someone (the benchmark's stand-in for a chart query).
-        scenario = replace(scenario, obstacles=scenario.obstacles[:20])
+    if part != "all":
+        scenario = replace(scenario, obstacles=())
+    if part == "no avoidance":
+        scenario = replace(scenario, guidance=replace(scenario.guidance,
+                                                      priority=("target_reaching", "formation")))
     g = Guidance.from_scenario(scenario)
     batch = Batch.pack([g.tasks], g.v_max)
     memory = Memory.initial(batch, head[None])
     obstacles = batch.obstacles_at(0.0)
+    workspace = Workspace(batch)
     args = (batch, pos[None], head[None], spd[None], 0.0)
-    _, memory = plan(*args, memory, obstacles=obstacles)  # compile / load, warm up
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        _, memory = plan(*args, memory, obstacles=obstacles)
-    return (time.perf_counter() - t0) / repeat
+    _, memory = plan(*args, memory, obstacles=obstacles, workspace=workspace)  # compile, warm up
+    best = float("inf")
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            _, memory = plan(*args, memory, obstacles=obstacles, workspace=workspace)
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return best
 
 
 def time_orca(n: int, repeat: int) -> float | None:
@@ -102,10 +110,13 @@ def time_orca(n: int, repeat: int) -> float | None:
         v = 1.5 * d / np.linalg.norm(d)
         sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
     sim.do_step()  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        sim.do_step()
-    return (time.perf_counter() - t0) / repeat
+    best = float("inf")
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            sim.do_step()
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return best
 
 
 def time_batch(n_fleets: int, repeat: int) -> float:
@@ -117,11 +128,16 @@ def time_batch(n_fleets: int, repeat: int) -> float:
     head, spd = np.zeros((n_fleets, 5)), np.zeros((n_fleets, 5))
     memory = Memory.initial(batch, head)
     obstacles = batch.obstacles_at(0.0)
-    plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles)
-    t0 = time.perf_counter()
-    for _ in range(repeat):
-        _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles)
-    return (time.perf_counter() - t0) / repeat
+    workspace = Workspace(batch)
+    _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles, workspace=workspace)
+    best = float("inf")
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles,
+                             workspace=workspace)
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return best
 
 
 def randomised_condition1(n_runs: int, seed: int = 0) -> list[Scenario]:
@@ -155,6 +171,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10_000,
                         help="randomised condition-1 runs to arrival (0: skip)")
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--breakdown", type=int, default=10_000, metavar="N",
+                        help="also time a fleet of N with parts of the law switched off (0: skip)")
     args = parser.parse_args()
     print(f"musv engine benchmark: {os.cpu_count()} CPUs, Numba {numba.__version__} "
           f"({numba.get_num_threads()} threads), NumPy {np.__version__}, Python "
@@ -174,10 +192,19 @@ def main() -> None:
     for n in args.sizes:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
         t_musv = time_engine(n, repeat)
-        t_orca = time_orca(n, max(1, repeat // 10))
+        t_orca = time_orca(n, max(1, repeat // 5))
         orca = f"{t_orca / n * 1e9:20.0f}" if t_orca is not None else f"{'(no pyrvo)':>20}"
         ratio = f"{t_orca / t_musv:10.1f}" if t_orca else f"{'':>10}"
         print(f"{n:8d} {t_musv / n * 1e9:20.1f} {orca} {ratio} {peak_memory_mb():9.0f}", flush=True)
+
+    if args.breakdown:
+        n = args.breakdown
+        repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
+        parts = {part: time_engine(n, repeat, part) / n * 1e9
+                 for part in ("no avoidance", "no obstacles", "all")}
+        print(f"N = {n}, ns per vessel-step: target reaching and formation only "
+              f"{parts['no avoidance']:.1f}; with vessel avoidance {parts['no obstacles']:.1f}; "
+              f"with the obstacles too {parts['all']:.1f}", flush=True)
 
     for n_fleets in args.batches:
         t = time_batch(n_fleets, max(3, 20_000 // n_fleets))
@@ -197,8 +224,9 @@ def main() -> None:
               f"{ok.mean() * 100:.1f} % arrived, sailing time median "
               f"{np.nanmedian(summary.sailing_time_s):.0f} s "
               f"(5-95 %: {np.nanpercentile(summary.sailing_time_s, 5):.0f}-"
-              f"{np.nanpercentile(summary.sailing_time_s, 95):.0f} s), closest two vessels "
-              f"{np.nanmin(summary.min_inter_vessel_distance_m):.2f} m, closest to the obstacle "
+              f"{np.nanpercentile(summary.sailing_time_s, 95):.0f} s), two vessels within 1 m in "
+              f"{np.mean(summary.min_inter_vessel_distance_m < 1.0) * 100:.1f} % of runs (closest "
+              f"{np.nanmin(summary.min_inter_vessel_distance_m):.2f} m), closest to the obstacle "
               f"{np.nanmin(summary.min_obstacle_clearance_m):.2f} m; peak memory "
               f"{peak_memory_mb():.0f} MB", flush=True)
 

@@ -55,7 +55,7 @@ def test_a_batched_step_equals_each_fleet_alone():
             assert np.allclose(getattr(together, field)[b], getattr(alone, field)[0], atol=1e-9,
                                rtol=0), field
         assert np.array_equal(together.active[b], alone.active[0])
-        assert np.array_equal(mem.instance[b], mem_b.instance[0])
+        assert np.array_equal(mem.tidy().instance[b], mem_b.tidy().instance[0])
 
 
 def test_batched_runs_equal_runs_one_at_a_time():
@@ -104,14 +104,20 @@ def _crowd(n, seed, safe=5.0):
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_the_grid_finds_exactly_the_neighbours_of_the_dense_loop(monkeypatch, seed):
+@pytest.mark.parametrize("layout", ["compact", "wide"])
+def test_the_grid_finds_exactly_the_neighbours_of_the_dense_loop(monkeypatch, seed, layout):
     s, pos, head, spd = _crowd(300, seed)
+    if layout == "wide":
+        # one vessel far away: the fleet's box has more cells than the grid has
+        # buckets, so the cells are hashed (and some share a bucket)
+        pos = pos.copy()
+        pos[0] = (3.0e5, -2.0e5)
     grid, mem_grid = _plan([s], pos[None], head[None], spd[None])
     assert grid.left_out.sum() == 0
     assert grid.active[0, :, :13].any()  # some vessels avoid obstacles
     monkeypatch.setattr(engine_batch, "table_size", lambda n: 1)  # force the dense loop
     dense, mem_dense = _plan([s], pos[None], head[None], spd[None])
-    assert np.array_equal(mem_grid.instance, mem_dense.instance)
+    assert np.array_equal(mem_grid.tidy().instance, mem_dense.tidy().instance)
     assert np.array_equal(grid.velocity, dense.velocity)
     assert np.array_equal(grid.active, dense.active)
 

@@ -154,9 +154,11 @@ class Guidance:
         """
         batch = self._batches[memory.leg]
         engine_memory = Memory(instance=memory.instance[None], onset=memory.onset[None],
+                               count=np.sum(memory.instance >= 0, axis=-1)[None],
                                heading=memory.heading[None])
         p, m = plan(batch, fleet.positions[None], fleet.headings[None], fleet.speeds[None],
                     fleet.time, engine_memory, diagnostics=True)
+        m = m.tidy()  # unused slots read -1 / NaN
         out = GuidanceOutput(
             velocity=p.velocity[0],
             heading=p.heading[0],

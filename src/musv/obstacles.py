@@ -122,7 +122,8 @@ def circle_boundary(px: float, py: float, cx: float, cy: float,
     rx, ry = px - cx, py - cy
     r = math.sqrt(rx * rx + ry * ry)
     if r > TINY:
-        return r - radius, rx / r, ry / r
+        inv = 1.0 / r
+        return r - radius, rx * inv, ry * inv
     return r - radius, 1.0, 0.0
 
 

@@ -4,11 +4,12 @@
   per-vessel stack, eq. 8; fusion, eq. 4; the speed bound; eq. 7).
 * :mod:`musv.engine.neighbours`: the grid that finds nearby vessels in large fleets.
 * :mod:`musv.engine.batch`: fleets packed into arrays (:class:`Batch`),
-  :func:`plan`, and the memory carried between steps.
+  :func:`plan`, the memory carried between steps, and a :class:`Workspace`
+  to reuse arrays from step to step.
 * :mod:`musv.engine.runs`: many kinematic runs to arrival, stepped in compiled
   code (Monte-Carlo studies).
 """
 
-from musv.engine.batch import Batch, Memory, Plan, plan
+from musv.engine.batch import Batch, Memory, Plan, Workspace, plan
 
-__all__ = ["Batch", "Memory", "Plan", "plan"]
+__all__ = ["Batch", "Memory", "Plan", "Workspace", "plan"]

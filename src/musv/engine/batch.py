@@ -13,12 +13,12 @@ benchmark pack thousands.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
 
-from musv.engine.neighbours import table_size
+from musv.engine.neighbours import FRAME_SIZE, table_size
 from musv.engine.plan import (
     BOUNDED,
     COMPENSATE,
@@ -196,14 +196,17 @@ class Memory:
     """What the engine carries between steps, for B fleets of N vessels.
 
     Attributes:
-        instance: (B, N, K) the avoidance instances acting on each vessel: obstacle
-            ``k`` as ``k``, vessel ``j`` as ``M + j`` (-1 for an empty slot).
+        instance: (B, N, K) the avoidance instances acting on each vessel, in
+            stack order: obstacle ``k`` as ``k``, vessel ``j`` as ``M + j``.
         onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
+        count: (B, N) how many slots are in use; the slots beyond hold nothing
+            meaningful (the engine does not clear them, to keep the step cheap).
         heading: (B, N) [rad] last heading command.
     """
 
     instance: np.ndarray
     onset: FloatArray
+    count: np.ndarray
     heading: FloatArray
 
     @classmethod
@@ -211,7 +214,14 @@ class Memory:
         """Nothing active yet; headings as the fleets' own (B, N)."""
         b, n, k = batch.n_batch, batch.n_vessels, batch.slots
         return cls(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
+                   count=np.zeros((b, n), dtype=np.int64),
                    heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float))
+
+    def tidy(self) -> Memory:
+        """A copy with the unused slots cleared (-1, NaN): for reading and comparing."""
+        used = np.arange(self.instance.shape[-1]) < self.count[..., None]
+        return Memory(instance=np.where(used, self.instance, -1), onset=np.where(used, self.onset, np.nan),
+                      count=self.count.copy(), heading=self.heading.copy())
 
 
 @dataclass(frozen=True)
@@ -240,9 +250,42 @@ class Plan:
     scale: FloatArray | None = None
 
 
+class Workspace:
+    """Arrays :func:`plan` may reuse from call to call, for one batch.
+
+    Without one, every call allocates its outputs, its memory and its grid
+    afresh, which for a large fleet costs more than the planning itself
+    (fresh pages are zeroed by the kernel on first touch). With one, the plan
+    returned is overwritten by the next call and the memory by the call after
+    it (two memories alternate), so a caller keeps only what it copies.
+    """
+
+    def __init__(self, batch: Batch) -> None:
+        b, n, k = batch.n_batch, batch.n_vessels, batch.slots
+        size = table_size(n)
+        self.start = np.zeros((b, size + 1), dtype=np.int64)
+        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.int64)
+        self.frame = np.zeros((b, FRAME_SIZE))
+        self.cand = np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int64)
+        self.n_cand = np.zeros((b, n), dtype=np.int64)
+        self.centre = np.zeros((b, 2))
+        self.velocity, self.unbounded = np.zeros((b, n, 2)), np.zeros((b, n, 2))
+        self.speed, self.left_out = np.zeros((b, n)), np.zeros((b, n), dtype=np.int64)
+        self.memories = tuple(
+            Memory(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
+                   count=np.zeros((b, n), dtype=np.int64), heading=np.zeros((b, n)))
+            for _ in range(2))
+
+    def next_memory(self, memory: Memory) -> Memory:
+        """The buffer to write the next memory to: the one ``memory`` is not."""
+        first = self.memories[0]
+        return self.memories[1] if memory.instance is first.instance else first
+
+
 def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
          time: float | FloatArray, memory: Memory, *, diagnostics: bool = False,
-         obstacles: tuple[np.ndarray, ...] | None = None) -> tuple[Plan, Memory]:
+         obstacles: tuple[np.ndarray, ...] | None = None,
+         workspace: Workspace | None = None) -> tuple[Plan, Memory]:
     """Plan every vessel of every fleet for this instant.
 
     Args:
@@ -255,6 +298,7 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
             activity and bound factor (memory O(N L); for logs of small fleets).
         obstacles: the fleets' obstacles already packed for ``time``
             (:meth:`Batch.obstacles_at`), to skip packing them again.
+        workspace: arrays to reuse (see :class:`Workspace`); None allocates.
 
     Returns:
         The plan and the memory for the next step.
@@ -264,32 +308,22 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     head = np.ascontiguousarray(np.broadcast_to(headings, (b, n)), dtype=float)
     spd = np.ascontiguousarray(np.broadcast_to(speeds, (b, n)), dtype=float)
     shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
-    instance = np.empty_like(memory.instance)
-    onset = np.empty_like(memory.onset)
-    size = table_size(n)
-    start = np.zeros((b, size + 1), dtype=np.int64)
-    order = np.zeros((b, n if size > 1 else 0), dtype=np.int64)
-    cand = np.empty((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int64)
-    n_cand = np.empty((b, n), dtype=np.int64)
-    centre = np.empty((b, 2))
-    vel, unb = np.empty((b, n, 2)), np.empty((b, n, 2))
-    heading, speed = np.empty((b, n)), np.empty((b, n))
-    left_out = np.zeros((b, n), dtype=np.int64)
+    ws = workspace or Workspace(batch)
+    new = ws.next_memory(memory)
     n_dense = len(batch.labels) if diagnostics else 0
     d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
     d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
     parallel = b * n > PARALLEL_ABOVE
     run = plan_batch if parallel else plan_batch_serial
-    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, shapes, circles, obs_vel,
-               poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options,
-               batch.hold_speed, memory.heading, memory.instance, memory.onset, instance, onset, start,
-               order, cand, n_cand, centre, vel, heading, speed,
-               unb, left_out, d_task, d_contrib, d_active, d_scale, max(batch.max_levels, 1),
-               8 * numba.get_num_threads() if parallel else 1)
-    out = Plan(velocity=vel, heading=heading, speed=speed, unbounded_velocity=unb,
-               left_out=left_out)
+    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, shapes, circles, obs_vel, poly, index,
+        batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed, memory.heading,
+        memory.instance, memory.onset, memory.count, new.instance, new.onset, new.count, ws.start,
+        ws.order, ws.frame, ws.cand, ws.n_cand, ws.centre, ws.velocity, new.heading, ws.speed, ws.unbounded,
+        ws.left_out, d_task, d_contrib, d_active, d_scale, max(batch.max_levels, 1),
+        8 * numba.get_num_threads() if parallel else 1)
+    out = Plan(velocity=ws.velocity, heading=new.heading, speed=ws.speed,
+               unbounded_velocity=ws.unbounded, left_out=ws.left_out)
     if diagnostics:
-        out = Plan(velocity=vel, heading=heading, speed=speed, unbounded_velocity=unb,
-                   left_out=left_out, task_velocity=d_task, contribution=d_contrib,
-                   active=d_active, scale=d_scale)
-    return out, Memory(instance=instance, onset=onset, heading=heading)
+        out = replace(out, task_velocity=d_task, contribution=d_contrib, active=d_active,
+                      scale=d_scale)
+    return out, new

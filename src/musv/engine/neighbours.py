@@ -7,11 +7,14 @@ every such neighbour in one of the (at most) 2 x 2 cells that the disc of
 radius ``d`` around the vessel overlaps, and the cost per vessel stays flat
 as the fleet grows (the dense all-pairs loop costs N per vessel).
 
-The grid is a spatial hash: cell ``(cx, cy)`` goes to bucket
-``hash(cx, cy) mod T`` with ``T`` a power of two at least twice the fleet, and
-a counting sort lists each bucket's vessels contiguously. Two cells may share
-a bucket; that only adds candidates, which the distance test then drops.
-Everything is O(N) and allocation-free after the first step.
+The grid has ``T`` buckets, a power of two at least 8 N. A fleet whose
+bounding box spans at most ``T`` cells gets one bucket per cell, in row-major
+order; a wider one is hashed (cell ``(cx, cy)`` to ``hash(cx, cy) mod T``),
+where two cells may share a bucket, which only adds candidates that the
+distance test then drops. A counting sort lists each bucket's vessels
+contiguously, and the planner visits the vessels in that order, place by
+place, so that what one vessel reads its successor reads too. Everything is
+O(N) per step.
 """
 
 from __future__ import annotations
@@ -26,10 +29,13 @@ GRID_ABOVE = 32
 
 
 def table_size(n_vessels: int) -> int:
-    """Buckets of the spatial hash for ``n_vessels``: a power of two >= 2 N (1 for a dense fleet)."""
+    """Buckets of the grid for ``n_vessels``: a power of two >= 8 N (1 for a small fleet).
+
+    Room for a fleet spread over up to 8 N cells to get a bucket per cell.
+    """
     if n_vessels <= GRID_ABOVE:
         return 1
-    return 1 << int(math.ceil(math.log2(2 * n_vessels)))
+    return 1 << int(math.ceil(math.log2(8 * n_vessels)))
 
 
 @njit(cache=True, inline="always")
@@ -44,32 +50,69 @@ def bucket_of(cx: int, cy: int, mask: int) -> int:
     return ((cx * 73856093) ^ (cy * 19349663)) & mask
 
 
+#: Entries of a fleet's grid frame: origin, cells along x and y, whether it was built.
+X0, Y0, NX, NY, BUILT = 0, 1, 2, 3, 4
+FRAME_SIZE = 5
+
+
+@njit(cache=True, inline="always")
+def bucket(gx: int, gy: int, nx: int, ny: int, mask: int) -> int:
+    """Bucket of cell ``(gx, gy)`` (counted from the frame's origin); -1 if it holds nobody.
+
+    ``nx``, ``ny``: the frame's cells along x and y, 0 for a hashed grid. A
+    fleet whose bounding box has no more cells than buckets gets one bucket
+    per cell, in row-major order, so that vessels listed bucket by bucket are
+    listed place by place; a wider one is hashed.
+    """
+    if nx > 0:
+        if gx < 0 or gy < 0 or gx >= nx or gy >= ny:
+            return -1
+        return gy * nx + gx
+    return bucket_of(gx, gy, mask)
+
+
 @njit(cache=True)
-def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray) -> None:
-    """Bin ``pos`` (N, 2) into the hash table ``start`` (T + 1,), ``order`` (N,), in place.
+def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
+               frame: np.ndarray) -> None:
+    """Bin ``pos`` (N, 2) into the table ``start`` (T + 1,), ``order`` (N,), ``frame`` (5,), in place.
 
     After the call, the vessels of bucket ``h`` are ``order[start[h]:start[h + 1]]``,
-    in ascending number.
+    in ascending number, and cell ``(gx, gy)`` is the square
+    ``[x0 + gx cell, x0 + (gx + 1) cell) x [y0 + gy cell, ...)`` of :func:`bucket`.
     """
     n = pos.shape[0]
     mask = start.shape[0] - 2
+    x0, y0, x1, y1 = math.inf, math.inf, -math.inf, -math.inf
+    for i in range(n):
+        x0, x1 = min(x0, pos[i, 0]), max(x1, pos[i, 0])
+        y0, y1 = min(y0, pos[i, 1]), max(y1, pos[i, 1])
+    nx, ny = cell_of(x1 - x0, cell) + 1, cell_of(y1 - y0, cell) + 1
+    if nx * ny <= mask + 1:
+        frame[X0], frame[Y0], frame[NX], frame[NY] = x0, y0, nx, ny
+    else:
+        frame[X0], frame[Y0], frame[NX], frame[NY] = 0.0, 0.0, 0.0, 0.0
+    frame[BUILT] = 1.0
+    ox, oy, fx, fy = frame[X0], frame[Y0], int(frame[NX]), int(frame[NY])
     start[:] = 0
     for i in range(n):
-        h = bucket_of(cell_of(pos[i, 0], cell), cell_of(pos[i, 1], cell), mask)
+        h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
         start[h + 1] += 1
     for h in range(mask + 1):
         start[h + 1] += start[h]
-    fill = start[:-1].copy()
     for i in range(n):
-        h = bucket_of(cell_of(pos[i, 0], cell), cell_of(pos[i, 1], cell), mask)
-        order[fill[h]] = i
-        fill[h] += 1
+        h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
+        # start[h] is the next free place of bucket h; it ends as the start of h + 1
+        order[start[h]] = i
+        start[h] += 1
+    for h in range(mask, 0, -1):
+        start[h] = start[h - 1]
+    start[0] = 0
 
 
 @njit(cache=True)
 def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
                         poly_index: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
-                        cand: np.ndarray, n_cand: np.ndarray) -> None:
+                        frame: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
     """For each vessel, the obstacles it may be within the safe distance of, in scenario order.
 
     Each obstacle's zone of influence (its safe distance around a circle's
@@ -84,7 +127,7 @@ def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray
         pos: (N, 2) [m] one fleet's positions.
         shapes, circles, poly, poly_index: the fleet's obstacles
             (:func:`musv.obstacles.pack_obstacles`).
-        cell, start, order: the fleet's grid.
+        cell, start, order, frame: the fleet's grid.
         cand, n_cand: (N, C) and (N,) outputs.
     """
     n, m, c_max = pos.shape[0], shapes.shape[0], cand.shape[1]
@@ -101,14 +144,16 @@ def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray
                 x0, x1 = min(x0, poly[v, 0]), max(x1, poly[v, 0])
                 y0, y1 = min(y0, poly[v, 1]), max(y1, poly[v, 1])
             x0, x1, y0, y1 = x0 - safe, x1 + safe, y0 - safe, y1 + safe
-        cx0, cx1 = cell_of(x0, cell), cell_of(x1, cell)
-        cy0, cy1 = cell_of(y0, cell), cell_of(y1, cell)
+        cx0, cx1 = cell_of(x0 - frame[X0], cell), cell_of(x1 - frame[X0], cell)
+        cy0, cy1 = cell_of(y0 - frame[Y0], cell), cell_of(y1 - frame[Y0], cell)
         if (cx1 - cx0 + 1) * (cy1 - cy0 + 1) > n:
             n_cand[:] = -1  # a zone larger than the fleet is cheaper checked by everyone
             return
         for cx in range(cx0, cx1 + 1):
             for cy in range(cy0, cy1 + 1):
-                h = bucket_of(cx, cy, mask)
+                h = bucket(cx, cy, int(frame[NX]), int(frame[NY]), mask)
+                if h < 0:
+                    continue
                 for slot in range(start[h], start[h + 1]):
                     j = order[slot]
                     if n_cand[j] < 0:

@@ -42,7 +42,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from musv.engine.neighbours import bucket_of, build_grid, obstacle_candidates
+from musv.engine.neighbours import BUILT, NX, NY, X0, Y0, bucket, build_grid, obstacle_candidates
 from musv.nsb.fusion import WEIGHTED, project_step
 from musv.nsb.speed_bound import bound_factor
 from musv.obstacles import CIRCLE, circle_boundary, polygon_boundary_point
@@ -61,10 +61,10 @@ N_OPTIONS = 6
 
 
 @njit(cache=True)
-def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, circles, obs_vel,
-                 poly, poly_index, stack, gains, vessel_safe, options, hold_speed, prev_heading,
-                 nb_id_in, nb_onset_in, nb_id_out, nb_onset_out, start, order, cand, n_cand,
-                 out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
+def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, circles, obs_vel, poly,
+                 poly_index, stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in,
+                 nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand,
+                 n_cand, out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
                  d_active, d_scale, jac, vel, contrib, scale, level, near, near_d, near_u):
     """Plan vessels ``lo .. hi - 1`` of the batch, numbered fleet by fleet (``b N + i``).
 
@@ -76,8 +76,9 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
     laws; ``vessel_safe`` (B,); ``options`` (see the ``RULE``... constants);
     the memory in (``prev_heading``; ``nb_id_in``, ``nb_onset_in`` (B, N, K):
     the avoidance instances acting, obstacle ``k`` as ``k`` and vessel ``j``
-    as ``M + j``, and their onset errors) and out; the grid ``start``,
-    ``order`` and each vessel's candidate obstacles ``cand`` (B, N, C),
+    as ``M + j``, and their onset errors; ``nb_count_in`` (B, N) how many of
+    the K slots are in use) and out; the grid ``start``, ``order``, ``frame``
+    and each vessel's candidate obstacles ``cand`` (B, N, C),
     ``n_cand`` (B, N) (-1: every obstacle) from :func:`prepare_fleet`.
     Outputs ``out_*`` and, when ``d_task`` has levels, the dense record. The
     rest is one thread's scratch (:func:`scratch`).
@@ -90,10 +91,16 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
     rule, compensate = options[RULE], options[COMPENSATE] != 0
     projection, bounded = options[PROJECTION], options[BOUNDED] != 0
     cap_near = near.shape[0]
-    grid = start.shape[1] > 2
     mask = start.shape[1] - 2
-    for idx in range(lo, hi):
-        b, i = idx // n, idx % n
+    b, place = lo // n, lo % n - 1
+    for _ in range(lo, hi):
+        place += 1  # the next vessel, fleet by fleet (no division per vessel)
+        if place == n:
+            b, place = b + 1, 0
+        grid = frame[b, BUILT] != 0.0
+        # On a grid, vessels are planned place by place (bucket order): the
+        # cells and vessels each one reads are those its predecessor read.
+        i = order[b, place] if grid else place
         px, py = pos[b, i, 0], pos[b, i, 1]
         vm = v_max[b, i]
         # 1. The vessel's own stack: every acting instance, highest priority
@@ -150,9 +157,10 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                         continue
                     e = safe - dist
                     e0 = math.nan
-                    for r in range(nb_id_in.shape[2]):  # the onset follows the obstacle
+                    for r in range(nb_count_in[b, i]):  # the onset follows the obstacle
                         if nb_id_in[b, i, r] == k:
                             e0 = nb_onset_in[b, i, r]
+                            break
                     e0 = e if math.isnan(e0) else e0  # taken when it becomes active
                     nb_id_out[b, i, n_slots] = k
                     nb_onset_out[b, i, n_slots] = e0
@@ -170,22 +178,27 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                 if safe > 0.0:
                     # Cells of side 2d: the disc of radius d around the vessel
                     # overlaps at most 2 x 2 of them.
-                    side = 2.0 * safe
-                    gx0 = int(math.floor((px - safe) / side)) if grid else 0
-                    gy0 = int(math.floor((py - safe) / side)) if grid else 0
-                    gx1 = int(math.floor((px + safe) / side)) if grid else 0
-                    gy1 = int(math.floor((py + safe) / side)) if grid else 0
+                    per_side = 0.5 / safe
+                    ox, oy = frame[b, X0], frame[b, Y0]
+                    gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
+                    gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
+                    gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
+                    gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
+                    fx, fy = int(frame[b, NX]), int(frame[b, NY])
+                    hashed = fx == 0
                     for q in range(4 if grid else 1):
                         if grid:
                             gx, gy = gx0 + q // 2, gy0 + q % 2
                             if gx > gx1 or gy > gy1:
                                 continue
-                            h = bucket_of(gx, gy, mask)
+                            h = bucket(gx, gy, fx, fy, mask)
+                            if h < 0:
+                                continue
                             repeat = False
-                            for r in range(q):  # two of the cells may share a bucket
+                            for r in range(q if hashed else 0):  # hashed cells may share a bucket
                                 rx, ry = gx0 + r // 2, gy0 + r % 2
                                 repeat = repeat or (rx <= gx1 and ry <= gy1
-                                                    and bucket_of(rx, ry, mask) == h)
+                                                    and bucket(rx, ry, fx, fy, mask) == h)
                             if repeat:
                                 continue
                             first, last = start[b, h], start[b, h + 1]
@@ -195,6 +208,9 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                             j = order[b, slot] if grid else slot
                             if not avoids(i, j, rule):
                                 continue
+                            qx, qy = px - pos[b, j, 0], py - pos[b, j, 1]
+                            if qx * qx + qy * qy >= safe * safe:
+                                continue  # outside the safe distance (the cheap test first)
                             dist, ux, uy = vessel_distance(px, py, pos[b, j, 0], pos[b, j, 1], i, j)
                             if not dist < safe:
                                 continue
@@ -216,9 +232,10 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                     dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
                     e = safe - dist
                     e0 = math.nan
-                    for r in range(nb_id_in.shape[2]):  # the onset follows the vessel, not the slot
+                    for r in range(nb_count_in[b, i]):  # the onset follows the vessel, not the slot
                         if nb_id_in[b, i, r] == m + j:
                             e0 = nb_onset_in[b, i, r]
+                            break
                     e0 = e if math.isnan(e0) else e0
                     nb_id_out[b, i, n_slots] = m + j
                     nb_onset_out[b, i, n_slots] = e0
@@ -232,9 +249,7 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                     jac[count, 0, 0], jac[count, 0, 1], jac[count, 1, 0], jac[count, 1, 1] = ux, uy, 0.0, 0.0
                     vel[count, 0], vel[count, 1], level[count] = vx, vy, dense + m + j
                     count += 1
-                for q in range(n_slots, nb_id_out.shape[2]):
-                    nb_id_out[b, i, q] = -1
-                    nb_onset_out[b, i, q] = math.nan
+                nb_count_out[b, i] = n_slots  # the slots beyond are left as they were
                 dense += m + n
         out_left_out[b, i] = left_out
         # 2. Fusion by null-space projection down the stack (eq. 4).
@@ -309,10 +324,9 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
 
 
 @njit(cache=True)
-def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.ndarray,
-                  start: np.ndarray, order: np.ndarray, shapes: np.ndarray, circles: np.ndarray,
-                  poly: np.ndarray, poly_index: np.ndarray, cand: np.ndarray,
-                  n_cand: np.ndarray) -> None:
+def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.ndarray, start: np.ndarray,
+                  order: np.ndarray, frame: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly:
+                  np.ndarray, poly_index: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
     """Per-fleet work before its vessels are planned: the formation centre, the grid and
     each vessel's candidate obstacles (every obstacle without a grid)."""
     n = pos.shape[1]
@@ -324,10 +338,11 @@ def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.n
     centre[b, 0], centre[b, 1] = sx / n, sy / n
     if start.shape[1] > 2 and vessel_safe[b] > 0.0:
         side = 2.0 * vessel_safe[b]  # see the neighbour search in plan_vessels
-        build_grid(pos[b], side, start[b], order[b])
+        build_grid(pos[b], side, start[b], order[b], frame[b])
         obstacle_candidates(pos[b], shapes, circles[b], poly[b], poly_index, side, start[b], order[b],
-                            cand[b], n_cand[b])
+                            frame[b], cand[b], n_cand[b])
     else:
+        frame[b, BUILT] = 0.0
         n_cand[b, :] = -1
 
 
@@ -345,14 +360,16 @@ def scratch(n_levels: int, max_neighbours: int) -> tuple[np.ndarray, np.ndarray,
 @njit(cache=True, parallel=True)
 def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
                stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
-               nb_id_out, nb_onset_out, start, order, cand, n_cand, centre, out_vel,
+               nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
+               centre,
+               out_vel,
                out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib, d_active,
                d_scale, max_levels, chunks):
     """Plan every vessel of every fleet (:func:`plan_vessels`), in parallel over ``chunks`` runs."""
     n_batch, n = pos.shape[0], pos.shape[1]
     for b in prange(n_batch):
-        prepare_fleet(b, pos, vessel_safe, centre, start, order, shapes, circles, poly, poly_index,
-                      cand, n_cand)
+        prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
+                      poly_index, cand, n_cand)
     total = n_batch * n
     chunks = max(1, min(total, chunks))
     for c in prange(chunks):
@@ -361,25 +378,26 @@ def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, 
         plan_vessels(c * total // chunks, (c + 1) * total // chunks, pos, head, spd, v_max, goals,
                      offsets, centre, shapes, circles, obs_vel, poly, poly_index, stack, gains,
                      vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
-                     nb_id_out, nb_onset_out, start, order, cand, n_cand, out_vel, out_heading,
+                     nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand,
+                     n_cand, out_vel, out_heading,
                      out_speed, out_unbounded, out_left_out, d_task, d_contrib, d_active, d_scale,
                      jac, vel, contrib, scale, level, near, near_d, near_u)
 
 
 @njit(cache=True)
-def plan_batch_serial(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly,
-                      poly_index, stack, gains, vessel_safe, options, hold_speed, prev_heading,
-                      nb_id_in, nb_onset_in, nb_id_out, nb_onset_out, start, order, cand, n_cand,
-                      centre, out_vel, out_heading, out_speed, out_unbounded, out_left_out,
-                      d_task, d_contrib, d_active, d_scale, max_levels, chunks):
+def plan_batch_serial(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
+                      stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
+                      nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
+                      centre, out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
+                      d_active, d_scale, max_levels, chunks):
     """:func:`plan_batch` on one thread (small batches, and processes that fork)."""
     for b in range(pos.shape[0]):
-        prepare_fleet(b, pos, vessel_safe, centre, start, order, shapes, circles, poly, poly_index,
-                      cand, n_cand)
+        prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
+                      poly_index, cand, n_cand)
     jac, vel, contrib, scale, level, near, near_d, near_u = scratch(max_levels, options[MAX_NEIGHBOURS])
-    plan_vessels(0, pos.shape[0] * pos.shape[1], pos, head, spd, v_max, goals, offsets, centre,
-                 shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
-                 hold_speed, prev_heading, nb_id_in, nb_onset_in, nb_id_out, nb_onset_out, start,
-                 order, cand, n_cand, out_vel, out_heading, out_speed, out_unbounded,
-                 out_left_out, d_task, d_contrib, d_active, d_scale, jac, vel, contrib, scale, level,
-                 near, near_d, near_u)
+    plan_vessels(0, pos.shape[0] * pos.shape[1], pos, head, spd, v_max, goals, offsets, centre, shapes,
+                 circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options, hold_speed,
+                 prev_heading, nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out,
+                 start, order, frame, cand, n_cand, out_vel, out_heading, out_speed, out_unbounded,
+                 out_left_out, d_task, d_contrib, d_active, d_scale, jac, vel, contrib, scale, level, near,
+                 near_d, near_u)

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from musv.engine.batch import Batch
-from musv.engine.neighbours import table_size
+from musv.engine.neighbours import FRAME_SIZE, table_size
 from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
 from musv.geometry import FloatArray
 from musv.guidance import Guidance
@@ -82,12 +82,12 @@ def _segment_min(sx: float, sy: float, ex: float, ey: float) -> float:
 
 
 @njit(cache=True)
-def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-               poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
-               guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
-               id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-               d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
-               out_pair, out_clear, out_ferr, out_left):
+def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
+               stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
+               start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
+               heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
+               out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
+               out_left):
     n, m = pos.shape[1], shapes.shape[0]
     jac, lvel, contrib, scale, level, near, near_d, near_u = scratch(max_levels, options[MAX_NEIGHBOURS])
     prev = np.empty((n, 2))
@@ -101,23 +101,21 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
             circles[b, q, 0] = circles0[b, q, 0] + t * obs_vel[b, q, 0]
             circles[b, q, 1] = circles0[b, q, 1] + t * obs_vel[b, q, 1]
         if k % guidance_every == 0:
-            prepare_fleet(b, pos, vessel_safe, centre, start, order, shapes, circles, poly, poly_index,
-                          cand, n_cand)
+            prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
+                          poly_index, cand, n_cand)
             # The memory alternates between two buffers: read one, write the other.
             if (k // guidance_every) % 2 == 0:
-                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre,
-                             shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe,
-                             options, hold_speed, heading, id_a, nbo_a, id_b, nbo_b, start, order,
-                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task,
-                             d_contrib, d_active, d_scale, jac, lvel, contrib, scale, level, near,
-                             near_d, near_u)
+                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre, shapes,
+                             circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
+                             hold_speed, heading, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, start, order, frame,
+                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
+                             d_active, d_scale, jac, lvel, contrib, scale, level, near, near_d, near_u)
             else:
-                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre,
-                             shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe,
-                             options, hold_speed, heading, id_b, nbo_b, id_a, nbo_a, start, order,
-                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task,
-                             d_contrib, d_active, d_scale, jac, lvel, contrib, scale, level, near,
-                             near_d, near_u)
+                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre, shapes,
+                             circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
+                             hold_speed, heading, id_b, nbo_b, ct_b, id_a, nbo_a, ct_a, start, order, frame,
+                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
+                             d_active, d_scale, jac, lvel, contrib, scale, level, near, near_d, near_u)
             for i in range(n):
                 dropped += left_out[b, i]
         # The sample at time t: arrivals, speeds, formation error, clearances.
@@ -183,35 +181,35 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
 
 
 @njit(cache=True, parallel=True)
-def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                  poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
-                  guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
-                  id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                  d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
-                  out_pair, out_clear, out_ferr, out_left):
+def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
+                  stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
+                  start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b,
+                  vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
+                  out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
+                  out_left):
     for b in prange(pos.shape[0]):
         _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
-                   guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
-                   id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
-                   out_pair, out_clear, out_ferr, out_left)
+                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
+                   tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
+                   nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair,
+                   out_clear, out_ferr, out_left)
 
 
 @njit(cache=True)
-def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
-                guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
-                id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
-                out_pair, out_clear, out_ferr, out_left):
+def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
+                stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
+                start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
+                heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
+                out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
+                out_left):
     for b in range(pos.shape[0]):
         _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps,
-                   guidance_every, tolerance, start, order, cand, n_cand, centre, circles, id_a, nbo_a,
-                   id_b, nbo_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded,
-                   out_pair, out_clear, out_ferr, out_left)
+                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
+                   tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
+                   nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
+                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair,
+                   out_clear, out_ferr, out_left)
 
 
 def _check(scenario: Scenario, first: Scenario) -> None:
@@ -275,11 +273,11 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
         poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed,
         sim.dt, int(np.floor(sim.max_time / sim.dt + 1e-9)), sim.guidance_every,
         sim.arrival_tolerance, np.zeros((b, size + 1), np.int64),
-        np.zeros((b, n if size > 1 else 0), np.int64),
+        np.zeros((b, n if size > 1 else 0), np.int64), np.zeros((b, FRAME_SIZE)),
         np.zeros((b, n if size > 1 else 0, batch.max_obstacles), np.int64), np.zeros((b, n), np.int64),
         np.empty((b, 2)), circles0.copy(),
-        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan),
-        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan),
+        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan), np.zeros((b, n), np.int64),
+        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan), np.zeros((b, n), np.int64),
         np.empty((b, n, 2)), head.copy(), np.zeros((b, n)), np.empty((b, n, 2)),
         np.zeros((b, n), np.int64), np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
         np.empty((b, n, 0), np.bool_), np.empty((b, n, 0)), max(batch.max_levels, 1), out["time"],

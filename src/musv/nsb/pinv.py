@@ -49,9 +49,12 @@ def rowspace_projector_2x2(a: float, b: float, c: float, d: float,
     """Orthogonal projector ``J^+ J`` onto the row space of ``J = [[a, b], [c, d]]``, row-major."""
     if c == 0.0 and d == 0.0:  # a single row (a scalar task): s_1 = |(a, b)|, s_2 = 0
         nn = a * a + b * b
-        if math.sqrt(nn) <= tol:
+        if nn <= tol * tol:
             return 0.0, 0.0, 0.0, 0.0
-        return a * a / nn, a * b / nn, a * b / nn, b * b / nn
+        h = 1.0 / nn
+        return a * a * h, a * b * h, a * b * h, b * b * h
+    if b == 0.0 and c == 0.0:  # diagonal (J = I for a position task): s = |a|, |d|
+        return (1.0 if abs(a) > tol else 0.0), 0.0, 0.0, (1.0 if abs(d) > tol else 0.0)
     s1, s2 = singular_values_2x2(a, b, c, d)
     if s2 > tol:
         return 1.0, 0.0, 0.0, 1.0  # full rank: the row space is the plane
@@ -72,9 +75,14 @@ def pinv_apply_2x2(a: float, b: float, c: float, d: float, r0: float, r1: float,
     """``J^+ r`` for ``J = [[a, b], [c, d]]`` and ``r = (r0, r1)`` (eq. 8 with ``r`` the task rate)."""
     if c == 0.0 and d == 0.0:  # a single row: J^+ = J^T / |J|^2
         nn = a * a + b * b
-        if math.sqrt(nn) <= tol:
+        if nn <= tol * tol:
             return 0.0, 0.0
-        return a * r0 / nn, b * r0 / nn
+        h = r0 / nn
+        return a * h, b * h
+    if b == 0.0 and c == 0.0:  # diagonal (J = I for a position task: nothing to divide)
+        x = (r0 if a == 1.0 else r0 / a) if abs(a) > tol else 0.0
+        y = (r1 if d == 1.0 else r1 / d) if abs(d) > tol else 0.0
+        return x, y
     s1, s2 = singular_values_2x2(a, b, c, d)
     if s1 <= tol:
         return 0.0, 0.0

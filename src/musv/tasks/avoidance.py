@@ -101,7 +101,8 @@ def vessel_distance(pix: float, piy: float, pjx: float, pjy: float, i: int,
     rx, ry = pix - pjx, piy - pjy
     d = math.sqrt(rx * rx + ry * ry)
     if d > TINY:
-        return d, rx / d, ry / d
+        inv = 1.0 / d
+        return d, rx * inv, ry * inv
     return d, (1.0 if i >= j else -1.0), 0.0
 
 

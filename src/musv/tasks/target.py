@@ -49,7 +49,8 @@ def target_distance(px: float, py: float, gx: float, gy: float) -> tuple[float, 
     dx, dy = gx - px, gy - py
     d = math.sqrt(dx * dx + dy * dy)
     if d > TINY:
-        return d, -dx / d, -dy / d
+        inv = 1.0 / d
+        return d, -dx * inv, -dy * inv
     return d, 0.0, 0.0
 
 
