@@ -170,3 +170,14 @@ def test_a_moving_obstacle_is_compensated_in_the_runs_as_in_the_simulator():
     r = run_kinematic([s])
     assert r.sailing_time_s[0] == m.sailing_time_s
     assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-6)
+
+
+def test_a_simulation_warns_when_a_vessel_runs_out_of_avoidance_slots():
+    from musv.exceptions import MusvWarning
+
+    ring = tuple(ObstacleSpec((3 * float(np.cos(a)), 3 * float(np.sin(a))), 0.5, 5.0)
+                 for a in np.linspace(0, 6, 20))  # 20 obstacles around USV1, all in reach
+    s = make_scenario([[0, 0], [50, 0]], target=(100, 0))
+    s = replace(s, obstacles=ring, simulation=replace(s.simulation, max_time=3.0))
+    with pytest.warns(MusvWarning, match="vessel.s. 1 had more obstacles"):
+        simulate(s)

@@ -66,6 +66,9 @@ class GuidanceOutput:
         scale: (N, L) speed-bound factor applied to each contribution.
         labels: the L level names (``"avoid_obstacle_1"``, ``"target_reaching"``, ...).
         leg: the mission leg this plan was made for.
+        left_out: (N,) avoidance instances each vessel had to leave out for want
+            of slots (:mod:`musv.engine.plan`; 0 unless more than 16 obstacles
+            or 16 vessels are inside its safe distances at once).
     """
 
     velocity: FloatArray
@@ -78,6 +81,7 @@ class GuidanceOutput:
     scale: FloatArray
     labels: tuple[str, ...]
     leg: int = 0
+    left_out: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,7 @@ class Guidance:
             scale=p.scale[0],
             labels=self.labels,
             leg=memory.leg,
+            left_out=p.left_out[0].copy(),
         )
         leg = memory.leg
         if leg < len(self.leg_tasks) - 1:

@@ -22,6 +22,7 @@ run ends when every vessel has reached its goal or at ``max_time``.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -30,6 +31,7 @@ from musv.commands import heading_speed_command
 from musv.control import AutopilotConfig, AutopilotState, autopilot_step
 from musv.dynamics import KinematicModel, NomotoModel, euler_step, rk4_step, stack_params
 from musv.dynamics.base import VesselModel
+from musv.exceptions import MusvWarning
 from musv.fleet import FleetState
 from musv.guidance import Guidance
 from musv.log import SimLog
@@ -105,6 +107,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                                np.zeros(scenario.n_vessels))
     memory = None
     plan = None
+    warned = False  # about avoidance instances left out
     drift = np.zeros((scenario.n_vessels, 2))  # the vessels' own estimate of the current
     compensate = sim.drift_compensation and env.active
     arrived = np.zeros(scenario.n_vessels, dtype=bool)
@@ -119,6 +122,13 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 memory = guidance.initial_memory(fleet)
             if plan is None or k % sim.guidance_every == 0:
                 plan, memory = guidance.step(fleet, memory)
+                if plan.left_out is not None and plan.left_out.any() and not warned:
+                    warned = True
+                    warnings.warn(
+                        f"{scenario.name}: at t = {t:.1f} s vessel(s) "
+                        f"{', '.join(str(i + 1) for i in np.flatnonzero(plan.left_out))} had more "
+                        "obstacles or vessels inside their safe distances than the guidance keeps at "
+                        "once (16 each); the rest were left out", MusvWarning, stacklevel=2)
             on_final_leg = plan.leg == scenario.n_legs - 1
             arrived = arrived | (on_final_leg & (np.linalg.norm(meas.position - goals, axis=1)
                                                  <= sim.arrival_tolerance))

@@ -12,8 +12,9 @@ benchmark pack thousands.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -175,11 +176,11 @@ class Batch:
         """Avoidance instances a vessel carries at once: obstacles, then vessels."""
         return self.max_obstacles + self.max_neighbours
 
-    @property
+    @functools.cached_property
     def max_levels(self) -> int:
-        """The most levels one vessel's stack can hold."""
+        """The most levels one vessel's stack can hold (at least 1)."""
         avoid = min(self.max_obstacles, self.n_obstacles) + min(self.max_neighbours, self.n_vessels)
-        return sum(avoid if isinstance(t, CollisionAvoidance) else 1 for t in self.tasks[0])
+        return max(1, sum(avoid if isinstance(t, CollisionAvoidance) else 1 for t in self.tasks[0]))
 
     def obstacles_at(self, t: float | FloatArray) -> tuple[np.ndarray, ...]:
         """``(shapes, circles, velocities, poly, index)`` of every fleet at time ``t`` (see
@@ -271,6 +272,9 @@ class Workspace:
         self.centre = np.zeros((b, 2))
         self.velocity, self.unbounded = np.zeros((b, n, 2)), np.zeros((b, n, 2))
         self.speed, self.left_out = np.zeros((b, n)), np.zeros((b, n), dtype=np.int64)
+        # Zero-level diagnostics: what the planner gets when none are asked for.
+        self.no_diagnostics = (np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
+                               np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
         self.memories = tuple(
             Memory(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
                    count=np.zeros((b, n), dtype=np.int64), heading=np.zeros((b, n)))
@@ -304,26 +308,35 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
         The plan and the memory for the next step.
     """
     b, n = batch.n_batch, batch.n_vessels
-    pos = np.ascontiguousarray(np.broadcast_to(positions, (b, n, 2)), dtype=float)
-    head = np.ascontiguousarray(np.broadcast_to(headings, (b, n)), dtype=float)
-    spd = np.ascontiguousarray(np.broadcast_to(speeds, (b, n)), dtype=float)
+    pos = _contiguous(positions, (b, n, 2))
+    head = _contiguous(headings, (b, n))
+    spd = _contiguous(speeds, (b, n))
     shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
     ws = workspace or Workspace(batch)
     new = ws.next_memory(memory)
-    n_dense = len(batch.labels) if diagnostics else 0
-    d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
-    d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
+    if diagnostics:
+        n_dense = len(batch.labels)
+        d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
+        d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
+    else:
+        d_task, d_contrib, d_active, d_scale = ws.no_diagnostics
     parallel = b * n > PARALLEL_ABOVE
     run = plan_batch if parallel else plan_batch_serial
     run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, shapes, circles, obs_vel, poly, index,
         batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed, memory.heading,
         memory.instance, memory.onset, memory.count, new.instance, new.onset, new.count, ws.start,
         ws.order, ws.frame, ws.cand, ws.n_cand, ws.centre, ws.velocity, new.heading, ws.speed, ws.unbounded,
-        ws.left_out, d_task, d_contrib, d_active, d_scale, max(batch.max_levels, 1),
+        ws.left_out, d_task, d_contrib, d_active, d_scale, batch.max_levels,
         8 * numba.get_num_threads() if parallel else 1)
-    out = Plan(velocity=ws.velocity, heading=new.heading, speed=ws.speed,
-               unbounded_velocity=ws.unbounded, left_out=ws.left_out)
     if diagnostics:
-        out = replace(out, task_velocity=d_task, contribution=d_contrib, active=d_active,
-                      scale=d_scale)
-    return out, new
+        return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib,
+                    d_active, d_scale), new
+    return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
+
+
+def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
+    """``values`` as a C-contiguous float array of ``shape`` (broadcast), copied only if it must be."""
+    a = np.asarray(values)
+    if a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)

@@ -280,7 +280,7 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
         np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan), np.zeros((b, n), np.int64),
         np.empty((b, n, 2)), head.copy(), np.zeros((b, n)), np.empty((b, n, 2)),
         np.zeros((b, n), np.int64), np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
-        np.empty((b, n, 0), np.bool_), np.empty((b, n, 0)), max(batch.max_levels, 1), out["time"],
+        np.empty((b, n, 0), np.bool_), np.empty((b, n, 0)), batch.max_levels, out["time"],
         arrival, steps, out["speed"], exceeded, out["pair"], out["clear"], out["ferr"], left)
     return RunSummary(sailing_time_s=out["time"], arrival_time_s=arrival, steps=steps,
                       max_planned_speed_mps=out["speed"], bound_exceeded=exceeded,
