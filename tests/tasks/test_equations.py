@@ -120,3 +120,13 @@ def test_formation_velocities_leave_the_centre_still():
     f = Guidance.from_scenario(s).tasks[2]
     v = _eval(f, np.array([[0.0, 0.0], [3.0, 7.0], [-4.0, 2.0], [9.0, -5.0]])).velocity[:, 0]
     assert np.allclose(v.sum(axis=0), 0.0)
+
+
+def test_gain_laws_map_the_engine_formula_over_arrays():
+    e = np.array([[30.0, 0.0]])
+    nan = np.full_like(e, np.nan)
+    assert np.allclose(ConstantGain(0.02)(e, nan, np.array([[1.5]])), 0.02)
+    assert np.allclose(SoftSaturationGain(40.0)(e, nan, np.array([[1.5]])), [[1.5 / 50.0, 1.5 / 40.0]])
+    # eq. 13: v_max / max(e0, e), with e0 = e at onset
+    assert np.allclose(OnsetGain()(np.array([[2.0]]), np.array([[4.0]]), np.array([[1.5]])), 1.5 / 4.0)
+    assert np.allclose(OnsetGain()(np.array([[2.0]]), np.array([[np.nan]]), np.array([[1.5]])), 0.75)
