@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
 from dataclasses import replace
 
 from musv.scenario import GuidanceSpec, ObstacleSpec, Scenario, VesselSpec
@@ -29,3 +31,14 @@ def make_scenario(positions, target=(100.0, 0.0), obstacles=(), method="ansb", v
                               params=params),
     )
     return replace(s, formation=replace(s.formation, size=size))
+
+
+def stop_process(proc: subprocess.Popen) -> None:
+    """SIGTERM (a clean stop, as Ctrl-C), then SIGKILL if it has not ended within 10 s."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)

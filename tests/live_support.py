@@ -13,7 +13,6 @@ import contextlib
 import json
 import math
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -26,6 +25,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from helpers import stop_process  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from musv.mavlink import rover  # noqa: E402
@@ -156,16 +156,6 @@ class Fleet:
         return [a for p in self.ports for a in ("--connect", f"udpin:127.0.0.1:{p}")]
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-
-
 def env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT / "src")}
 
@@ -199,7 +189,7 @@ def fleet(tmp_path: Path, scenario: Scenario, speedup: float, *extra: str) -> It
         yield Fleet(ports=ports, procs=procs, logs=logs, outs=outs)
     finally:
         for proc in procs:
-            _stop(proc)
+            stop_process(proc)
 
 
 @contextlib.contextmanager
@@ -216,7 +206,7 @@ def live_process(tmp_path: Path, scenario_file: Path, fl: Fleet, speedup: float,
     try:
         yield proc, stdout_path, out_dir
     finally:
-        _stop(proc)
+        stop_process(proc)
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str, *,

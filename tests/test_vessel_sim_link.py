@@ -27,6 +27,8 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 mavutil = pytest.importorskip("pymavlink.mavutil")
 
+from helpers import stop_process  # noqa: E402
+
 from musv.dynamics import NomotoParams  # noqa: E402
 from musv.mavlink import rover  # noqa: E402
 from musv.mavlink.geo import GeoOrigin  # noqa: E402
@@ -62,13 +64,7 @@ def vessel_sim(tmp_path: Path, *args: str) -> Iterator[tuple[int, Path]]:
         yield port, out
         assert proc.poll() is None, f"vessel-sim died: {out.read_text()}"
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
+        stop_process(proc)
 
 
 @contextlib.contextmanager

@@ -262,7 +262,7 @@ class Workspace:
     """
 
     def __init__(self, batch: Batch) -> None:
-        b, n, k = batch.n_batch, batch.n_vessels, batch.slots
+        b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
         self.start = np.zeros((b, size + 1), dtype=np.int64)
         self.order = np.zeros((b, n if size > 1 else 0), dtype=np.int64)
@@ -275,10 +275,7 @@ class Workspace:
         # Zero-level diagnostics: what the planner gets when none are asked for.
         self.no_diagnostics = (np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
                                np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
-        self.memories = tuple(
-            Memory(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
-                   count=np.zeros((b, n), dtype=np.int64), heading=np.zeros((b, n)))
-            for _ in range(2))
+        self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""

@@ -30,8 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from musv.engine.batch import Batch
-from musv.engine.neighbours import FRAME_SIZE, table_size
+from musv.engine.batch import Batch, Workspace
 from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
 from musv.geometry import FloatArray
 from musv.guidance import Guidance
@@ -263,8 +262,12 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
     spd = np.zeros((b, n))
     slots = np.ascontiguousarray(np.stack([s.slot_offsets() for s in scenarios]), dtype=float)
     shapes, circles0, obs_vel, poly, index = batch.obstacles_at(0.0)
-    k = batch.slots
-    size = table_size(n)
+    # The planner's grid, memories (two, alternating) and outputs, as plan() has them.
+    ws = Workspace(batch)
+    first_memory, second_memory = ws.memories
+    heading = first_memory.heading  # one heading buffer: each vessel reads its own, then writes it
+    heading[:] = head
+    d_task, d_contrib, d_active, d_scale = ws.no_diagnostics
     out = {name: np.empty(b) for name in ("time", "speed", "pair", "clear", "ferr")}
     arrival = np.full((b, n), np.nan)
     steps, exceeded, left = np.zeros(b, np.int64), np.zeros(b, np.bool_), np.zeros(b, np.int64)
@@ -272,16 +275,11 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
     run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, slots, shapes, circles0, obs_vel,
         poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed,
         sim.dt, int(np.floor(sim.max_time / sim.dt + 1e-9)), sim.guidance_every,
-        sim.arrival_tolerance, np.zeros((b, size + 1), np.int64),
-        np.zeros((b, n if size > 1 else 0), np.int64), np.zeros((b, FRAME_SIZE)),
-        np.zeros((b, n if size > 1 else 0, batch.max_obstacles), np.int64), np.zeros((b, n), np.int64),
-        np.empty((b, 2)), circles0.copy(),
-        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan), np.zeros((b, n), np.int64),
-        np.full((b, n, k), -1, np.int64), np.full((b, n, k), np.nan), np.zeros((b, n), np.int64),
-        np.empty((b, n, 2)), head.copy(), np.zeros((b, n)), np.empty((b, n, 2)),
-        np.zeros((b, n), np.int64), np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
-        np.empty((b, n, 0), np.bool_), np.empty((b, n, 0)), batch.max_levels, out["time"],
-        arrival, steps, out["speed"], exceeded, out["pair"], out["clear"], out["ferr"], left)
+        sim.arrival_tolerance, ws.start, ws.order, ws.frame, ws.cand, ws.n_cand, ws.centre,
+        circles0.copy(), first_memory.instance, first_memory.onset, first_memory.count,
+        second_memory.instance, second_memory.onset, second_memory.count, ws.velocity, heading,
+        ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib, d_active, d_scale, batch.max_levels,
+        out["time"], arrival, steps, out["speed"], exceeded, out["pair"], out["clear"], out["ferr"], left)
     return RunSummary(sailing_time_s=out["time"], arrival_time_s=arrival, steps=steps,
                       max_planned_speed_mps=out["speed"], bound_exceeded=exceeded,
                       min_inter_vessel_distance_m=out["pair"], min_obstacle_clearance_m=out["clear"],

@@ -17,7 +17,7 @@ from musv.tasks.gains import ConstantGain, GainLaw, OnsetGain, SoftSaturationGai
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
-from musv.tasks.avoidance import INTER_VESSEL_RULES, CollisionAvoidance, avoidance_mask  # noqa: E402
+from musv.tasks.avoidance import INTER_VESSEL_RULES, CollisionAvoidance, avoids  # noqa: E402
 from musv.tasks.formation import CooperativeFormation, formation_centre  # noqa: E402
 from musv.tasks.target import TargetReaching  # noqa: E402
 
@@ -32,6 +32,6 @@ __all__ = [
     "SoftSaturationGain",
     "TargetReaching",
     "Task",
-    "avoidance_mask",
+    "avoids",
     "formation_centre",
 ]

@@ -54,7 +54,6 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-import numpy as np
 from numba import njit
 
 from musv.geometry import TINY
@@ -78,14 +77,6 @@ def avoids(i: int, j: int, rule: int) -> bool:
     if rule == LOGICAL:
         return j < i
     return j != i
-
-
-def avoidance_mask(n_vessels: int, rule: str) -> np.ndarray:
-    """(N, N) bool: ``mask[i, j]`` if vessel ``i`` treats vessel ``j`` as an obstacle."""
-    if rule not in INTER_VESSEL_RULES:
-        raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, got {rule!r}")
-    i, j = np.indices((n_vessels, n_vessels))
-    return (j < i) if rule == "logical" else (j != i)
 
 
 @njit(cache=True)
