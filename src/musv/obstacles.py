@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 
 #: Engine codes of the obstacle shapes.
@@ -95,7 +95,7 @@ def spec_moves(spec: dict) -> bool:
     return spec["shape"] == "circle" and (bool(spec["track"]) or tuple(spec["velocity"]) != (0, 0))
 
 
-@njit(cache=True)
+@kernel
 def obstacle_boundary(px: float, py: float, shape: int, cx: float, cy: float, radius: float,
                       poly: np.ndarray, start: int, stop: int) -> tuple[float, float, float]:
     """Signed boundary distance and outward normal of one obstacle, seen from ``(px, py)``.
@@ -115,7 +115,7 @@ def obstacle_boundary(px: float, py: float, shape: int, cx: float, cy: float, ra
     return polygon_boundary_point(px, py, poly, start, stop)
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def circle_boundary(px: float, py: float, cx: float, cy: float,
                     radius: float) -> tuple[float, float, float]:
     """:func:`obstacle_boundary` of a circle: ``|p - c| - r`` and the radial unit vector (+x on c)."""
@@ -127,7 +127,7 @@ def circle_boundary(px: float, py: float, cx: float, cy: float,
     return r - radius, 1.0, 0.0
 
 
-@njit(cache=True)
+@kernel
 def polygon_boundary_point(px: float, py: float, poly: np.ndarray, start: int,
                            stop: int) -> tuple[float, float, float]:
     """:func:`obstacle_boundary` of the polygon ``poly[start:stop]``."""
@@ -160,7 +160,7 @@ def polygon_boundary_point(px: float, py: float, poly: np.ndarray, start: int,
     return best, ox / size, oy / size
 
 
-@njit(cache=True)
+@kernel
 def _boundary_fleet(points: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
                     index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n, m = points.shape[0], shapes.shape[0]

@@ -22,7 +22,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from musv.compiled import kernel
 
 #: Below this many vessels the dense loop over every other vessel is cheaper than a grid.
 GRID_ABOVE = 32
@@ -38,13 +39,13 @@ def table_size(n_vessels: int) -> int:
     return 1 << int(math.ceil(math.log2(8 * n_vessels)))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def cell_of(x: float, cell: float) -> int:
     """Integer cell coordinate of ``x`` [m] on a grid of side ``cell`` [m]."""
     return int(math.floor(x / cell))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def bucket_of(cx: int, cy: int, mask: int) -> int:
     """Bucket of cell ``(cx, cy)`` in a table of ``mask + 1`` (a power of two) buckets."""
     return ((cx * 73856093) ^ (cy * 19349663)) & mask
@@ -55,7 +56,7 @@ X0, Y0, NX, NY, BUILT = 0, 1, 2, 3, 4
 FRAME_SIZE = 5
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def bucket(gx: int, gy: int, nx: int, ny: int, mask: int) -> int:
     """Bucket of cell ``(gx, gy)`` (counted from the frame's origin); -1 if it holds nobody.
 
@@ -71,7 +72,7 @@ def bucket(gx: int, gy: int, nx: int, ny: int, mask: int) -> int:
     return bucket_of(gx, gy, mask)
 
 
-@njit(cache=True)
+@kernel
 def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
                frame: np.ndarray) -> None:
     """Bin ``pos`` (N, 2) into the table ``start`` (T + 1,), ``order`` (N,), ``frame`` (5,), in place.
@@ -109,7 +110,7 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
     start[0] = 0
 
 
-@njit(cache=True)
+@kernel
 def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
                         poly_index: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
                         frame: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:

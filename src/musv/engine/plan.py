@@ -40,8 +40,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from musv.compiled import kernel
 from musv.engine.neighbours import BUILT, NX, NY, X0, Y0, bucket, build_grid, obstacle_candidates
 from musv.nsb.fusion import WEIGHTED, project_step
 from musv.nsb.speed_bound import bound_factor
@@ -59,13 +60,307 @@ from musv.tasks.target import target_distance
 RULE, COMPENSATE, PROJECTION, BOUNDED, MAX_NEIGHBOURS, MAX_OBSTACLES = 0, 1, 2, 3, 4, 5
 N_OPTIONS = 6
 
+#: Vessels planned together: each pass over a block is one loop over its
+#: vessels, which the compiler turns into SIMD code.
+BLOCK = 64
+# A block's float state is one flat array, row after row of BLOCK values, so
+# that the compiler sees that rows never overlap; each name below is the
+# offset of its row (vessel k of row R is ``state[R + k]``). The rows: the
+# vessel's position and limit; P, the projector below the levels so far; U,
+# the plain (unbounded) sum of their contributions; S, the bounded sum;
+# whether the bound is still open (no level cut yet) and whether U has stayed
+# within v_max (the bound's exact fast path, musv.nsb.speed_bound); the last
+# level's velocity V (eq. 8), what it added, C = P V, and its factor;
+(PX, PY, VM, P00, P01, P10, P11, UX, UY, SX, SY, OPEN, WHOLE, VX, VY, CX, CY,
+ SCALE) = (r * BLOCK for r in range(18))
+# and the inputs of the behaviour in hand, gathered from the batch's arrays:
+# its gain law and parameter and up to two reference points.
+LAW, PARAMETER, AX, AY, BX, BY = (r * BLOCK for r in range(18, 24))
+N_STATE = 24
+# The block's integer state, likewise: the vessel's fleet, its number in the
+# fleet, its row in the flattened (B N) arrays, how many levels act on it and
+# how many avoidance instances it left out.
+FLEET, VESSEL, ROW, LEVELS, LEFT_OUT = (r * BLOCK for r in range(5))
+N_INDEX = 5
 
-@njit(cache=True)
+
+@kernel(inline="always")
+def stack_level(p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, v_max, j00, j01, j10, j11, vx, vy,
+                projection):
+    """One acting level ``(J, v)`` added to a vessel's stack: eq. 4, then the speed bound.
+
+    The level adds ``c = P v`` (eq. 4, :mod:`musv.nsb.fusion`) to the plain
+    sum ``u``, and ``s c`` to the bounded sum ``s``, with ``s`` from
+    :func:`musv.nsb.speed_bound.bound_factor` while the bound is ``open_``
+    (0 once a level above was cut); ``whole`` stays 1 while ``u`` is within
+    ``v_max`` (then the bounded plan is ``u`` itself, the bound's exact fast
+    path); ``P`` moves below the level. Flags are 1.0 or 0.0. Scalars in and
+    out, so that a loop over vessels calling it vectorises.
+
+    Returns:
+        ``(P, u, s_sum, open_, whole, cx, cy, s)`` after the level.
+    """
+    cx = p00 * vx + p01 * vy
+    cy = p10 * vx + p11 * vy
+    ux, uy = ux + cx, uy + cy
+    whole = 1.0 if (whole != 0.0 and ux * ux + uy * uy <= v_max * v_max) else 0.0
+    s = bound_factor(sx, sy, cx, cy, v_max) if open_ != 0.0 else 0.0
+    sx, sy = sx + s * cx, sy + s * cy
+    open_ = 1.0 if s >= 1.0 else 0.0
+    if projection != WEIGHTED:
+        p00, p01, p10, p11 = project_step(p00, p01, p10, p11, j00, j01, j10, j11, projection)
+    return p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, cx, cy, s
+
+
+@kernel(inline="always")
+def stack_one(state, k, j00, j01, j10, j11, vx, vy, projection):
+    """:func:`stack_level` for vessel ``k`` of a block's ``state``; returns ``(cx, cy, s)``."""
+    (state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
+     state[SX + k], state[SY + k], state[OPEN + k], state[WHOLE + k], cx, cy, s) = stack_level(
+        state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
+        state[SX + k], state[SY + k], state[OPEN + k], state[WHOLE + k], state[VM + k], j00, j01, j10,
+        j11, vx, vy, projection)
+    return cx, cy, s
+
+
+@kernel(inline="always")
+def record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, col, vx, vy, cx, cy, s):
+    """Keep what a level did to vessel ``k`` for the dense diagnostics."""
+    q = index[LEVELS + k]
+    rec_col[k, q] = col
+    rec_vel[k, q, 0], rec_vel[k, q, 1] = vx, vy
+    rec_contrib[k, q, 0], rec_contrib[k, q, 1] = cx, cy
+    rec_scale[k, q] = s
+    index[LEVELS + k] = q + 1
+
+
+@kernel(inline="always")
+def single_level(w, code, t, state, index, gains, goals, offsets, centre, projection):
+    """Behaviour ``t`` of the stack, one instance per vessel (target reaching or formation),
+    for the first ``w`` vessels of a block: eq. 8, then :func:`stack_level`.
+
+    Its inputs are first gathered into the block's rows, so that the loop
+    that does the maths reads and writes the block's own rows only, and
+    compiles to SIMD code (``code`` is a constant at each call: one loop per
+    behaviour, its Jacobian's zeros folded in).
+    """
+    for k in range(w):
+        fb, r = index[FLEET + k], index[ROW + k]
+        state[LAW + k], state[PARAMETER + k] = gains[fb, t, 0], gains[fb, t, 1]
+        if code == TARGET:
+            state[AX + k], state[AY + k] = goals[r, 0], goals[r, 1]
+        else:
+            state[AX + k], state[AY + k] = centre[fb, 0], centre[fb, 1]
+            state[BX + k], state[BY + k] = offsets[r, 0], offsets[r, 1]
+    for k in range(min(w, BLOCK)):
+        vm, law, parameter = state[VM + k], int(state[LAW + k]), state[PARAMETER + k]
+        px, py = state[PX + k], state[PY + k]
+        if code == TARGET:
+            # eqs. 9-11: sigma = D_c, sigma_d = 0, J = the unit row away from the goal
+            d, j00, j01 = target_distance(px, py, state[AX + k], state[AY + k])
+            j10, j11 = 0.0, 0.0
+            lam = gain_value(law, parameter, d, math.nan, vm)
+            vx, vy = task_velocity(j00, j01, 0.0, 0.0, -d, 0.0, lam, 0.0, law != CONSTANT, vm)
+        else:
+            # eqs. 15-17: sigma = p_i - c, sigma_d = delta_f,d, J = I
+            ex, ey = formation_error(px, py, state[AX + k], state[AY + k], state[BX + k], state[BY + k])
+            j00, j01, j10, j11 = 1.0, 0.0, 0.0, 1.0
+            e = math.sqrt(ex * ex + ey * ey)
+            lam = gain_value(law, parameter, e, math.nan, vm)
+            vx, vy = task_velocity(1.0, 0.0, 0.0, 1.0, ex, ey, lam, 0.0, law != CONSTANT, vm)
+        p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, cx, cy, s = stack_level(
+            state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
+            state[SX + k], state[SY + k], state[OPEN + k], state[WHOLE + k], vm, j00, j01, j10, j11, vx,
+            vy, projection)
+        state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k] = p00, p01, p10, p11
+        state[UX + k], state[UY + k], state[SX + k], state[SY + k] = ux, uy, sx, sy
+        state[OPEN + k], state[WHOLE + k] = open_, whole
+        state[VX + k], state[VY + k], state[CX + k], state[CY + k], state[SCALE + k] = vx, vy, cx, cy, s
+
+
+@kernel(inline="always")
+def avoid_block(w, t, dense, record, work, fleet, obstacles, memory, grid_, gains, vessel_safe, options):
+    """Collision avoidance (behaviour ``t``) for the first ``w`` vessels of a block: every
+    acting instance, vessel by vessel.
+
+    eqs. 12-14 (sigma = D_a, sigma_d = d): the obstacles in scenario order
+    first, then the other vessels within the safe distance by ascending
+    number (a dense loop for a small fleet, the grid for a large one), each
+    keeping its onset error in the memory's slots. The arrays come in the
+    tuples :func:`plan_vessels` makes of its arguments.
+    """
+    state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u = work
+    pos, head, spd = fleet
+    shapes, circles, obs_vel, poly, poly_index = obstacles
+    nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out = memory
+    start, order, frame, cand, n_cand = grid_
+    n, m = pos.shape[1], shapes.shape[0]
+    rule, compensate, projection = options[RULE], options[COMPENSATE] != 0, options[PROJECTION]
+    cap_near, cap_obstacles = near.shape[0], options[MAX_OBSTACLES]
+    mask = start.shape[1] - 2
+    for k in range(w):
+        b, i = index[FLEET + k], index[VESSEL + k]
+        px, py, vm = state[PX + k], state[PY + k], state[VM + k]
+        law, parameter = int(gains[b, t, 0]), gains[b, t, 1]
+        cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
+        grid = frame[b, BUILT] != 0.0
+        n_slots, left_out = 0, 0
+        n_check = n_cand[b, i] if n_cand[b, i] >= 0 else m
+        for c in range(n_check):
+            q = cand[b, i, c] if n_cand[b, i] >= 0 else c
+            cx, cy, radius, safe = circles[b, q, 0], circles[b, q, 1], circles[b, q, 2], circles[b, q, 3]
+            if shapes[q] == CIRCLE:
+                rx, ry = px - cx, py - cy
+                if rx * rx + ry * ry >= safe * safe:
+                    continue  # outside the safe distance: inactive (cheap test first)
+                db, ux, uy = circle_boundary(px, py, cx, cy, radius)
+            else:
+                db, ux, uy = polygon_boundary_point(px, py, poly[b], poly_index[q], poly_index[q + 1])
+            dist = db + radius
+            if not dist < safe:
+                continue
+            if n_slots == cap_obstacles:
+                left_out += 1
+                continue
+            e = safe - dist
+            e0 = math.nan
+            for r in range(nb_count_in[b, i]):  # the onset follows the obstacle
+                if nb_id_in[b, i, r] == q:
+                    e0 = nb_onset_in[b, i, r]
+                    break
+            e0 = e if math.isnan(e0) else e0  # taken when it becomes active
+            nb_id_out[b, i, n_slots] = q
+            nb_onset_out[b, i, n_slots] = e0
+            n_slots += 1
+            lam = gain_value(law, parameter, e, e0, vm)
+            ff = closing_speed(ux, uy, obs_vel[b, q, 0], obs_vel[b, q, 1]) if compensate else 0.0
+            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            if record:
+                record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + q, vx, vy, gx, gy, s)
+        safe = vessel_safe[b]
+        n_near = 0
+        if safe > 0.0:
+            # Cells of side 2d: the disc of radius d around the vessel overlaps
+            # at most 2 x 2 of them.
+            per_side = 0.5 / safe
+            ox, oy = frame[b, X0], frame[b, Y0]
+            gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
+            gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
+            gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
+            gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
+            fx, fy = int(frame[b, NX]), int(frame[b, NY])
+            hashed = fx == 0
+            for q in range(4 if grid else 1):
+                if grid:
+                    gx, gy = gx0 + q // 2, gy0 + q % 2
+                    if gx > gx1 or gy > gy1:
+                        continue
+                    h = bucket(gx, gy, fx, fy, mask)
+                    if h < 0:
+                        continue
+                    repeat = False
+                    for r in range(q if hashed else 0):  # hashed cells may share a bucket
+                        rx, ry = gx0 + r // 2, gy0 + r % 2
+                        repeat = repeat or (rx <= gx1 and ry <= gy1 and bucket(rx, ry, fx, fy, mask) == h)
+                    if repeat:
+                        continue
+                    first, last = start[b, h], start[b, h + 1]
+                else:
+                    first, last = 0, n
+                for slot in range(first, last):
+                    j = order[b, slot] if grid else slot
+                    if not avoids(i, j, rule):
+                        continue
+                    qx, qy = px - pos[b, j, 0], py - pos[b, j, 1]
+                    if qx * qx + qy * qy >= safe * safe:
+                        continue  # outside the safe distance (the cheap test first)
+                    dist, ux, uy = vessel_distance(px, py, pos[b, j, 0], pos[b, j, 1], i, j)
+                    if not dist < safe:
+                        continue
+                    # sorted by number, at most K long (the lowest numbers)
+                    if n_near == cap_near:
+                        left_out += 1
+                        if j > near[cap_near - 1]:
+                            continue
+                        n_near -= 1
+                    r = n_near
+                    while r > 0 and near[r - 1] > j:
+                        near[r], near_d[r] = near[r - 1], near_d[r - 1]
+                        near_u[r, 0], near_u[r, 1] = near_u[r - 1, 0], near_u[r - 1, 1]
+                        r -= 1
+                    near[r], near_d[r], near_u[r, 0], near_u[r, 1] = j, dist, ux, uy
+                    n_near += 1
+        for q in range(n_near):
+            j = near[q]
+            dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
+            e = safe - dist
+            e0 = math.nan
+            for r in range(nb_count_in[b, i]):  # the onset follows the vessel, not the slot
+                if nb_id_in[b, i, r] == m + j:
+                    e0 = nb_onset_in[b, i, r]
+                    break
+            e0 = e if math.isnan(e0) else e0
+            nb_id_out[b, i, n_slots] = m + j
+            nb_onset_out[b, i, n_slots] = e0
+            n_slots += 1
+            lam = gain_value(law, parameter, e, e0, vm)
+            ff = 0.0
+            if compensate:
+                sj = spd[b, j]
+                ff = closing_speed(ux, uy, sj * math.cos(head[b, j]), sj * math.sin(head[b, j]))
+            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            if record:
+                record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + m + j, vx, vy, gx,
+                             gy, s)
+        nb_count_out[b, i] = n_slots  # the slots beyond are left as they were
+        index[LEFT_OUT + k] += left_out
+
+
+@kernel(inline="always")
+def dense_record(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, bounded, projection, d_task,
+                 d_contrib, d_active, d_scale):
+    """Vessel ``k``'s dense record, one column per possible level, for logs and plots.
+
+    A level that is not acting is scaled as the bound treats a zero
+    contribution: whole while nothing above it was cut, else dropped.
+    """
+    b, i, count = index[FLEET + k], index[VESSEL + k], index[LEVELS + k]
+    weighted = bounded and projection == WEIGHTED
+    f = 1.0
+    if weighted:
+        ux, uy = state[UX + k], state[UY + k]
+        f = min(1.0, state[VM + k] / max(math.sqrt(ux * ux + uy * uy), 1e-300))
+    whole = not bounded or state[WHOLE + k] != 0.0
+    cut = False
+    q = 0
+    for col in range(d_task.shape[2]):
+        if q < count and rec_col[k, q] == col:
+            s = f if weighted else (1.0 if whole else rec_scale[k, q])
+            d_task[b, i, col, 0], d_task[b, i, col, 1] = rec_vel[k, q, 0], rec_vel[k, q, 1]
+            d_contrib[b, i, col, 0] = rec_contrib[k, q, 0] * s
+            d_contrib[b, i, col, 1] = rec_contrib[k, q, 1] * s
+            d_active[b, i, col] = True
+            d_scale[b, i, col] = s
+            cut = cut or s < 1.0
+            q += 1
+        else:
+            d_task[b, i, col, 0], d_task[b, i, col, 1] = 0.0, 0.0
+            d_contrib[b, i, col, 0], d_contrib[b, i, col, 1] = 0.0, 0.0
+            d_active[b, i, col] = False
+            if weighted:
+                d_scale[b, i, col] = f if count > 0 else 1.0
+            else:
+                d_scale[b, i, col] = 0.0 if (bounded and cut) else 1.0
+
+
+@kernel
 def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, circles, obs_vel, poly,
                  poly_index, stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in,
                  nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand,
                  n_cand, out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
-                 d_active, d_scale, jac, vel, contrib, scale, level, near, near_d, near_u):
+                 d_active, d_scale, work):
     """Plan vessels ``lo .. hi - 1`` of the batch, numbered fleet by fleet (``b N + i``).
 
     Inputs (B fleets, N vessels, M obstacles, T behaviours, K neighbour slots):
@@ -80,250 +375,101 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
     the K slots are in use) and out; the grid ``start``, ``order``, ``frame``
     and each vessel's candidate obstacles ``cand`` (B, N, C),
     ``n_cand`` (B, N) (-1: every obstacle) from :func:`prepare_fleet`.
-    Outputs ``out_*`` and, when ``d_task`` has levels, the dense record. The
-    rest is one thread's scratch (:func:`scratch`).
+    Outputs ``out_*`` and, when ``d_task`` has levels, the dense record.
+    ``work`` is one thread's scratch (:func:`scratch`). Every (B, N, ...)
+    array is C-contiguous.
 
-    One body on purpose: every array handed to a compiled call costs a
-    reference-count round trip, so the per-vessel path calls only functions
-    of scalars (the geometry, gains, eq. 8, the projector and bound steps).
+    The vessels go in blocks of :data:`BLOCK`; each behaviour of the stack is
+    one pass over the block, so that a behaviour with one instance per vessel
+    (target reaching, formation) is a plain loop over vessels.
     """
-    n, m = pos.shape[1], shapes.shape[0]
-    rule, compensate = options[RULE], options[COMPENSATE] != 0
+    state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u = work
+    n_batch, n = pos.shape[0], pos.shape[1]
+    rows = n_batch * n
+    # Flat (B N, ...) views: a vessel is one row, wherever its fleet is.
+    pos_, vm_ = pos.reshape((rows, 2)), v_max.reshape(rows)
+    goals_, offsets_ = goals.reshape((rows, 2)), offsets.reshape((rows, 2))
+    out_vel_, out_unbounded_ = out_vel.reshape((rows, 2)), out_unbounded.reshape((rows, 2))
+    out_speed_, out_heading_ = out_speed.reshape(rows), out_heading.reshape(rows)
+    prev_heading_ = prev_heading.reshape(rows)
     projection, bounded = options[PROJECTION], options[BOUNDED] != 0
-    cap_near = near.shape[0]
-    mask = start.shape[1] - 2
+    record = d_task.shape[2] > 0
+    fleet, obstacles = (pos, head, spd), (shapes, circles, obs_vel, poly, poly_index)
+    memory = (nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out)
+    grid = (start, order, frame, cand, n_cand)
     b, place = lo // n, lo % n - 1
-    for _ in range(lo, hi):
-        place += 1  # the next vessel, fleet by fleet (no division per vessel)
-        if place == n:
-            b, place = b + 1, 0
-        grid = frame[b, BUILT] != 0.0
-        # On a grid, vessels are planned place by place (bucket order): the
-        # cells and vessels each one reads are those its predecessor read.
-        i = order[b, place] if grid else place
-        px, py = pos[b, i, 0], pos[b, i, 1]
-        vm = v_max[b, i]
-        # 1. The vessel's own stack: every acting instance, highest priority
-        #    first, as (J, v = eq. 8, dense column).
-        count = 0
+    for first in range(lo, hi, BLOCK):
+        w = min(BLOCK, hi - first)
+        # The block's vessels, fleet by fleet; on a grid, place by place
+        # (bucket order): the cells and vessels each one reads are those its
+        # predecessor read.
+        for k in range(w):
+            place += 1  # no division per vessel
+            if place == n:
+                b, place = b + 1, 0
+            i = order[b, place] if frame[b, BUILT] != 0.0 else place
+            index[FLEET + k], index[VESSEL + k], index[ROW + k] = b, i, b * n + i
+            index[LEVELS + k], index[LEFT_OUT + k] = 0, 0
+        for k in range(w):
+            r = index[ROW + k]
+            state[PX + k], state[PY + k], state[VM + k] = pos_[r, 0], pos_[r, 1], vm_[r]
+            state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k] = 1.0, 0.0, 0.0, 1.0
+            state[UX + k], state[UY + k], state[SX + k], state[SY + k] = 0.0, 0.0, 0.0, 0.0
+            state[OPEN + k], state[WHOLE + k] = 1.0, 1.0
+        # 1-3. The stack, highest priority first: each acting instance's eq. 8,
+        #      fused (eq. 4) and bounded as it comes (stack_level): one pass
+        #      over the block per behaviour with one instance per vessel,
+        #      vessel by vessel for collision avoidance.
         dense = 0  # first dense column of the behaviour in hand
-        left_out = 0
         for t in range(stack.shape[0]):
             code = stack[t]
-            law, parameter = int(gains[b, t, 0]), gains[b, t, 1]
-            cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
+            if code == AVOIDANCE:
+                avoid_block(w, t, dense, record, work, fleet, obstacles, memory, grid, gains, vessel_safe,
+                            options)
+                dense += shapes.shape[0] + n
+                continue
+            # One call per behaviour, its code a constant: each compiles to its own loop.
             if code == TARGET:
-                # eqs. 9-11: sigma = D_c, sigma_d = 0
-                d, jx, jy = target_distance(px, py, goals[b, i, 0], goals[b, i, 1])
-                lam = gain_value(law, parameter, d, math.nan, vm)
-                vx, vy = task_velocity(jx, jy, 0.0, 0.0, -d, 0.0, lam, 0.0, cap, vm)
-                jac[count, 0, 0], jac[count, 0, 1], jac[count, 1, 0], jac[count, 1, 1] = jx, jy, 0.0, 0.0
-                vel[count, 0], vel[count, 1], level[count] = vx, vy, dense
-                count += 1
-                dense += 1
+                single_level(w, TARGET, t, state, index, gains, goals_, offsets_, centre, projection)
             elif code == FORMATION:
-                # eqs. 15-17: sigma = p_i - c, sigma_d = delta_f,d, J = I
-                ex, ey = formation_error(px, py, centre[b, 0], centre[b, 1], offsets[b, i, 0],
-                                         offsets[b, i, 1])
-                e = math.sqrt(ex * ex + ey * ey)
-                lam = gain_value(law, parameter, e, math.nan, vm)
-                vx, vy = task_velocity(1.0, 0.0, 0.0, 1.0, ex, ey, lam, 0.0, cap, vm)
-                jac[count, 0, 0], jac[count, 0, 1], jac[count, 1, 0], jac[count, 1, 1] = 1.0, 0.0, 0.0, 1.0
-                vel[count, 0], vel[count, 1], level[count] = vx, vy, dense
-                count += 1
-                dense += 1
-            elif code == AVOIDANCE:
-                # eqs. 12-14 (sigma = D_a, sigma_d = d), obstacles in scenario order first
-                n_slots = 0
-                cap_obstacles = options[MAX_OBSTACLES]
-                n_check = n_cand[b, i] if n_cand[b, i] >= 0 else m
-                for c in range(n_check):
-                    k = cand[b, i, c] if n_cand[b, i] >= 0 else c
-                    cx, cy, radius, safe = circles[b, k, 0], circles[b, k, 1], circles[b, k, 2], \
-                        circles[b, k, 3]
-                    if shapes[k] == CIRCLE:
-                        rx, ry = px - cx, py - cy
-                        if rx * rx + ry * ry >= safe * safe:
-                            continue  # outside the safe distance: inactive (cheap test first)
-                        db, ux, uy = circle_boundary(px, py, cx, cy, radius)
-                    else:
-                        db, ux, uy = polygon_boundary_point(px, py, poly[b], poly_index[k],
-                                                            poly_index[k + 1])
-                    dist = db + radius
-                    if not dist < safe:
-                        continue
-                    if n_slots == cap_obstacles:
-                        left_out += 1
-                        continue
-                    e = safe - dist
-                    e0 = math.nan
-                    for r in range(nb_count_in[b, i]):  # the onset follows the obstacle
-                        if nb_id_in[b, i, r] == k:
-                            e0 = nb_onset_in[b, i, r]
-                            break
-                    e0 = e if math.isnan(e0) else e0  # taken when it becomes active
-                    nb_id_out[b, i, n_slots] = k
-                    nb_onset_out[b, i, n_slots] = e0
-                    n_slots += 1
-                    lam = gain_value(law, parameter, e, e0, vm)
-                    ff = closing_speed(ux, uy, obs_vel[b, k, 0], obs_vel[b, k, 1]) if compensate else 0.0
-                    vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-                    jac[count, 0, 0], jac[count, 0, 1], jac[count, 1, 0], jac[count, 1, 1] = ux, uy, 0.0, 0.0
-                    vel[count, 0], vel[count, 1], level[count] = vx, vy, dense + k
-                    count += 1
-                # then the other vessels within the safe distance, by ascending
-                # number (dense loop for a small fleet, the grid for a large one)
-                safe = vessel_safe[b]
-                n_near = 0
-                if safe > 0.0:
-                    # Cells of side 2d: the disc of radius d around the vessel
-                    # overlaps at most 2 x 2 of them.
-                    per_side = 0.5 / safe
-                    ox, oy = frame[b, X0], frame[b, Y0]
-                    gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
-                    gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
-                    gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
-                    gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
-                    fx, fy = int(frame[b, NX]), int(frame[b, NY])
-                    hashed = fx == 0
-                    for q in range(4 if grid else 1):
-                        if grid:
-                            gx, gy = gx0 + q // 2, gy0 + q % 2
-                            if gx > gx1 or gy > gy1:
-                                continue
-                            h = bucket(gx, gy, fx, fy, mask)
-                            if h < 0:
-                                continue
-                            repeat = False
-                            for r in range(q if hashed else 0):  # hashed cells may share a bucket
-                                rx, ry = gx0 + r // 2, gy0 + r % 2
-                                repeat = repeat or (rx <= gx1 and ry <= gy1
-                                                    and bucket(rx, ry, fx, fy, mask) == h)
-                            if repeat:
-                                continue
-                            first, last = start[b, h], start[b, h + 1]
-                        else:
-                            first, last = 0, n
-                        for slot in range(first, last):
-                            j = order[b, slot] if grid else slot
-                            if not avoids(i, j, rule):
-                                continue
-                            qx, qy = px - pos[b, j, 0], py - pos[b, j, 1]
-                            if qx * qx + qy * qy >= safe * safe:
-                                continue  # outside the safe distance (the cheap test first)
-                            dist, ux, uy = vessel_distance(px, py, pos[b, j, 0], pos[b, j, 1], i, j)
-                            if not dist < safe:
-                                continue
-                            # sorted by number, at most K long (the lowest numbers)
-                            if n_near == cap_near:
-                                left_out += 1
-                                if j > near[cap_near - 1]:
-                                    continue
-                                n_near -= 1
-                            r = n_near
-                            while r > 0 and near[r - 1] > j:
-                                near[r], near_d[r] = near[r - 1], near_d[r - 1]
-                                near_u[r, 0], near_u[r, 1] = near_u[r - 1, 0], near_u[r - 1, 1]
-                                r -= 1
-                            near[r], near_d[r], near_u[r, 0], near_u[r, 1] = j, dist, ux, uy
-                            n_near += 1
-                for q in range(n_near):
-                    j = near[q]
-                    dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
-                    e = safe - dist
-                    e0 = math.nan
-                    for r in range(nb_count_in[b, i]):  # the onset follows the vessel, not the slot
-                        if nb_id_in[b, i, r] == m + j:
-                            e0 = nb_onset_in[b, i, r]
-                            break
-                    e0 = e if math.isnan(e0) else e0
-                    nb_id_out[b, i, n_slots] = m + j
-                    nb_onset_out[b, i, n_slots] = e0
-                    n_slots += 1
-                    lam = gain_value(law, parameter, e, e0, vm)
-                    ff = 0.0
-                    if compensate:
-                        sj = spd[b, j]
-                        ff = closing_speed(ux, uy, sj * math.cos(head[b, j]), sj * math.sin(head[b, j]))
-                    vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-                    jac[count, 0, 0], jac[count, 0, 1], jac[count, 1, 0], jac[count, 1, 1] = ux, uy, 0.0, 0.0
-                    vel[count, 0], vel[count, 1], level[count] = vx, vy, dense + m + j
-                    count += 1
-                nb_count_out[b, i] = n_slots  # the slots beyond are left as they were
-                dense += m + n
-        out_left_out[b, i] = left_out
-        # 2. Fusion by null-space projection down the stack (eq. 4).
-        p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0
-        ux, uy = 0.0, 0.0
-        for k in range(count):
-            cx = p00 * vel[k, 0] + p01 * vel[k, 1]
-            cy = p10 * vel[k, 0] + p11 * vel[k, 1]
-            contrib[k, 0], contrib[k, 1] = cx, cy
-            ux += cx
-            uy += cy
-            if projection != WEIGHTED and k < count - 1:
-                p00, p01, p10, p11 = project_step(p00, p01, p10, p11, jac[k, 0, 0], jac[k, 0, 1],
-                                                  jac[k, 1, 0], jac[k, 1, 1], projection)
-        out_unbounded[b, i, 0], out_unbounded[b, i, 1] = ux, uy
-        # 3. The ANSB speed bound, top-down (musv.nsb.speed_bound).
-        vx, vy = ux, uy
-        for k in range(count):
-            scale[k] = 1.0
-        if bounded and projection == WEIGHTED:
-            # A weight-based helm has no priorities to keep: scale the whole sum.
-            f = min(1.0, vm / max(math.sqrt(ux * ux + uy * uy), 1e-300))
-            vx, vy = ux * f, uy * f
-            for k in range(count):
-                scale[k] = f
-        elif bounded:
-            tx, ty, whole = 0.0, 0.0, True
-            for k in range(count):  # exact fast path: no running sum exceeds v_max
-                tx += contrib[k, 0]
-                ty += contrib[k, 1]
-                whole = whole and tx * tx + ty * ty <= vm * vm
-            if whole:
-                vx, vy = tx, ty
+                single_level(w, FORMATION, t, state, index, gains, goals_, offsets_, centre, projection)
             else:
-                vx, vy, open_ = 0.0, 0.0, True
-                for k in range(count):
-                    s = bound_factor(vx, vy, contrib[k, 0], contrib[k, 1], vm) if open_ else 0.0
-                    scale[k] = s
-                    vx += s * contrib[k, 0]
-                    vy += s * contrib[k, 1]
-                    open_ = open_ and s >= 1.0
-        # 4. eq. 7, holding the last heading where the plan is too slow to define one.
-        speed = math.sqrt(vx * vx + vy * vy)
-        out_vel[b, i, 0], out_vel[b, i, 1] = vx, vy
-        out_speed[b, i] = speed
-        out_heading[b, i] = math.atan2(vy, vx) if speed >= hold_speed else prev_heading[b, i]
-        if d_task.shape[2] == 0:
-            continue
-        # The dense record (one column per possible level) for logs and plots.
-        # A level that is not acting is scaled as the bound treats a zero
-        # contribution: whole while nothing above it was cut, else dropped.
-        cut = False
-        k = 0
-        for col in range(d_task.shape[2]):
-            if k < count and level[k] == col:
-                s = scale[k]
-                d_task[b, i, col, 0], d_task[b, i, col, 1] = vel[k, 0], vel[k, 1]
-                d_contrib[b, i, col, 0] = contrib[k, 0] * s
-                d_contrib[b, i, col, 1] = contrib[k, 1] * s
-                d_active[b, i, col] = True
-                d_scale[b, i, col] = s
-                cut = cut or s < 1.0
-                k += 1
+                continue
+            if record:
+                for k in range(w):
+                    record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense, state[VX + k],
+                                 state[VY + k], state[CX + k], state[CY + k], state[SCALE + k])
+            dense += 1
+        # 4. The plan: bounded or not, then eq. 7, holding the last heading
+        #    where the plan is too slow to define one.
+        for k in range(min(w, BLOCK)):
+            r, vm = index[ROW + k], state[VM + k]
+            ux, uy = state[UX + k], state[UY + k]
+            if bounded and projection == WEIGHTED:
+                # A weight-based helm has no priorities to keep: scale the whole sum.
+                f = min(1.0, vm / max(math.sqrt(ux * ux + uy * uy), 1e-300))
+                vx, vy = ux * f, uy * f
+            elif bounded and state[WHOLE + k] == 0.0:
+                vx, vy = state[SX + k], state[SY + k]
             else:
-                d_task[b, i, col, 0], d_task[b, i, col, 1] = 0.0, 0.0
-                d_contrib[b, i, col, 0], d_contrib[b, i, col, 1] = 0.0, 0.0
-                d_active[b, i, col] = False
-                if bounded and projection == WEIGHTED:
-                    d_scale[b, i, col] = scale[0] if count > 0 else 1.0
-                else:
-                    d_scale[b, i, col] = 0.0 if (bounded and cut) else 1.0
+                vx, vy = ux, uy
+            out_unbounded_[r, 0], out_unbounded_[r, 1] = ux, uy
+            out_vel_[r, 0], out_vel_[r, 1] = vx, vy
+            out_speed_[r] = math.sqrt(vx * vx + vy * vy)
+        for k in range(w):
+            r = index[ROW + k]
+            if out_speed_[r] >= hold_speed:
+                out_heading_[r] = math.atan2(out_vel_[r, 1], out_vel_[r, 0])
+            else:
+                out_heading_[r] = prev_heading_[r]
+            out_left_out[index[FLEET + k], index[VESSEL + k]] = index[LEFT_OUT + k]
+        if record:
+            for k in range(w):
+                dense_record(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, bounded,
+                             projection, d_task, d_contrib, d_active, d_scale)
 
 
-@njit(cache=True)
+@kernel
 def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.ndarray, start: np.ndarray,
                   order: np.ndarray, frame: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly:
                   np.ndarray, poly_index: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
@@ -346,18 +492,17 @@ def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.n
         n_cand[b, :] = -1
 
 
-@njit(cache=True)
-def scratch(n_levels: int, max_neighbours: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                          np.ndarray, np.ndarray, np.ndarray,
-                                                          np.ndarray, np.ndarray]:
-    """One thread's work arrays for stacks of up to ``n_levels`` levels."""
-    return (np.empty((n_levels, 2, 2)), np.empty((n_levels, 2)), np.empty((n_levels, 2)),
-            np.empty(n_levels), np.empty(n_levels, dtype=np.int64),
+@kernel
+def scratch(n_levels: int, max_neighbours: int) -> tuple:
+    """One thread's work for :func:`plan_vessels`: a block's state and levels, and a neighbour list."""
+    return (np.empty(N_STATE * BLOCK), np.zeros(N_INDEX * BLOCK, dtype=np.int64),
+            np.empty((BLOCK, n_levels), dtype=np.int64), np.empty((BLOCK, n_levels, 2)),
+            np.empty((BLOCK, n_levels, 2)), np.empty((BLOCK, n_levels)),
             np.empty(max_neighbours, dtype=np.int64), np.empty(max_neighbours),
             np.empty((max_neighbours, 2)))
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
                stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
                nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
@@ -373,18 +518,17 @@ def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, 
     total = n_batch * n
     chunks = max(1, min(total, chunks))
     for c in prange(chunks):
-        jac, vel, contrib, scale, level, near, near_d, near_u = scratch(max_levels,
-                                                                        options[MAX_NEIGHBOURS])
+        work = scratch(max_levels, options[MAX_NEIGHBOURS])
         plan_vessels(c * total // chunks, (c + 1) * total // chunks, pos, head, spd, v_max, goals,
                      offsets, centre, shapes, circles, obs_vel, poly, poly_index, stack, gains,
                      vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
                      nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand,
                      n_cand, out_vel, out_heading,
                      out_speed, out_unbounded, out_left_out, d_task, d_contrib, d_active, d_scale,
-                     jac, vel, contrib, scale, level, near, near_d, near_u)
+                     work)
 
 
-@njit(cache=True)
+@kernel
 def plan_batch_serial(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
                       stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
                       nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
@@ -394,10 +538,9 @@ def plan_batch_serial(pos, head, spd, v_max, goals, offsets, shapes, circles, ob
     for b in range(pos.shape[0]):
         prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
                       poly_index, cand, n_cand)
-    jac, vel, contrib, scale, level, near, near_d, near_u = scratch(max_levels, options[MAX_NEIGHBOURS])
+    work = scratch(max_levels, options[MAX_NEIGHBOURS])
     plan_vessels(0, pos.shape[0] * pos.shape[1], pos, head, spd, v_max, goals, offsets, centre, shapes,
                  circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options, hold_speed,
                  prev_heading, nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out,
                  start, order, frame, cand, n_cand, out_vel, out_heading, out_speed, out_unbounded,
-                 out_left_out, d_task, d_contrib, d_active, d_scale, jac, vel, contrib, scale, level, near,
-                 near_d, near_u)
+                 out_left_out, d_task, d_contrib, d_active, d_scale, work)

@@ -28,8 +28,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from musv.compiled import kernel
 from musv.engine.batch import Batch, Workspace
 from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
 from musv.geometry import FloatArray
@@ -70,7 +71,7 @@ class RunSummary:
         return np.isfinite(self.sailing_time_s)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _segment_min(sx: float, sy: float, ex: float, ey: float) -> float:
     """Closest approach to the origin of a point moving straight from ``s`` to ``e``."""
     dx, dy = ex - sx, ey - sy
@@ -80,7 +81,7 @@ def _segment_min(sx: float, sy: float, ex: float, ey: float) -> float:
     return math.sqrt(cx * cx + cy * cy)
 
 
-@njit(cache=True)
+@kernel
 def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
                stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
@@ -88,7 +89,7 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
                out_left):
     n, m = pos.shape[1], shapes.shape[0]
-    jac, lvel, contrib, scale, level, near, near_d, near_u = scratch(max_levels, options[MAX_NEIGHBOURS])
+    work = scratch(max_levels, options[MAX_NEIGHBOURS])
     prev = np.empty((n, 2))
     arrived = np.zeros(n, dtype=np.bool_)
     out_arrival[b] = math.nan
@@ -108,13 +109,13 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                              circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
                              hold_speed, heading, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, start, order, frame,
                              cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
-                             d_active, d_scale, jac, lvel, contrib, scale, level, near, near_d, near_u)
+                             d_active, d_scale, work)
             else:
                 plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre, shapes,
                              circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
                              hold_speed, heading, id_b, nbo_b, ct_b, id_a, nbo_a, ct_a, start, order, frame,
                              cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
-                             d_active, d_scale, jac, lvel, contrib, scale, level, near, near_d, near_u)
+                             d_active, d_scale, work)
             for i in range(n):
                 dropped += left_out[b, i]
         # The sample at time t: arrivals, speeds, formation error, clearances.
@@ -179,7 +180,7 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
     out_left[b] = dropped
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
                   stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                   start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b,
@@ -195,7 +196,7 @@ def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                    out_clear, out_ferr, out_left)
 
 
-@njit(cache=True)
+@kernel
 def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
                 stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                 start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,

@@ -36,8 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 from musv.nsb.pinv import RANK_TOL, rowspace_projector_2x2
 
@@ -60,7 +60,7 @@ class FusionResult:
     velocity: FloatArray
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def project_step(p00: float, p01: float, p10: float, p11: float, a: float, b: float, c: float,
                  d: float, projection: int) -> tuple[float, float, float, float]:
     """The projector below a level, from the one above it (``P_{k-1}``) and its Jacobian ``J_k``.
@@ -86,7 +86,7 @@ def project_step(p00: float, p01: float, p10: float, p11: float, a: float, b: fl
     return p00 - r00, p01 - r01, p10 - r10, p11 - r11
 
 
-@njit(cache=True)
+@kernel
 def fuse_levels(jac: np.ndarray, vel: np.ndarray, n_levels: int, projection: int,
                 contrib: np.ndarray) -> None:
     """Fuse one vessel's first ``n_levels`` levels (eq. 4) into ``contrib``.
@@ -111,7 +111,7 @@ def fuse_levels(jac: np.ndarray, vel: np.ndarray, n_levels: int, projection: int
                                           jac[k, 1, 0], jac[k, 1, 1], projection)
 
 
-@njit(cache=True)
+@kernel
 def _fuse_fleet(jac: np.ndarray, vel: np.ndarray, projection: int) -> np.ndarray:
     n, n_levels = vel.shape[0], vel.shape[1]
     contrib = np.zeros((n, n_levels, 2))

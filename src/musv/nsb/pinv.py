@@ -25,15 +25,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 
 #: Singular values at or below this are treated as zero (the matrix loses that rank).
 RANK_TOL = 1e-9
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def singular_values_2x2(a: float, b: float, c: float, d: float) -> tuple[float, float]:
     """``(s_1, s_2)``, ``s_1 >= s_2 >= 0``, of ``[[a, b], [c, d]]``."""
     q = 0.5 * math.sqrt((a + d) * (a + d) + (c - b) * (c - b))
@@ -43,7 +43,7 @@ def singular_values_2x2(a: float, b: float, c: float, d: float) -> tuple[float, 
     return s1, s2
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def rowspace_projector_2x2(a: float, b: float, c: float, d: float,
                            tol: float) -> tuple[float, float, float, float]:
     """Orthogonal projector ``J^+ J`` onto the row space of ``J = [[a, b], [c, d]]``, row-major."""
@@ -69,7 +69,7 @@ def rowspace_projector_2x2(a: float, b: float, c: float, d: float,
     return x * x * h, x * y * h, x * y * h, y * y * h
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def pinv_apply_2x2(a: float, b: float, c: float, d: float, r0: float, r1: float,
                    tol: float) -> tuple[float, float]:
     """``J^+ r`` for ``J = [[a, b], [c, d]]`` and ``r = (r0, r1)`` (eq. 8 with ``r`` the task rate)."""
@@ -94,7 +94,7 @@ def pinv_apply_2x2(a: float, b: float, c: float, d: float, r0: float, r1: float,
     return (a * r0 + c * r1) * h, (b * r0 + d * r1) * h
 
 
-@njit(cache=True)
+@kernel
 def _pinv_stack(jac: np.ndarray, tol: float) -> np.ndarray:
     n, m = jac.shape[0], jac.shape[1]
     out = np.zeros((n, 2, m))
@@ -108,7 +108,7 @@ def _pinv_stack(jac: np.ndarray, tol: float) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel
 def _null_stack(jac: np.ndarray, tol: float) -> np.ndarray:
     n, m = jac.shape[0], jac.shape[1]
     out = np.zeros((n, 2, 2))

@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def bound_factor(tx: float, ty: float, bx: float, by: float, v_max: float) -> float:
     """The largest ``s`` in ``[0, 1]`` with ``|t + s b| <= v_max``, for a running sum ``t``
     already within ``v_max`` and the next contribution ``b``."""
@@ -41,7 +41,7 @@ def bound_factor(tx: float, ty: float, bx: float, by: float, v_max: float) -> fl
     return min(max(s, 0.0), 1.0)
 
 
-@njit(cache=True)
+@kernel
 def bound_levels(contrib: np.ndarray, n_levels: int, v_max: float,
                  scale: np.ndarray) -> tuple[float, float]:
     """Bound one vessel's first ``n_levels`` contributions (L, 2) top-down to ``v_max``.
@@ -74,7 +74,7 @@ def bound_levels(contrib: np.ndarray, n_levels: int, v_max: float,
     return tx, ty
 
 
-@njit(cache=True)
+@kernel
 def _bound_fleet(contrib: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n, n_levels = contrib.shape[0], contrib.shape[1]
     scales = np.zeros((n, n_levels))

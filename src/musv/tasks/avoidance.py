@@ -54,8 +54,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-from numba import njit
-
+from musv.compiled import kernel
 from musv.geometry import TINY
 from musv.obstacles import Obstacle
 from musv.tasks.base import Task
@@ -71,7 +70,7 @@ LOGICAL, SYMMETRIC = 0, 1
 CODE = 1
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def avoids(i: int, j: int, rule: int) -> bool:
     """Whether vessel ``i`` treats vessel ``j`` as an obstacle under ``rule``."""
     if rule == LOGICAL:
@@ -79,7 +78,7 @@ def avoids(i: int, j: int, rule: int) -> bool:
     return j != i
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def vessel_distance(pix: float, piy: float, pjx: float, pjy: float, i: int,
                     j: int) -> tuple[float, float, float]:
     """``(D_a, J_a)`` of eq. 14 for vessel ``i`` avoiding vessel ``j``.
@@ -97,7 +96,7 @@ def vessel_distance(pix: float, piy: float, pjx: float, pjy: float, i: int,
     return d, (1.0 if i >= j else -1.0), 0.0
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def closing_speed(ux: float, uy: float, vx: float, vy: float) -> float:
     """Speed [m/s] at which a vessel or obstacle moving at ``(vx, vy)`` closes in along ``u``.
 

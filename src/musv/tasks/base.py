@@ -30,8 +30,7 @@ import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from numba import njit
-
+from musv.compiled import kernel
 from musv.nsb.pinv import RANK_TOL, pinv_apply_2x2
 from musv.tasks.gains import GainLaw
 
@@ -42,7 +41,7 @@ if TYPE_CHECKING:
 TASK_TYPES: dict[str, type[Task]] = {}
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1: float,
                   gain: float, feedforward: float, cap: bool, v_max: float) -> tuple[float, float]:
     """Eq. 8 for one task instance: ``v = J^+ (lambda (sigma_d - sigma) + f)``.

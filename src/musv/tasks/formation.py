@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
@@ -40,7 +40,7 @@ def formation_centre(positions: FloatArray) -> FloatArray:
     return np.mean(positions, axis=0)
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def formation_error(px: float, py: float, cx: float, cy: float, ox: float,
                     oy: float) -> tuple[float, float]:
     """``delta_f,d - delta_f`` (eq. 15 with the sign toward the slot) for a vessel at ``(px, py)``.

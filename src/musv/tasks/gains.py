@@ -25,15 +25,15 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 
 #: Engine codes of the gain laws.
 CONSTANT, SOFT_SATURATION, ONSET = 0, 1, 2
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def gain_value(code: int, parameter: float, error: float, onset_error: float,
                v_max: float) -> float:
     """``lambda`` [1/s] of one task instance under law ``code``.

@@ -24,8 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from numba import njit
-
+from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 from musv.tasks.base import Task
 from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
@@ -37,7 +36,7 @@ if TYPE_CHECKING:
 CODE = 0
 
 
-@njit(cache=True)
+@kernel(inline="always")
 def target_distance(px: float, py: float, gx: float, gy: float) -> tuple[float, float, float]:
     """``(D_c, J_c)`` of eq. 11 for a vessel at ``(px, py)`` and its goal ``(gx, gy)``.
 

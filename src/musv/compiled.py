@@ -1,0 +1,33 @@
+"""How musv compiles its maths: one decorator, :func:`kernel`, for every Numba function.
+
+``kernel`` is :func:`numba.njit` with the options every compiled function of
+the package shares:
+
+* ``cache=True``: compiled code is kept on disk beside the sources, so only a
+  first run (or a changed source) pays the compile time.
+* ``error_model="numpy"``: a float division by zero gives ``inf`` or ``nan``
+  as in NumPy instead of raising ``ZeroDivisionError``. Numba's default model
+  checks every division and so cannot vectorise a loop that divides; the
+  maths here guards its divisions itself (a rank tolerance, a distance floor),
+  so no result changes, and the loops over vessels compile to SIMD code.
+
+Use it bare (``@kernel``) or with more options (``@kernel(parallel=True)``,
+``@kernel(inline="always")``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from numba import njit
+
+#: The options of every compiled function (see the module docstring).
+OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
+
+
+def kernel(function: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """:func:`numba.njit` with :data:`OPTIONS`; ``options`` add to them."""
+    if function is not None:
+        return njit(**OPTIONS)(function)
+    return njit(**OPTIONS, **options)
