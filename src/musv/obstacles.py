@@ -115,7 +115,7 @@ def obstacle_boundary(px: float, py: float, shape: int, cx: float, cy: float, ra
     return polygon_boundary_point(px, py, poly, start, stop)
 
 
-@kernel(inline="always")
+@kernel
 def circle_boundary(px: float, py: float, cx: float, cy: float,
                     radius: float) -> tuple[float, float, float]:
     """:func:`obstacle_boundary` of a circle: ``|p - c| - r`` and the radial unit vector (+x on c)."""

@@ -78,7 +78,8 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
     """Bin ``pos`` (N, 2) into the table ``start`` (T + 1,), ``order`` (N,), ``frame`` (5,), in place.
 
     After the call, the vessels of bucket ``h`` are ``order[start[h]:start[h + 1]]``,
-    in ascending number, and cell ``(gx, gy)`` is the square
+    in ascending number (a compact frame sets only its ``nx ny`` buckets),
+    and cell ``(gx, gy)`` is the square
     ``[x0 + gx cell, x0 + (gx + 1) cell) x [y0 + gy cell, ...)`` of :func:`bucket`.
     """
     n = pos.shape[0]
@@ -94,18 +95,21 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
         frame[X0], frame[Y0], frame[NX], frame[NY] = 0.0, 0.0, 0.0, 0.0
     frame[BUILT] = 1.0
     ox, oy, fx, fy = frame[X0], frame[Y0], int(frame[NX]), int(frame[NY])
-    start[:] = 0
+    # A compact frame uses only its nx ny first buckets (bucket() never
+    # returns one beyond): the clearing and the running sums stop there.
+    used = fx * fy if fx > 0 else mask + 1
+    start[: used + 1] = 0
     for i in range(n):
         h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
         start[h + 1] += 1
-    for h in range(mask + 1):
+    for h in range(used):
         start[h + 1] += start[h]
     for i in range(n):
         h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
         # start[h] is the next free place of bucket h; it ends as the start of h + 1
         order[start[h]] = i
         start[h] += 1
-    for h in range(mask, 0, -1):
+    for h in range(used, 0, -1):
         start[h] = start[h - 1]
     start[0] = 0
 

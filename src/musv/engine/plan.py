@@ -15,6 +15,16 @@ Everything the guidance computes for one vessel happens in
    (:func:`musv.nsb.speed_bound.bound_factor`);
 4. the expected heading (eq. 7) and speed are derived.
 
+Steps 1-3 run level by level, each acting instance fused and bounded as it
+comes (:func:`stack_level`, the same arithmetic in the same order as
+running the fusion and then the bound). Vessels go in blocks of
+:data:`BLOCK`, their state in rows of one flat array: a behaviour with one
+instance per vessel (target reaching, formation) is then one loop over the
+block's vessels that reads and writes only those rows, which the compiler
+turns into SIMD code (:func:`single_level`); collision avoidance, whose
+instances vary from vessel to vessel, goes vessel by vessel
+(:func:`avoid_block`).
+
 Arrays are shaped (B fleets, N vessels, ...): a single fleet is a batch of
 one (:class:`musv.guidance.Guidance`), a Monte-Carlo study is a batch of
 thousands (:mod:`musv.engine.runs`). Every vessel of every fleet is planned
@@ -32,7 +42,8 @@ Other vessels are found by a dense loop for small fleets and on a grid
 (the logical rule's own ranking), and counts any it had to leave out.
 
 Adding a behaviour: its module in :mod:`musv.tasks` (class, ``CODE``, compiled
-geometry) and one branch in step 1 of :func:`plan_vessels`.
+geometry) and one branch in :func:`single_level` (one instance per vessel)
+or a block function like :func:`avoid_block`, called from :func:`plan_vessels`.
 """
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def avoids(i: int, j: int, rule: int) -> bool:
     return j != i
 
 
-@kernel(inline="always")
+@kernel
 def vessel_distance(pix: float, piy: float, pjx: float, pjy: float, i: int,
                     j: int) -> tuple[float, float, float]:
     """``(D_a, J_a)`` of eq. 14 for vessel ``i`` avoiding vessel ``j``.
