@@ -276,11 +276,42 @@ class Workspace:
         self.no_diagnostics = (np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
                                np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
         self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
+        # The plan returned with each memory (built once: a call of plan() for a
+        # small fleet takes a few microseconds, and building a dataclass one).
+        self.plans = tuple(Plan(self.velocity, memory.heading, self.speed, self.unbounded, self.left_out)
+                           for memory in self.memories)
+        self.shapes = ((b, n, 2), (b, n))
+        self._arguments: dict[tuple[bool, bool], tuple[Batch, tuple]] = {}
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""
         first = self.memories[0]
         return self.memories[1] if memory.instance is first.instance else first
+
+    def arguments(self, batch: Batch, memory: Memory, new: Memory,
+                  diagnostics: tuple[np.ndarray, ...] | None = None) -> tuple:
+        """The planner's arguments after the state and obstacles, up to its thread count:
+        the batch's constants, the memories in and out, these buffers and the diagnostics'.
+
+        Kept from call to call for each of the two memories (a small fleet's
+        step costs a few microseconds, and gathering 30 attributes one).
+        """
+        key = (memory.instance is self.memories[0].instance, memory.instance is self.memories[1].instance)
+        kept = self._arguments.get(key)
+        if diagnostics is None and kept is not None and kept[0] is batch:
+            return kept[1]
+        args = (batch.v_max, batch.goals, batch.offsets, batch.stack, batch.gains, batch.vessel_safe,
+                batch.options, batch.hold_speed, memory.heading, memory.instance, memory.onset, memory.count,
+                new.instance, new.onset, new.count, self.start, self.order, self.frame, self.cand,
+                self.n_cand, self.centre, self.velocity, new.heading, self.speed, self.unbounded,
+                self.left_out, *(diagnostics or self.no_diagnostics), batch.max_levels)
+        if diagnostics is None and any(key):
+            self._arguments[key] = (batch, args)
+        return args
+
+    def plan_with(self, memory: Memory) -> Plan:
+        """The plan (without diagnostics) whose heading is ``memory``'s, one of :attr:`memories`."""
+        return self.plans[0] if memory.instance is self.memories[0].instance else self.plans[1]
 
 
 def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
@@ -304,36 +335,36 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     Returns:
         The plan and the memory for the next step.
     """
-    b, n = batch.n_batch, batch.n_vessels
-    pos = _contiguous(positions, (b, n, 2))
-    head = _contiguous(headings, (b, n))
-    spd = _contiguous(speeds, (b, n))
-    shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
     ws = workspace or Workspace(batch)
+    vector_shape, scalar_shape = ws.shapes
+    b, n = scalar_shape
+    pos = _contiguous(positions, vector_shape)
+    head = _contiguous(headings, scalar_shape)
+    spd = _contiguous(speeds, scalar_shape)
+    shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
     new = ws.next_memory(memory)
     if diagnostics:
         n_dense = len(batch.labels)
         d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
         d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
+        rest = ws.arguments(batch, memory, new, (d_task, d_contrib, d_active, d_scale))
     else:
-        d_task, d_contrib, d_active, d_scale = ws.no_diagnostics
+        rest = ws.arguments(batch, memory, new)
     parallel = b * n > PARALLEL_ABOVE
     run = plan_batch if parallel else plan_batch_serial
-    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, shapes, circles, obs_vel, poly, index,
-        batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed, memory.heading,
-        memory.instance, memory.onset, memory.count, new.instance, new.onset, new.count, ws.start,
-        ws.order, ws.frame, ws.cand, ws.n_cand, ws.centre, ws.velocity, new.heading, ws.speed, ws.unbounded,
-        ws.left_out, d_task, d_contrib, d_active, d_scale, batch.max_levels,
+    run(pos, head, spd, shapes, circles, obs_vel, poly, index, *rest,
         8 * numba.get_num_threads() if parallel else 1)
     if diagnostics:
         return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib,
                     d_active, d_scale), new
-    return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
+    if workspace is None:
+        return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
+    return ws.plan_with(new), new
 
 
 def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
     """``values`` as a C-contiguous float array of ``shape`` (broadcast), copied only if it must be."""
-    a = np.asarray(values)
+    a = values if type(values) is np.ndarray else np.asarray(values)
     if a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)

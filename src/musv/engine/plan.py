@@ -22,8 +22,8 @@ running the fusion and then the bound). Vessels go in blocks of
 instance per vessel (target reaching, formation) is then one loop over the
 block's vessels that reads and writes only those rows, which the compiler
 turns into SIMD code (:func:`single_level`); collision avoidance, whose
-instances vary from vessel to vessel, goes vessel by vessel
-(:func:`avoid_block`).
+instances vary from vessel to vessel, goes vessel by vessel (its section of
+:func:`plan_vessels`).
 
 Arrays are shaped (B fleets, N vessels, ...): a single fleet is a batch of
 one (:class:`musv.guidance.Guidance`), a Monte-Carlo study is a batch of
@@ -42,8 +42,9 @@ Other vessels are found by a dense loop for small fleets and on a grid
 (the logical rule's own ranking), and counts any it had to leave out.
 
 Adding a behaviour: its module in :mod:`musv.tasks` (class, ``CODE``, compiled
-geometry) and one branch in :func:`single_level` (one instance per vessel)
-or a block function like :func:`avoid_block`, called from :func:`plan_vessels`.
+geometry) and one branch in :func:`single_level` (one instance per vessel),
+or a section of :func:`plan_vessels` like collision avoidance's (instances
+that vary from vessel to vessel).
 """
 
 from __future__ import annotations
@@ -89,10 +90,9 @@ BLOCK = 64
 LAW, PARAMETER, AX, AY, BX, BY = (r * BLOCK for r in range(18, 24))
 N_STATE = 24
 # The block's integer state, likewise: the vessel's fleet, its number in the
-# fleet, its row in the flattened (B N) arrays, how many levels act on it and
-# how many avoidance instances it left out.
-FLEET, VESSEL, ROW, LEVELS, LEFT_OUT = (r * BLOCK for r in range(5))
-N_INDEX = 5
+# fleet, how many levels act on it and how many avoidance instances it left out.
+FLEET, VESSEL, LEVELS, LEFT_OUT = (r * BLOCK for r in range(4))
+N_INDEX = 4
 
 
 @kernel(inline="always")
@@ -156,13 +156,13 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
     behaviour, its Jacobian's zeros folded in).
     """
     for k in range(w):
-        fb, r = index[FLEET + k], index[ROW + k]
+        fb, i = index[FLEET + k], index[VESSEL + k]
         state[LAW + k], state[PARAMETER + k] = gains[fb, t, 0], gains[fb, t, 1]
         if code == TARGET:
-            state[AX + k], state[AY + k] = goals[r, 0], goals[r, 1]
+            state[AX + k], state[AY + k] = goals[fb, i, 0], goals[fb, i, 1]
         else:
             state[AX + k], state[AY + k] = centre[fb, 0], centre[fb, 1]
-            state[BX + k], state[BY + k] = offsets[r, 0], offsets[r, 1]
+            state[BX + k], state[BY + k] = offsets[fb, i, 0], offsets[fb, i, 1]
     for k in range(min(w, BLOCK)):
         vm, law, parameter = state[VM + k], int(state[LAW + k]), state[PARAMETER + k]
         px, py = state[PX + k], state[PY + k]
@@ -187,146 +187,6 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
         state[UX + k], state[UY + k], state[SX + k], state[SY + k] = ux, uy, sx, sy
         state[OPEN + k], state[WHOLE + k] = open_, whole
         state[VX + k], state[VY + k], state[CX + k], state[CY + k], state[SCALE + k] = vx, vy, cx, cy, s
-
-
-@kernel(inline="always")
-def avoid_block(w, t, dense, record, work, fleet, obstacles, memory, grid_, gains, vessel_safe, options):
-    """Collision avoidance (behaviour ``t``) for the first ``w`` vessels of a block: every
-    acting instance, vessel by vessel.
-
-    eqs. 12-14 (sigma = D_a, sigma_d = d): the obstacles in scenario order
-    first, then the other vessels within the safe distance by ascending
-    number (a dense loop for a small fleet, the grid for a large one), each
-    keeping its onset error in the memory's slots. The arrays come in the
-    tuples :func:`plan_vessels` makes of its arguments.
-    """
-    state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u = work
-    pos, head, spd = fleet
-    shapes, circles, obs_vel, poly, poly_index = obstacles
-    nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out = memory
-    start, order, frame, cand, n_cand = grid_
-    n, m = pos.shape[1], shapes.shape[0]
-    rule, compensate, projection = options[RULE], options[COMPENSATE] != 0, options[PROJECTION]
-    cap_near, cap_obstacles = near.shape[0], options[MAX_OBSTACLES]
-    mask = start.shape[1] - 2
-    for k in range(w):
-        b, i = index[FLEET + k], index[VESSEL + k]
-        px, py, vm = state[PX + k], state[PY + k], state[VM + k]
-        law, parameter = int(gains[b, t, 0]), gains[b, t, 1]
-        cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
-        grid = frame[b, BUILT] != 0.0
-        n_slots, left_out = 0, 0
-        n_check = n_cand[b, i] if n_cand[b, i] >= 0 else m
-        for c in range(n_check):
-            q = cand[b, i, c] if n_cand[b, i] >= 0 else c
-            cx, cy, radius, safe = circles[b, q, 0], circles[b, q, 1], circles[b, q, 2], circles[b, q, 3]
-            if shapes[q] == CIRCLE:
-                rx, ry = px - cx, py - cy
-                if rx * rx + ry * ry >= safe * safe:
-                    continue  # outside the safe distance: inactive (cheap test first)
-                db, ux, uy = circle_boundary(px, py, cx, cy, radius)
-            else:
-                db, ux, uy = polygon_boundary_point(px, py, poly[b], poly_index[q], poly_index[q + 1])
-            dist = db + radius
-            if not dist < safe:
-                continue
-            if n_slots == cap_obstacles:
-                left_out += 1
-                continue
-            e = safe - dist
-            e0 = math.nan
-            for r in range(nb_count_in[b, i]):  # the onset follows the obstacle
-                if nb_id_in[b, i, r] == q:
-                    e0 = nb_onset_in[b, i, r]
-                    break
-            e0 = e if math.isnan(e0) else e0  # taken when it becomes active
-            nb_id_out[b, i, n_slots] = q
-            nb_onset_out[b, i, n_slots] = e0
-            n_slots += 1
-            lam = gain_value(law, parameter, e, e0, vm)
-            ff = closing_speed(ux, uy, obs_vel[b, q, 0], obs_vel[b, q, 1]) if compensate else 0.0
-            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
-            if record:
-                record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + q, vx, vy, gx, gy, s)
-        safe = vessel_safe[b]
-        n_near = 0
-        if safe > 0.0:
-            # Cells of side 2d: the disc of radius d around the vessel overlaps
-            # at most 2 x 2 of them.
-            per_side = 0.5 / safe
-            ox, oy = frame[b, X0], frame[b, Y0]
-            gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
-            gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
-            gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
-            gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
-            fx, fy = int(frame[b, NX]), int(frame[b, NY])
-            hashed = fx == 0
-            for q in range(4 if grid else 1):
-                if grid:
-                    gx, gy = gx0 + q // 2, gy0 + q % 2
-                    if gx > gx1 or gy > gy1:
-                        continue
-                    h = bucket(gx, gy, fx, fy, mask)
-                    if h < 0:
-                        continue
-                    repeat = False
-                    for r in range(q if hashed else 0):  # hashed cells may share a bucket
-                        rx, ry = gx0 + r // 2, gy0 + r % 2
-                        repeat = repeat or (rx <= gx1 and ry <= gy1 and bucket(rx, ry, fx, fy, mask) == h)
-                    if repeat:
-                        continue
-                    first, last = start[b, h], start[b, h + 1]
-                else:
-                    first, last = 0, n
-                for slot in range(first, last):
-                    j = order[b, slot] if grid else slot
-                    if not avoids(i, j, rule):
-                        continue
-                    qx, qy = px - pos[b, j, 0], py - pos[b, j, 1]
-                    if qx * qx + qy * qy >= safe * safe:
-                        continue  # outside the safe distance (the cheap test first)
-                    dist, ux, uy = vessel_distance(px, py, pos[b, j, 0], pos[b, j, 1], i, j)
-                    if not dist < safe:
-                        continue
-                    # sorted by number, at most K long (the lowest numbers)
-                    if n_near == cap_near:
-                        left_out += 1
-                        if j > near[cap_near - 1]:
-                            continue
-                        n_near -= 1
-                    r = n_near
-                    while r > 0 and near[r - 1] > j:
-                        near[r], near_d[r] = near[r - 1], near_d[r - 1]
-                        near_u[r, 0], near_u[r, 1] = near_u[r - 1, 0], near_u[r - 1, 1]
-                        r -= 1
-                    near[r], near_d[r], near_u[r, 0], near_u[r, 1] = j, dist, ux, uy
-                    n_near += 1
-        for q in range(n_near):
-            j = near[q]
-            dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
-            e = safe - dist
-            e0 = math.nan
-            for r in range(nb_count_in[b, i]):  # the onset follows the vessel, not the slot
-                if nb_id_in[b, i, r] == m + j:
-                    e0 = nb_onset_in[b, i, r]
-                    break
-            e0 = e if math.isnan(e0) else e0
-            nb_id_out[b, i, n_slots] = m + j
-            nb_onset_out[b, i, n_slots] = e0
-            n_slots += 1
-            lam = gain_value(law, parameter, e, e0, vm)
-            ff = 0.0
-            if compensate:
-                sj = spd[b, j]
-                ff = closing_speed(ux, uy, sj * math.cos(head[b, j]), sj * math.sin(head[b, j]))
-            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
-            if record:
-                record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + m + j, vx, vy, gx,
-                             gy, s)
-        nb_count_out[b, i] = n_slots  # the slots beyond are left as they were
-        index[LEFT_OUT + k] += left_out
 
 
 @kernel(inline="always")
@@ -387,27 +247,20 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
     and each vessel's candidate obstacles ``cand`` (B, N, C),
     ``n_cand`` (B, N) (-1: every obstacle) from :func:`prepare_fleet`.
     Outputs ``out_*`` and, when ``d_task`` has levels, the dense record.
-    ``work`` is one thread's scratch (:func:`scratch`). Every (B, N, ...)
-    array is C-contiguous.
+    ``work`` is one thread's scratch (:func:`scratch`).
 
     The vessels go in blocks of :data:`BLOCK`; each behaviour of the stack is
     one pass over the block, so that a behaviour with one instance per vessel
     (target reaching, formation) is a plain loop over vessels.
     """
     state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u = work
-    n_batch, n = pos.shape[0], pos.shape[1]
-    rows = n_batch * n
-    # Flat (B N, ...) views: a vessel is one row, wherever its fleet is.
-    pos_, vm_ = pos.reshape((rows, 2)), v_max.reshape(rows)
-    goals_, offsets_ = goals.reshape((rows, 2)), offsets.reshape((rows, 2))
-    out_vel_, out_unbounded_ = out_vel.reshape((rows, 2)), out_unbounded.reshape((rows, 2))
-    out_speed_, out_heading_ = out_speed.reshape(rows), out_heading.reshape(rows)
-    prev_heading_ = prev_heading.reshape(rows)
+    n = pos.shape[1]
     projection, bounded = options[PROJECTION], options[BOUNDED] != 0
     record = d_task.shape[2] > 0
-    fleet, obstacles = (pos, head, spd), (shapes, circles, obs_vel, poly, poly_index)
-    memory = (nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out)
-    grid = (start, order, frame, cand, n_cand)
+    m = shapes.shape[0]
+    rule, compensate = options[RULE], options[COMPENSATE] != 0
+    cap_near, cap_obstacles = near.shape[0], options[MAX_OBSTACLES]
+    mask = start.shape[1] - 2
     b, place = lo // n, lo % n - 1
     for first in range(lo, hi, BLOCK):
         w = min(BLOCK, hi - first)
@@ -419,11 +272,11 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
             if place == n:
                 b, place = b + 1, 0
             i = order[b, place] if frame[b, BUILT] != 0.0 else place
-            index[FLEET + k], index[VESSEL + k], index[ROW + k] = b, i, b * n + i
+            index[FLEET + k], index[VESSEL + k] = b, i
             index[LEVELS + k], index[LEFT_OUT + k] = 0, 0
         for k in range(w):
-            r = index[ROW + k]
-            state[PX + k], state[PY + k], state[VM + k] = pos_[r, 0], pos_[r, 1], vm_[r]
+            fb, i = index[FLEET + k], index[VESSEL + k]
+            state[PX + k], state[PY + k], state[VM + k] = pos[fb, i, 0], pos[fb, i, 1], v_max[fb, i]
             state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k] = 1.0, 0.0, 0.0, 1.0
             state[UX + k], state[UY + k], state[SX + k], state[SY + k] = 0.0, 0.0, 0.0, 0.0
             state[OPEN + k], state[WHOLE + k] = 1.0, 1.0
@@ -435,15 +288,142 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
         for t in range(stack.shape[0]):
             code = stack[t]
             if code == AVOIDANCE:
-                avoid_block(w, t, dense, record, work, fleet, obstacles, memory, grid, gains, vessel_safe,
-                            options)
-                dense += shapes.shape[0] + n
+                # eqs. 12-14 (sigma = D_a, sigma_d = d), vessel by vessel: the
+                # obstacles in scenario order first, then the other vessels
+                # within the safe distance by ascending number (a dense loop
+                # for a small fleet, the grid for a large one), each keeping
+                # its onset error in the memory's slots.
+                for k in range(w):
+                    fb, i = index[FLEET + k], index[VESSEL + k]
+                    px, py, vm = state[PX + k], state[PY + k], state[VM + k]
+                    law, parameter = int(gains[fb, t, 0]), gains[fb, t, 1]
+                    cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
+                    grid = frame[fb, BUILT] != 0.0
+                    n_slots, left_out = 0, 0
+                    n_check = n_cand[fb, i] if n_cand[fb, i] >= 0 else m
+                    for c in range(n_check):
+                        q = cand[fb, i, c] if n_cand[fb, i] >= 0 else c
+                        cx, cy = circles[fb, q, 0], circles[fb, q, 1]
+                        radius, safe = circles[fb, q, 2], circles[fb, q, 3]
+                        if shapes[q] == CIRCLE:
+                            rx, ry = px - cx, py - cy
+                            if rx * rx + ry * ry >= safe * safe:
+                                continue  # outside the safe distance: inactive (cheap test first)
+                            db, ux, uy = circle_boundary(px, py, cx, cy, radius)
+                        else:
+                            db, ux, uy = polygon_boundary_point(px, py, poly[fb], poly_index[q],
+                                                                poly_index[q + 1])
+                        dist = db + radius
+                        if not dist < safe:
+                            continue
+                        if n_slots == cap_obstacles:
+                            left_out += 1
+                            continue
+                        e = safe - dist
+                        e0 = math.nan
+                        for r in range(nb_count_in[fb, i]):  # the onset follows the obstacle
+                            if nb_id_in[fb, i, r] == q:
+                                e0 = nb_onset_in[fb, i, r]
+                                break
+                        e0 = e if math.isnan(e0) else e0  # taken when it becomes active
+                        nb_id_out[fb, i, n_slots] = q
+                        nb_onset_out[fb, i, n_slots] = e0
+                        n_slots += 1
+                        lam = gain_value(law, parameter, e, e0, vm)
+                        ff = 0.0
+                        if compensate:
+                            ff = closing_speed(ux, uy, obs_vel[fb, q, 0], obs_vel[fb, q, 1])
+                        vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+                        gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+                        if record:
+                            record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + q, vx,
+                                         vy, gx, gy, s)
+                    safe = vessel_safe[fb]
+                    n_near = 0
+                    if safe > 0.0:
+                        # Cells of side 2d: the disc of radius d around the vessel overlaps
+                        # at most 2 x 2 of them.
+                        per_side = 0.5 / safe
+                        ox, oy = frame[fb, X0], frame[fb, Y0]
+                        gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
+                        gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
+                        gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
+                        gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
+                        fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
+                        hashed = fx == 0
+                        for q in range(4 if grid else 1):
+                            if grid:
+                                gx, gy = gx0 + q // 2, gy0 + q % 2
+                                if gx > gx1 or gy > gy1:
+                                    continue
+                                h = bucket(gx, gy, fx, fy, mask)
+                                if h < 0:
+                                    continue
+                                repeat = False
+                                for r in range(q if hashed else 0):  # hashed cells may share a bucket
+                                    rx, ry = gx0 + r // 2, gy0 + r % 2
+                                    repeat = repeat or (rx <= gx1 and ry <= gy1
+                                                    and bucket(rx, ry, fx, fy, mask) == h)
+                                if repeat:
+                                    continue
+                                slot0, slot1 = start[fb, h], start[fb, h + 1]
+                            else:
+                                slot0, slot1 = 0, n
+                            for slot in range(slot0, slot1):
+                                j = order[fb, slot] if grid else slot
+                                if not avoids(i, j, rule):
+                                    continue
+                                qx, qy = px - pos[fb, j, 0], py - pos[fb, j, 1]
+                                if qx * qx + qy * qy >= safe * safe:
+                                    continue  # outside the safe distance (the cheap test first)
+                                dist, ux, uy = vessel_distance(px, py, pos[fb, j, 0], pos[fb, j, 1], i, j)
+                                if not dist < safe:
+                                    continue
+                                # sorted by number, at most K long (the lowest numbers)
+                                if n_near == cap_near:
+                                    left_out += 1
+                                    if j > near[cap_near - 1]:
+                                        continue
+                                    n_near -= 1
+                                r = n_near
+                                while r > 0 and near[r - 1] > j:
+                                    near[r], near_d[r] = near[r - 1], near_d[r - 1]
+                                    near_u[r, 0], near_u[r, 1] = near_u[r - 1, 0], near_u[r - 1, 1]
+                                    r -= 1
+                                near[r], near_d[r], near_u[r, 0], near_u[r, 1] = j, dist, ux, uy
+                                n_near += 1
+                    for q in range(n_near):
+                        j = near[q]
+                        dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
+                        e = safe - dist
+                        e0 = math.nan
+                        for r in range(nb_count_in[fb, i]):  # the onset follows the vessel, not the slot
+                            if nb_id_in[fb, i, r] == m + j:
+                                e0 = nb_onset_in[fb, i, r]
+                                break
+                        e0 = e if math.isnan(e0) else e0
+                        nb_id_out[fb, i, n_slots] = m + j
+                        nb_onset_out[fb, i, n_slots] = e0
+                        n_slots += 1
+                        lam = gain_value(law, parameter, e, e0, vm)
+                        ff = 0.0
+                        if compensate:
+                            sj = spd[fb, j]
+                            ff = closing_speed(ux, uy, sj * math.cos(head[fb, j]), sj * math.sin(head[fb, j]))
+                        vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+                        gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+                        if record:
+                            record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + m + j,
+                                         vx, vy, gx, gy, s)
+                    nb_count_out[fb, i] = n_slots  # the slots beyond are left as they were
+                    index[LEFT_OUT + k] += left_out
+                dense += m + n
                 continue
             # One call per behaviour, its code a constant: each compiles to its own loop.
             if code == TARGET:
-                single_level(w, TARGET, t, state, index, gains, goals_, offsets_, centre, projection)
+                single_level(w, TARGET, t, state, index, gains, goals, offsets, centre, projection)
             elif code == FORMATION:
-                single_level(w, FORMATION, t, state, index, gains, goals_, offsets_, centre, projection)
+                single_level(w, FORMATION, t, state, index, gains, goals, offsets, centre, projection)
             else:
                 continue
             if record:
@@ -454,7 +434,7 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
         # 4. The plan: bounded or not, then eq. 7, holding the last heading
         #    where the plan is too slow to define one.
         for k in range(min(w, BLOCK)):
-            r, vm = index[ROW + k], state[VM + k]
+            fb, i, vm = index[FLEET + k], index[VESSEL + k], state[VM + k]
             ux, uy = state[UX + k], state[UY + k]
             if bounded and projection == WEIGHTED:
                 # A weight-based helm has no priorities to keep: scale the whole sum.
@@ -464,16 +444,16 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                 vx, vy = state[SX + k], state[SY + k]
             else:
                 vx, vy = ux, uy
-            out_unbounded_[r, 0], out_unbounded_[r, 1] = ux, uy
-            out_vel_[r, 0], out_vel_[r, 1] = vx, vy
-            out_speed_[r] = math.sqrt(vx * vx + vy * vy)
+            out_unbounded[fb, i, 0], out_unbounded[fb, i, 1] = ux, uy
+            out_vel[fb, i, 0], out_vel[fb, i, 1] = vx, vy
+            out_speed[fb, i] = math.sqrt(vx * vx + vy * vy)
         for k in range(w):
-            r = index[ROW + k]
-            if out_speed_[r] >= hold_speed:
-                out_heading_[r] = math.atan2(out_vel_[r, 1], out_vel_[r, 0])
+            fb, i = index[FLEET + k], index[VESSEL + k]
+            if out_speed[fb, i] >= hold_speed:
+                out_heading[fb, i] = math.atan2(out_vel[fb, i, 1], out_vel[fb, i, 0])
             else:
-                out_heading_[r] = prev_heading_[r]
-            out_left_out[index[FLEET + k], index[VESSEL + k]] = index[LEFT_OUT + k]
+                out_heading[fb, i] = prev_heading[fb, i]
+            out_left_out[fb, i] = index[LEFT_OUT + k]
         if record:
             for k in range(w):
                 dense_record(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, bounded,
@@ -514,14 +494,17 @@ def scratch(n_levels: int, max_neighbours: int) -> tuple:
 
 
 @kernel(parallel=True)
-def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
+def plan_batch(pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max, goals, offsets,
                stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
                nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
-               centre,
-               out_vel,
-               out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib, d_active,
-               d_scale, max_levels, chunks):
-    """Plan every vessel of every fleet (:func:`plan_vessels`), in parallel over ``chunks`` runs."""
+               centre, out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
+               d_active, d_scale, max_levels, chunks):
+    """Plan every vessel of every fleet (:func:`plan_vessels`), in parallel over ``chunks`` runs.
+
+    The arguments that change from step to step (the fleets' state and the
+    obstacles where they are now) come first, the batch's constants and the
+    buffers after them (see :func:`musv.engine.batch.plan`).
+    """
     n_batch, n = pos.shape[0], pos.shape[1]
     for b in prange(n_batch):
         prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
@@ -540,7 +523,7 @@ def plan_batch(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, 
 
 
 @kernel
-def plan_batch_serial(pos, head, spd, v_max, goals, offsets, shapes, circles, obs_vel, poly, poly_index,
+def plan_batch_serial(pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max, goals, offsets,
                       stack, gains, vessel_safe, options, hold_speed, prev_heading, nb_id_in, nb_onset_in,
                       nb_count_in, nb_id_out, nb_onset_out, nb_count_out, start, order, frame, cand, n_cand,
                       centre, out_vel, out_heading, out_speed, out_unbounded, out_left_out, d_task, d_contrib,
