@@ -264,11 +264,11 @@ class Workspace:
     def __init__(self, batch: Batch) -> None:
         b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
-        self.start = np.zeros((b, size + 1), dtype=np.int64)
-        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.int64)
+        self.start = np.zeros((b, size + 1), dtype=np.int32)
+        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.int32)
         self.frame = np.zeros((b, FRAME_SIZE))
-        self.cand = np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int64)
-        self.n_cand = np.zeros((b, n), dtype=np.int64)
+        self.cand = np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32)
+        self.n_cand = np.zeros((b, n), dtype=np.int32)
         self.centre = np.zeros((b, 2))
         self.velocity, self.unbounded = np.zeros((b, n, 2)), np.zeros((b, n, 2))
         self.speed, self.left_out = np.zeros((b, n)), np.zeros((b, n), dtype=np.int64)

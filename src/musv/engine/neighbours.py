@@ -99,13 +99,15 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
     # returns one beyond): the clearing and the running sums stop there.
     used = fx * fy if fx > 0 else mask + 1
     start[: used + 1] = 0
+    buckets = np.empty(n, dtype=np.int32)
     for i in range(n):
         h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
+        buckets[i] = h
         start[h + 1] += 1
     for h in range(used):
         start[h + 1] += start[h]
     for i in range(n):
-        h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
+        h = buckets[i]
         # start[h] is the next free place of bucket h; it ends as the start of h + 1
         order[start[h]] = i
         start[h] += 1

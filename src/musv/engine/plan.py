@@ -190,6 +190,90 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
 
 
 @kernel(inline="always")
+def neighbours_block(w, state, index, near, near_d, near_u, near_n, pos, vessel_safe, rule, start, order,
+                     frame):
+    """The other vessels within the safe distance of each of the first ``w`` vessels of a
+    block (eq. 14), by ascending number, at most K of them (the lowest numbers).
+
+    A dense loop for a small fleet, the grid for a large one. Writes
+    ``near`` (BLOCK, K) their numbers, ``near_d`` their distances, ``near_u``
+    (BLOCK, K, 2) the Jacobian rows, ``near_n`` (BLOCK,) how many, and adds
+    those left out to the block's LEFT_OUT row. Its own pass, ahead of the
+    stack: it depends only on the positions.
+    """
+    n = pos.shape[1]
+    cap_near = near.shape[1]
+    mask = start.shape[1] - 2
+    for k in range(w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        px, py = state[PX + k], state[PY + k]
+        grid = frame[fb, BUILT] != 0.0
+        safe = vessel_safe[fb]
+        n_near, left_out = 0, 0
+        if safe > 0.0:
+            # Cells of side 2d: the disc of radius d around the vessel overlaps
+            # at most 2 x 2 of them, from (gx0, gy0).
+            per_side = 0.5 / safe
+            ox, oy = frame[fb, X0], frame[fb, Y0]
+            gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
+            gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
+            fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
+            for q in range(4 if grid else 1):
+                if not grid:
+                    slot0, slot1 = 0, n
+                elif fx > 0:
+                    # A compact frame: row by row, the two cells of a row are
+                    # consecutive buckets, so one run of slots.
+                    if q >= 2:
+                        break
+                    gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
+                    if gy < 0 or gy >= fy or xa > xb:
+                        continue
+                    slot0, slot1 = start[fb, gy * fx + xa], start[fb, gy * fx + xb + 1]
+                else:
+                    # Hashed: cell by cell, each bucket once.
+                    gx1 = int(math.floor((px + safe - ox) * per_side))
+                    gy1 = int(math.floor((py + safe - oy) * per_side))
+                    gx, gy = gx0 + q // 2, gy0 + q % 2
+                    if gx > gx1 or gy > gy1:
+                        continue
+                    h = bucket(gx, gy, fx, fy, mask)
+                    repeat = False
+                    for r in range(q):  # two cells may share a bucket
+                        rx, ry = gx0 + r // 2, gy0 + r % 2
+                        repeat = repeat or (rx <= gx1 and ry <= gy1
+                                            and bucket(rx, ry, fx, fy, mask) == h)
+                    if repeat:
+                        continue
+                    slot0, slot1 = start[fb, h], start[fb, h + 1]
+                for slot in range(slot0, slot1):
+                    j = order[fb, slot] if grid else slot
+                    if not avoids(i, j, rule):
+                        continue
+                    qx, qy = px - pos[fb, j, 0], py - pos[fb, j, 1]
+                    if qx * qx + qy * qy >= safe * safe:
+                        continue  # outside the safe distance (the cheap test first)
+                    dist, ux, uy = vessel_distance(px, py, pos[fb, j, 0], pos[fb, j, 1], i, j)
+                    if not dist < safe:
+                        continue
+                    # sorted by number, at most K long (the lowest numbers)
+                    if n_near == cap_near:
+                        left_out += 1
+                        if j > near[k, cap_near - 1]:
+                            continue
+                        n_near -= 1
+                    r = n_near
+                    while r > 0 and near[k, r - 1] > j:
+                        near[k, r], near_d[k, r] = near[k, r - 1], near_d[k, r - 1]
+                        near_u[k, r, 0], near_u[k, r, 1] = near_u[k, r - 1, 0], near_u[k, r - 1, 1]
+                        r -= 1
+                    near[k, r], near_d[k, r], near_u[k, r, 0], near_u[k, r, 1] = j, dist, ux, uy
+                    n_near += 1
+        near_n[k] = n_near
+        index[LEFT_OUT + k] += left_out
+
+
+@kernel(inline="always")
 def dense_record(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, bounded, projection, d_task,
                  d_contrib, d_active, d_scale):
     """Vessel ``k``'s dense record, one column per possible level, for logs and plots.
@@ -253,14 +337,13 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
     one pass over the block, so that a behaviour with one instance per vessel
     (target reaching, formation) is a plain loop over vessels.
     """
-    state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u = work
+    state, index, rec_col, rec_vel, rec_contrib, rec_scale, near, near_d, near_u, near_n = work
     n = pos.shape[1]
     projection, bounded = options[PROJECTION], options[BOUNDED] != 0
     record = d_task.shape[2] > 0
     m = shapes.shape[0]
     rule, compensate = options[RULE], options[COMPENSATE] != 0
-    cap_near, cap_obstacles = near.shape[0], options[MAX_OBSTACLES]
-    mask = start.shape[1] - 2
+    cap_obstacles = options[MAX_OBSTACLES]
     b, place = lo // n, lo % n - 1
     for first in range(lo, hi, BLOCK):
         w = min(BLOCK, hi - first)
@@ -293,12 +376,13 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                 # within the safe distance by ascending number (a dense loop
                 # for a small fleet, the grid for a large one), each keeping
                 # its onset error in the memory's slots.
+                neighbours_block(w, state, index, near, near_d, near_u, near_n, pos, vessel_safe, rule,
+                                 start, order, frame)
                 for k in range(w):
                     fb, i = index[FLEET + k], index[VESSEL + k]
                     px, py, vm = state[PX + k], state[PY + k], state[VM + k]
                     law, parameter = int(gains[fb, t, 0]), gains[fb, t, 1]
                     cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
-                    grid = frame[fb, BUILT] != 0.0
                     n_slots, left_out = 0, 0
                     n_check = n_cand[fb, i] if n_cand[fb, i] >= 0 else m
                     for c in range(n_check):
@@ -339,62 +423,10 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                             record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + q, vx,
                                          vy, gx, gy, s)
                     safe = vessel_safe[fb]
-                    n_near = 0
-                    if safe > 0.0:
-                        # Cells of side 2d: the disc of radius d around the vessel overlaps
-                        # at most 2 x 2 of them.
-                        per_side = 0.5 / safe
-                        ox, oy = frame[fb, X0], frame[fb, Y0]
-                        gx0 = int(math.floor((px - safe - ox) * per_side)) if grid else 0
-                        gy0 = int(math.floor((py - safe - oy) * per_side)) if grid else 0
-                        gx1 = int(math.floor((px + safe - ox) * per_side)) if grid else 0
-                        gy1 = int(math.floor((py + safe - oy) * per_side)) if grid else 0
-                        fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
-                        hashed = fx == 0
-                        for q in range(4 if grid else 1):
-                            if grid:
-                                gx, gy = gx0 + q // 2, gy0 + q % 2
-                                if gx > gx1 or gy > gy1:
-                                    continue
-                                h = bucket(gx, gy, fx, fy, mask)
-                                if h < 0:
-                                    continue
-                                repeat = False
-                                for r in range(q if hashed else 0):  # hashed cells may share a bucket
-                                    rx, ry = gx0 + r // 2, gy0 + r % 2
-                                    repeat = repeat or (rx <= gx1 and ry <= gy1
-                                                    and bucket(rx, ry, fx, fy, mask) == h)
-                                if repeat:
-                                    continue
-                                slot0, slot1 = start[fb, h], start[fb, h + 1]
-                            else:
-                                slot0, slot1 = 0, n
-                            for slot in range(slot0, slot1):
-                                j = order[fb, slot] if grid else slot
-                                if not avoids(i, j, rule):
-                                    continue
-                                qx, qy = px - pos[fb, j, 0], py - pos[fb, j, 1]
-                                if qx * qx + qy * qy >= safe * safe:
-                                    continue  # outside the safe distance (the cheap test first)
-                                dist, ux, uy = vessel_distance(px, py, pos[fb, j, 0], pos[fb, j, 1], i, j)
-                                if not dist < safe:
-                                    continue
-                                # sorted by number, at most K long (the lowest numbers)
-                                if n_near == cap_near:
-                                    left_out += 1
-                                    if j > near[cap_near - 1]:
-                                        continue
-                                    n_near -= 1
-                                r = n_near
-                                while r > 0 and near[r - 1] > j:
-                                    near[r], near_d[r] = near[r - 1], near_d[r - 1]
-                                    near_u[r, 0], near_u[r, 1] = near_u[r - 1, 0], near_u[r - 1, 1]
-                                    r -= 1
-                                near[r], near_d[r], near_u[r, 0], near_u[r, 1] = j, dist, ux, uy
-                                n_near += 1
+                    n_near = near_n[k]
                     for q in range(n_near):
-                        j = near[q]
-                        dist, ux, uy = near_d[q], near_u[q, 0], near_u[q, 1]
+                        j = near[k, q]
+                        dist, ux, uy = near_d[k, q], near_u[k, q, 0], near_u[k, q, 1]
                         e = safe - dist
                         e0 = math.nan
                         for r in range(nb_count_in[fb, i]):  # the onset follows the vessel, not the slot
@@ -485,12 +517,12 @@ def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.n
 
 @kernel
 def scratch(n_levels: int, max_neighbours: int) -> tuple:
-    """One thread's work for :func:`plan_vessels`: a block's state and levels, and a neighbour list."""
+    """One thread's work for :func:`plan_vessels`: a block's state, levels and neighbour lists."""
     return (np.empty(N_STATE * BLOCK), np.zeros(N_INDEX * BLOCK, dtype=np.int64),
             np.empty((BLOCK, n_levels), dtype=np.int64), np.empty((BLOCK, n_levels, 2)),
             np.empty((BLOCK, n_levels, 2)), np.empty((BLOCK, n_levels)),
-            np.empty(max_neighbours, dtype=np.int64), np.empty(max_neighbours),
-            np.empty((max_neighbours, 2)))
+            np.empty((BLOCK, max_neighbours), dtype=np.int64), np.empty((BLOCK, max_neighbours)),
+            np.empty((BLOCK, max_neighbours, 2)), np.empty(BLOCK, dtype=np.int64))
 
 
 @kernel(parallel=True)
