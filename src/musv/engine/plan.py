@@ -189,7 +189,7 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
         state[VX + k], state[VY + k], state[CX + k], state[CY + k], state[SCALE + k] = vx, vy, cx, cy, s
 
 
-@kernel(inline="always")
+@kernel
 def neighbours_block(w, state, index, near, near_d, near_u, near_n, pos, vessel_safe, rule, start, order,
                      frame):
     """The other vessels within the safe distance of each of the first ``w`` vessels of a
