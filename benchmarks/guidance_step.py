@@ -13,7 +13,8 @@ Prints:
 * the wall time of randomised runs of paper condition 1 (ANSB, kinematic,
   to arrival).
 
-Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000 10000 100000] [--runs 10000]``.
+Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000 10000 100000] [--runs 10000]
+[--threads 1]``.
 Not a test: numbers depend on the machine; docs/performance.md records them
 with the machine they came from. The first call of each kernel compiles it
 (or loads it from Numba's cache); every figure is taken after a warm-up, and
@@ -34,6 +35,7 @@ import numba
 import numpy as np
 
 from musv.engine import Batch, Memory, Workspace, plan
+from musv.engine.plan import prepare_fleet
 from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
 from musv.scenario import FormationSpec, GuidanceSpec, ObstacleSpec, Scenario, VesselSpec, load_scenario
@@ -63,6 +65,26 @@ def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, np.ndarray, np.ndarra
         guidance=GuidanceSpec(method="ansb", params=params),
     )
     return scenario, positions, rng.uniform(-np.pi, np.pi, n), rng.uniform(0.0, 1.5, n)
+
+
+def time_grid(n: int, repeat: int) -> float:
+    """Seconds to bin a random fleet of ``n`` on its grid and list its candidate obstacles
+    (``musv.engine.plan.prepare_fleet``, one thread, part of every step of a large fleet)."""
+    scenario, pos, _, _ = random_fleet(n)
+    g = Guidance.from_scenario(scenario)
+    batch = Batch.pack([g.tasks], g.v_max)
+    shapes, circles, _, poly, index = batch.obstacles_at(0.0)
+    ws = Workspace(batch)
+    args = (0, pos[None], batch.vessel_safe, ws.centre, ws.start, ws.order, ws.frame, shapes, circles,
+            poly, index, ws.cand, ws.n_cand)
+    prepare_fleet(*args)
+    best = float("inf")
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            prepare_fleet(*args)
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return best
 
 
 def time_engine(n: int, repeat: int, part: str = "all") -> float:
@@ -173,7 +195,11 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--breakdown", type=int, default=10_000, metavar="N",
                         help="also time a fleet of N with parts of the law switched off (0: skip)")
+    parser.add_argument("--threads", type=int, default=0,
+                        help="threads for the compiled engine (0: Numba's default, every core)")
     args = parser.parse_args()
+    if args.threads:
+        numba.set_num_threads(args.threads)
     print(f"musv engine benchmark: {os.cpu_count()} CPUs, Numba {numba.__version__} "
           f"({numba.get_num_threads()} threads), NumPy {np.__version__}, Python "
           f"{sys.version.split()[0]}", flush=True)
@@ -202,9 +228,11 @@ def main() -> None:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
         parts = {part: time_engine(n, repeat, part) / n * 1e9
                  for part in ("no avoidance", "no obstacles", "all")}
+        grid = time_grid(n, repeat) / n * 1e9
         print(f"N = {n}, ns per vessel-step: target reaching and formation only "
               f"{parts['no avoidance']:.1f}; with vessel avoidance {parts['no obstacles']:.1f}; "
-              f"with the obstacles too {parts['all']:.1f}", flush=True)
+              f"with the obstacles too {parts['all']:.1f}, of which the grid (one thread) "
+              f"{grid:.1f}", flush=True)
 
     for n_fleets in args.batches:
         t = time_batch(n_fleets, max(3, 20_000 // n_fleets))

@@ -2,8 +2,8 @@
 
 Every module of this package is imported here so that each :class:`Task`
 subclass registers itself; adding a behaviour means adding a module with one
-class and its compiled geometry, and its branch in
-:func:`musv.engine.plan.plan_vessels`.
+class and its compiled geometry, and its branch in the engine
+(:func:`musv.engine.plan.single_level` or :func:`musv.engine.plan.plan_vessels`).
 """
 
 from __future__ import annotations

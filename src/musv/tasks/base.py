@@ -17,8 +17,8 @@ priority stack of its own.
 
 A behaviour is one subclass of :class:`Task` in a module of this package: it
 declares ``kind`` (the name used in a scenario's ``guidance.priority``) and
-``code`` (its branch in the engine's per-vessel stack,
-:func:`musv.engine.plan.plan_vessels`), a frozen ``Params`` dataclass for its
+``code`` (its branch in the engine's stack, :func:`musv.engine.plan.single_level`
+or :func:`musv.engine.plan.plan_vessels`), a frozen ``Params`` dataclass for its
 ``[guidance.<kind>]`` table and :meth:`Task.from_scenario`; its geometry (the
 task value and Jacobian of one vessel) is a compiled function beside it in the
 same module.
