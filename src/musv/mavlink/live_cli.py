@@ -232,6 +232,7 @@ def run(args: argparse.Namespace) -> int:
             raise LiveCliError(f"live: {name}: expected a finite value > 0 [s], got {value}")
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-live"
     bridge = Bridge(scenario, config, sysids)
+    _warm_up(scenario)
     names = [v.name for v in scenario.vessels]
     links = _open_links(mavutil, addresses, names)
     out.mkdir(parents=True, exist_ok=True)
@@ -262,6 +263,22 @@ def run(args: argparse.Namespace) -> int:
     if log is not None:
         _summary(session, log, out, scenario, args)
     return 130 if stop["requested"] else 0
+
+
+def _warm_up(scenario: Any) -> None:
+    """One guidance step of the scenario as written, before any link opens and the session
+    clock starts.
+
+    The first run on a fresh installation compiles the guidance engine (about
+    half a minute; later runs load it from Numba's cache in well under a
+    second). Done here, no boat waits for commands while it compiles.
+    """
+    from musv.fleet import FleetState
+    from musv.guidance import Guidance
+
+    guidance = Guidance.from_scenario(scenario)
+    fleet = FleetState.at_rest(scenario.initial_positions())
+    guidance.step(fleet, guidance.initial_memory(fleet))
 
 
 class _Session:
