@@ -122,6 +122,26 @@ def test_the_grid_finds_exactly_the_neighbours_of_the_dense_loop(monkeypatch, se
     assert np.array_equal(grid.active, dense.active)
 
 
+def test_batched_fleets_on_grids_equal_each_fleet_alone(monkeypatch):
+    # Three crowded fleets of 50 (each on a grid, planned in cell order), so
+    # the engine's blocks of 64 vessels start and end inside fleets; and the
+    # same on two threads (a batch this small is otherwise planned on one).
+    fleets = [_crowd(50, seed) for seed in range(3)]
+    scenarios = [f[0] for f in fleets]
+    pos, head, spd = (np.stack([f[k] for f in fleets]) for k in (1, 2, 3))
+    together, mem = _plan(scenarios, pos, head, spd)
+    monkeypatch.setattr(engine_batch, "PARALLEL_ABOVE", 0)
+    threaded, mem_threaded = _plan(scenarios, pos, head, spd)
+    for b, s in enumerate(scenarios):
+        alone, mem_b = _plan([s], pos[b:b + 1], head[b:b + 1], spd[b:b + 1])
+        assert alone.active[0].sum() > 50  # plenty of avoidance acting
+        for field in ("velocity", "heading", "task_velocity", "contribution", "scale", "active"):
+            assert np.array_equal(getattr(together, field)[b], getattr(alone, field)[0]), field
+            assert np.array_equal(getattr(threaded, field)[b], getattr(alone, field)[0]), field
+        assert np.array_equal(mem.tidy().instance[b], mem_b.tidy().instance[0])
+        assert np.array_equal(mem_threaded.tidy().onset[b], mem_b.tidy().onset[0], equal_nan=True)
+
+
 def test_a_vessel_short_of_slots_keeps_the_lowest_numbered_and_counts_the_rest():
     s = make_scenario([[0, 0], [0, 1], [1, 0], [1, 1], [0.5, 0.5]], safe=5.0)
     g = Guidance.from_scenario(s)
