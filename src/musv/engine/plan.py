@@ -567,8 +567,8 @@ def plan_batch_serial(pos, head, spd, shapes, circles, obs_vel, poly, poly_index
     work = scratch(max_levels, options[MAX_NEIGHBOURS])
     # np.int64, not the literal 0: Numba would compile plan_vessels once more
     # for a literal first argument, apart from the other callers' int64.
-    plan_vessels(np.int64(0), pos.shape[0] * pos.shape[1], pos, head, spd, v_max, goals, offsets, centre, shapes,
-                 circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options, hold_speed,
+    plan_vessels(np.int64(0), pos.shape[0] * pos.shape[1], pos, head, spd, v_max, goals, offsets, centre,
+                 shapes, circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options, hold_speed,
                  prev_heading, nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out,
                  start, order, frame, cand, n_cand, out_vel, out_heading, out_speed, out_unbounded,
                  out_left_out, d_task, d_contrib, d_active, d_scale, work)
