@@ -13,7 +13,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -304,12 +303,7 @@ def test_mavproxy_sees_a_surface_boat_in_guided_with_a_position(tmp_path: Path) 
                 assert proc.poll() is None, f"MAVProxy exited: {text}"
                 time.sleep(0.2)
         finally:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
+            stop_process(proc)
     text = log.read_text()
     assert "Detected vehicle 1:1" in text
     assert "Mode GUIDED" in text, text
