@@ -179,6 +179,8 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
             e = math.sqrt(ex * ex + ey * ey)
             lam = gain_value(law, parameter, e, math.nan, vm)
             vx, vy = task_velocity(1.0, 0.0, 0.0, 1.0, ex, ey, lam, 0.0, law != CONSTANT, vm)
+        # stack_level on the rows, not stack_one: an array handed to a helper
+        # inside this loop stops the vectoriser (checked in the assembly).
         p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, cx, cy, s = stack_level(
             state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
             state[SX + k], state[SY + k], state[OPEN + k], state[WHOLE + k], vm, j00, j01, j10, j11, vx,
