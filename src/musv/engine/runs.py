@@ -196,6 +196,9 @@ def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                    out_clear, out_ferr, out_left)
 
 
+# Two drivers, one loop apart: a process that asks for one thread must never
+# start Numba's thread pool (it may fork later), so the serial driver is a
+# function of its own, not the parallel one run with one thread.
 @kernel
 def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
                 stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
