@@ -191,34 +191,6 @@ def single_level(w, code, t, state, index, gains, goals, offsets, centre, projec
         state[VX + k], state[VY + k], state[CX + k], state[CY + k], state[SCALE + k] = vx, vy, cx, cy, s
 
 
-@kernel(inline="always")
-def avoid_instance(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, nb_id_in, nb_onset_in,
-                   nb_count_in, nb_id_out, nb_onset_out, slot, key, e, ux, uy, feedforward, law, parameter,
-                   projection, record, col):
-    """One acting avoidance instance (eqs. 12-14) added to vessel ``k`` of a block.
-
-    ``key`` names it in the memory (obstacle ``q`` as ``q``, vessel ``j`` as
-    ``M + j``), ``slot`` is where it goes in the memory out, ``e = d - D_a``
-    its error, ``(ux, uy)`` its Jacobian row and ``feedforward`` the closing
-    speed it cancels. Its onset error (eq. 13) follows the key, not the slot,
-    and is taken now when the instance has just become active.
-    """
-    fb, i, vm = index[FLEET + k], index[VESSEL + k], state[VM + k]
-    e0 = math.nan
-    for r in range(nb_count_in[fb, i]):
-        if nb_id_in[fb, i, r] == key:
-            e0 = nb_onset_in[fb, i, r]
-            break
-    e0 = e if math.isnan(e0) else e0
-    nb_id_out[fb, i, slot] = key
-    nb_onset_out[fb, i, slot] = e0
-    lam = gain_value(law, parameter, e, e0, vm)
-    vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, feedforward, law != CONSTANT, vm)
-    cx, cy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
-    if record:
-        record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, col, vx, vy, cx, cy, s)
-
-
 @kernel
 def neighbours_block(w, state, index, near, near_d, near_u, near_n, pos, vessel_safe, rule, start, order,
                      frame):
@@ -410,8 +382,9 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                                  start, order, frame)
                 for k in range(w):
                     fb, i = index[FLEET + k], index[VESSEL + k]
-                    px, py = state[PX + k], state[PY + k]
+                    px, py, vm = state[PX + k], state[PY + k], state[VM + k]
                     law, parameter = int(gains[fb, t, 0]), gains[fb, t, 1]
+                    cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
                     n_slots, left_out = 0, 0
                     n_check = n_cand[fb, i] if n_cand[fb, i] >= 0 else m
                     for c in range(n_check):
@@ -432,28 +405,50 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                         if n_slots == cap_obstacles:
                             left_out += 1
                             continue
+                        e = safe - dist
+                        e0 = math.nan
+                        for r in range(nb_count_in[fb, i]):  # the onset follows the obstacle
+                            if nb_id_in[fb, i, r] == q:
+                                e0 = nb_onset_in[fb, i, r]
+                                break
+                        e0 = e if math.isnan(e0) else e0  # taken when it becomes active
+                        nb_id_out[fb, i, n_slots] = q
+                        nb_onset_out[fb, i, n_slots] = e0
+                        n_slots += 1
+                        lam = gain_value(law, parameter, e, e0, vm)
                         ff = 0.0
                         if compensate:
                             ff = closing_speed(ux, uy, obs_vel[fb, q, 0], obs_vel[fb, q, 1])
-                        avoid_instance(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, nb_id_in,
-                                       nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, n_slots, q,
-                                       safe - dist, ux, uy, ff, law, parameter, projection, record,
-                                       dense + q)
-                        n_slots += 1
+                        vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+                        gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+                        if record:
+                            record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + q, vx,
+                                         vy, gx, gy, s)
                     safe = vessel_safe[fb]
                     n_near = near_n[k]
                     for q in range(n_near):
                         j = near[k, q]
                         dist, ux, uy = near_d[k, q], near_u[k, q, 0], near_u[k, q, 1]
+                        e = safe - dist
+                        e0 = math.nan
+                        for r in range(nb_count_in[fb, i]):  # the onset follows the vessel, not the slot
+                            if nb_id_in[fb, i, r] == m + j:
+                                e0 = nb_onset_in[fb, i, r]
+                                break
+                        e0 = e if math.isnan(e0) else e0
+                        nb_id_out[fb, i, n_slots] = m + j
+                        nb_onset_out[fb, i, n_slots] = e0
+                        n_slots += 1
+                        lam = gain_value(law, parameter, e, e0, vm)
                         ff = 0.0
                         if compensate:
                             sj = spd[fb, j]
                             ff = closing_speed(ux, uy, sj * math.cos(head[fb, j]), sj * math.sin(head[fb, j]))
-                        avoid_instance(k, state, index, rec_col, rec_vel, rec_contrib, rec_scale, nb_id_in,
-                                       nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, n_slots, m + j,
-                                       safe - dist, ux, uy, ff, law, parameter, projection, record,
-                                       dense + m + j)
-                        n_slots += 1
+                        vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+                        gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+                        if record:
+                            record_level(k, index, rec_col, rec_vel, rec_contrib, rec_scale, dense + m + j,
+                                         vx, vy, gx, gy, s)
                     nb_count_out[fb, i] = n_slots  # the slots beyond are left as they were
                     index[LEFT_OUT + k] += left_out
                 dense += m + n
