@@ -28,6 +28,7 @@ import os
 import resource
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -67,6 +68,18 @@ def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, np.ndarray, np.ndarra
     return scenario, positions, rng.uniform(-np.pi, np.pi, n), rng.uniform(0.0, 1.5, n)
 
 
+def best_of(step: Callable[[], object], repeat: int) -> float:
+    """Seconds per call of ``step``: the best of :data:`ROUNDS` rounds of ``repeat`` calls
+    (the machine's other load only slows a round)."""
+    best = float("inf")
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            step()
+        best = min(best, (time.perf_counter() - t0) / repeat)
+    return best
+
+
 def time_grid(n: int, repeat: int) -> float:
     """Seconds to bin a random fleet of ``n`` on its grid and list its candidate obstacles
     (``musv.engine.plan.prepare_fleet``, one thread, part of every step of a large fleet)."""
@@ -78,13 +91,7 @@ def time_grid(n: int, repeat: int) -> float:
     args = (0, pos[None], batch.vessel_safe, ws.centre, ws.start, ws.order, ws.frame, shapes, circles,
             poly, index, ws.cand, ws.n_cand)
     prepare_fleet(*args)
-    best = float("inf")
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(repeat):
-            prepare_fleet(*args)
-        best = min(best, (time.perf_counter() - t0) / repeat)
-    return best
+    return best_of(lambda: prepare_fleet(*args), repeat)
 
 
 def time_engine(n: int, repeat: int, part: str = "all") -> float:
@@ -105,14 +112,12 @@ def time_engine(n: int, repeat: int, part: str = "all") -> float:
     obstacles = batch.obstacles_at(0.0)
     workspace = Workspace(batch)
     args = (batch, pos[None], head[None], spd[None], 0.0)
-    _, memory = plan(*args, memory, obstacles=obstacles, workspace=workspace)  # compile, warm up
-    best = float("inf")
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(repeat):
-            _, memory = plan(*args, memory, obstacles=obstacles, workspace=workspace)
-        best = min(best, (time.perf_counter() - t0) / repeat)
-    return best
+    memory = [plan(*args, memory, obstacles=obstacles, workspace=workspace)[1]]  # compile, warm up
+
+    def step() -> None:
+        _, memory[0] = plan(*args, memory[0], obstacles=obstacles, workspace=workspace)
+
+    return best_of(step, repeat)
 
 
 def time_orca(n: int, repeat: int) -> float | None:
@@ -132,13 +137,7 @@ def time_orca(n: int, repeat: int) -> float | None:
         v = 1.5 * d / np.linalg.norm(d)
         sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
     sim.do_step()  # warm-up
-    best = float("inf")
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(repeat):
-            sim.do_step()
-        best = min(best, (time.perf_counter() - t0) / repeat)
-    return best
+    return best_of(sim.do_step, repeat)
 
 
 def time_batch(n_fleets: int, repeat: int) -> float:
@@ -151,15 +150,12 @@ def time_batch(n_fleets: int, repeat: int) -> float:
     memory = Memory.initial(batch, head)
     obstacles = batch.obstacles_at(0.0)
     workspace = Workspace(batch)
-    _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles, workspace=workspace)
-    best = float("inf")
-    for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(repeat):
-            _, memory = plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles,
-                             workspace=workspace)
-        best = min(best, (time.perf_counter() - t0) / repeat)
-    return best
+    memory = [plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles, workspace=workspace)[1]]
+
+    def step() -> None:
+        _, memory[0] = plan(batch, pos, head, spd, 0.0, memory[0], obstacles=obstacles, workspace=workspace)
+
+    return best_of(step, repeat)
 
 
 def randomised_condition1(n_runs: int, seed: int = 0) -> list[Scenario]:
