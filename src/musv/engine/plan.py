@@ -377,7 +377,9 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                 # obstacles in scenario order first, then the other vessels
                 # within the safe distance by ascending number (a dense loop
                 # for a small fleet, the grid for a large one), each keeping
-                # its onset error in the memory's slots.
+                # its onset error in the memory's slots. The two kinds of
+                # instance are written out, not one inlined helper: with the
+                # helper the N = 10 000 step measured about 50 % slower.
                 neighbours_block(w, state, index, near, near_d, near_u, near_n, pos, vessel_safe, rule,
                                  start, order, frame)
                 for k in range(w):
