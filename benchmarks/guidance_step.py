@@ -111,11 +111,11 @@ def time_engine(n: int, repeat: int, part: str = "all") -> float:
     memory = Memory.initial(batch, head[None])
     obstacles = batch.obstacles_at(0.0)
     workspace = Workspace(batch)
-    args = (batch, pos[None], head[None], spd[None], 0.0)
-    memory = [plan(*args, memory, obstacles=obstacles, workspace=workspace)[1]]  # compile, warm up
+    pos, head, spd = pos[None], head[None], spd[None]
+    memory = [plan(batch, pos, head, spd, 0.0, memory, obstacles=obstacles, workspace=workspace)[1]]
 
-    def step() -> None:
-        _, memory[0] = plan(*args, memory[0], obstacles=obstacles, workspace=workspace)
+    def step() -> None:  # the call as a user's loop makes it
+        _, memory[0] = plan(batch, pos, head, spd, 0.0, memory[0], obstacles=obstacles, workspace=workspace)
 
     return best_of(step, repeat)
 

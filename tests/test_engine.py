@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import musv.engine.batch as engine_batch
-from musv.engine import Batch, Memory, plan
+from musv.engine import Batch, Memory, Workspace, plan
 from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
 from musv.metrics import compute_metrics
@@ -56,6 +56,33 @@ def test_a_batched_step_equals_each_fleet_alone():
                                rtol=0), field
         assert np.array_equal(together.active[b], alone.active[0])
         assert np.array_equal(mem.tidy().instance[b], mem_b.tidy().instance[0])
+
+
+def test_a_workspace_plans_as_fresh_calls_whatever_the_obstacles_source():
+    # A workspace's calls skip Numba's type dispatch once it has checked their
+    # arguments (engine.batch._Kept); obstacles from elsewhere than at that
+    # check go through the dispatcher again. Every path must plan alike.
+    s = perturbed(load_scenario(CONDITION1), 4, 1)[0]
+    moving = replace(s, obstacles=(*s.obstacles, ObstacleSpec((60.0, 10.0), 3.0, 1.0, velocity=(0.2, -0.1))))
+    g = Guidance.from_scenario(moving)
+    batch = Batch.pack([g.tasks], g.v_max)
+    rng = np.random.default_rng(5)
+    ws = Workspace(batch)
+    fast = fresh = Memory.initial(batch, np.zeros((1, 5)))
+    mine = batch.obstacles_at(3.0)
+    for k in range(12):
+        pos = moving.initial_positions()[None] + rng.uniform(-4, 4, (1, 5, 2))
+        head, spd = rng.uniform(-3, 3, (1, 5)), rng.uniform(0, 1.5, (1, 5))
+        # packed by the batch, the caller's same tuple, a caller's new tuple, in turn
+        source = (None, mine, batch.obstacles_at(3.0))[k % 3]
+        t = 3.0 if source is not None else 0.5 * k
+        a, fast = plan(batch, pos, head, spd, t, fast, obstacles=source, workspace=ws)
+        b, fresh = plan(batch, pos, head, spd, t, fresh, obstacles=source)
+        for field in ("velocity", "heading", "speed", "unbounded_velocity", "left_out"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
+        assert np.array_equal(fast.tidy().instance, fresh.tidy().instance)
+        assert np.array_equal(fast.tidy().onset, fresh.tidy().onset, equal_nan=True)
+    assert all(kept.entry is not None for kept in ws._kept)  # the fast path was taken
 
 
 def test_batched_runs_equal_runs_one_at_a_time():

@@ -13,7 +13,7 @@ benchmark pack thousands.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -41,6 +41,8 @@ from musv.tasks.target import TargetReaching
 
 #: Batches of fewer vessels (fleets x vessels) than this are planned on one thread.
 PARALLEL_ABOVE = 2048
+#: The planner's first arguments, which change from call to call: the state and the obstacles.
+N_VARYING = 8
 #: Vessel-avoidance instances a vessel carries at once, by default (see :mod:`musv.engine.plan`).
 MAX_NEIGHBOURS_DEFAULT = 16
 #: Obstacle-avoidance instances a vessel carries at once, by default; also how
@@ -276,12 +278,8 @@ class Workspace:
         self.no_diagnostics = (np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
                                np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
         self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
-        # The plan returned with each memory (built once: a call of plan() for a
-        # small fleet takes a few microseconds, and building a dataclass one).
-        self.plans = tuple(Plan(self.velocity, memory.heading, self.speed, self.unbounded, self.left_out)
-                           for memory in self.memories)
         self.shapes = ((b, n, 2), (b, n))
-        self._arguments: dict[tuple[bool, bool], tuple[Batch, tuple]] = {}
+        self._kept: list[_Kept | None] = [None, None]
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""
@@ -289,29 +287,59 @@ class Workspace:
         return self.memories[1] if memory.instance is first.instance else first
 
     def arguments(self, batch: Batch, memory: Memory, new: Memory,
-                  diagnostics: tuple[np.ndarray, ...] | None = None) -> tuple:
-        """The planner's arguments after the state and obstacles, up to its thread count:
-        the batch's constants, the memories in and out, these buffers and the diagnostics'.
+                  diagnostics: tuple[np.ndarray, ...] | None = None) -> list:
+        """The planner's arguments, as a list whose first :data:`N_VARYING` entries
+        (the fleets' state and the obstacles) the caller fills in: then the
+        batch's constants, the memories in and out, these buffers, the
+        diagnostics' and the levels; the thread count last, also the caller's."""
+        return [None] * N_VARYING + [
+            batch.v_max, batch.goals, batch.offsets, batch.stack, batch.gains, batch.vessel_safe,
+            batch.options, batch.hold_speed, memory.heading, memory.instance, memory.onset, memory.count,
+            new.instance, new.onset, new.count, self.start, self.order, self.frame, self.cand,
+            self.n_cand, self.centre, self.velocity, new.heading, self.speed, self.unbounded,
+            self.left_out, *(diagnostics or self.no_diagnostics), batch.max_levels, 1]
 
-        Kept from call to call for each of the two memories (a small fleet's
-        step costs a few microseconds, and gathering 30 attributes one).
+    def kept(self, batch: Batch, memory: Memory) -> _Kept | None:
+        """What :func:`plan` keeps for a call of ``batch`` without diagnostics that reads
+        ``memory``, one of :attr:`memories` (None for any other memory).
+
+        A small fleet's step costs a few microseconds, and gathering 30
+        attributes or building a dataclass a measurable part of one.
         """
-        key = (memory.instance is self.memories[0].instance, memory.instance is self.memories[1].instance)
-        kept = self._arguments.get(key)
-        if diagnostics is None and kept is not None and kept[0] is batch:
-            return kept[1]
-        args = (batch.v_max, batch.goals, batch.offsets, batch.stack, batch.gains, batch.vessel_safe,
-                batch.options, batch.hold_speed, memory.heading, memory.instance, memory.onset, memory.count,
-                new.instance, new.onset, new.count, self.start, self.order, self.frame, self.cand,
-                self.n_cand, self.centre, self.velocity, new.heading, self.speed, self.unbounded,
-                self.left_out, *(diagnostics or self.no_diagnostics), batch.max_levels)
-        if diagnostics is None and any(key):
-            self._arguments[key] = (batch, args)
-        return args
+        if memory.instance is self.memories[0].instance:
+            i = 0
+        elif memory.instance is self.memories[1].instance:
+            i = 1
+        else:
+            return None
+        kept = self._kept[i]
+        if kept is None or kept.batch is not batch:
+            new = self.memories[1 - i]
+            kept = self._kept[i] = _Kept(
+                batch, new, self.arguments(batch, memory, new),
+                Plan(self.velocity, new.heading, self.speed, self.unbounded, self.left_out))
+        return kept
 
-    def plan_with(self, memory: Memory) -> Plan:
-        """The plan (without diagnostics) whose heading is ``memory``'s, one of :attr:`memories`."""
-        return self.plans[0] if memory.instance is self.memories[0].instance else self.plans[1]
+
+class _Kept:
+    """A :class:`Workspace`'s record of the calls that read one of its memories.
+
+    ``entry`` is the serial planner's compiled code for ``args`` once Numba's
+    dispatcher has checked their types, and ``obstacles`` the caller's
+    obstacles tuple at that check (None: packed by the batch). The dispatcher
+    works out every argument's type on every call, a measurable part of a
+    small fleet's step; of ``args`` only the state and the obstacles change,
+    :func:`plan` gives the state one type, and the batch packs its obstacles
+    with one type, so later calls go straight to ``entry`` unless the
+    obstacles come from elsewhere than at the check.
+    """
+
+    __slots__ = ("batch", "new", "args", "plan", "entry", "obstacles")
+
+    def __init__(self, batch: Batch, new: Memory, args: list, plan: Plan) -> None:
+        self.batch, self.new, self.args, self.plan = batch, new, args, plan
+        self.entry: Callable[..., None] | None = None
+        self.obstacles: tuple[np.ndarray, ...] | None = None
 
 
 def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
@@ -338,33 +366,60 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     ws = workspace or Workspace(batch)
     vector_shape, scalar_shape = ws.shapes
     b, n = scalar_shape
-    pos = _contiguous(positions, vector_shape)
-    head = _contiguous(headings, scalar_shape)
-    spd = _contiguous(speeds, scalar_shape)
-    shapes, circles, obs_vel, poly, index = obstacles or batch.obstacles_at(time)
-    new = ws.next_memory(memory)
-    if diagnostics:
-        n_dense = len(batch.labels)
-        d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
-        d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
-        rest = ws.arguments(batch, memory, new, (d_task, d_contrib, d_active, d_scale))
+    kept = None if diagnostics else ws.kept(batch, memory)
+    if kept is not None:
+        new, args = kept.new, kept.args
     else:
-        rest = ws.arguments(batch, memory, new)
-    parallel = b * n > PARALLEL_ABOVE
-    run = plan_batch if parallel else plan_batch_serial
-    run(pos, head, spd, shapes, circles, obs_vel, poly, index, *rest,
-        8 * numba.get_num_threads() if parallel else 1)
+        new = ws.next_memory(memory)
+        if diagnostics:
+            n_dense = len(batch.labels)
+            d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
+            d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
+            args = ws.arguments(batch, memory, new, (d_task, d_contrib, d_active, d_scale))
+        else:
+            args = ws.arguments(batch, memory, new)
+    args[0], args[1], args[2] = _state(positions, headings, speeds, vector_shape, scalar_shape)
+    args[3], args[4], args[5], args[6], args[7] = obstacles or batch.obstacles_at(time)
+    if b * n > PARALLEL_ABOVE:
+        args[-1] = 8 * numba.get_num_threads()
+        plan_batch(*args)
+    elif kept is not None and kept.entry is not None and obstacles is kept.obstacles:
+        kept.entry(*args)
+    else:
+        plan_batch_serial(*args)  # checks the types; compiles, or loads from the cache, once
+        if kept is not None:
+            signature = tuple(plan_batch_serial.typeof_pyval(a) for a in args)
+            kept.entry, kept.obstacles = plan_batch_serial.get_overload(signature), obstacles
     if diagnostics:
         return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib,
                     d_active, d_scale), new
-    if workspace is None:
-        return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
-    return ws.plan_with(new), new
+    if kept is not None:
+        return kept.plan, new
+    return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
+
+
+def _state(positions: FloatArray, headings: FloatArray, speeds: FloatArray, vector_shape: tuple[int, ...],
+           scalar_shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The state as aligned, writeable, C-contiguous float arrays of the batch's shapes
+    (broadcast), each copied only if it must be: the compiled planner's one type for them
+    (see :class:`_Kept`). One function for the three, the checks written out: a small
+    fleet's step costs a few microseconds, and a Python call a measurable part of one."""
+    if not (type(positions) is np.ndarray and positions.dtype is _FLOAT
+            and positions.shape == vector_shape and positions.flags.carray):
+        positions = _contiguous(positions, vector_shape)
+    if not (type(headings) is np.ndarray and headings.dtype is _FLOAT
+            and headings.shape == scalar_shape and headings.flags.carray):
+        headings = _contiguous(headings, scalar_shape)
+    if not (type(speeds) is np.ndarray and speeds.dtype is _FLOAT
+            and speeds.shape == scalar_shape and speeds.flags.carray):
+        speeds = _contiguous(speeds, scalar_shape)
+    return positions, headings, speeds
 
 
 def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
-    """``values`` as a C-contiguous float array of ``shape`` (broadcast), copied only if it must be."""
-    a = values if type(values) is np.ndarray else np.asarray(values)
-    if a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous:
-        return a
-    return np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)
+    """``values`` as an aligned, writeable, C-contiguous float array of ``shape`` (a copy)."""
+    return np.array(np.broadcast_to(np.asarray(values, dtype=float), shape), dtype=float, order="C")
+
+
+#: The planner's float dtype, compared by identity in :func:`_state` (cheaper than ``==``).
+_FLOAT = np.dtype(np.float64)

@@ -496,7 +496,7 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                              projection, d_task, d_contrib, d_active, d_scale)
 
 
-@kernel
+@kernel(inline="always")
 def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.ndarray, start: np.ndarray,
                   order: np.ndarray, frame: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly:
                   np.ndarray, poly_index: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
@@ -519,14 +519,26 @@ def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.n
         n_cand[b, :] = -1
 
 
-@kernel
+@kernel(inline="always")
 def scratch(n_levels: int, max_neighbours: int) -> tuple:
-    """One thread's work for :func:`plan_vessels`: a block's state, levels and neighbour lists."""
-    return (np.empty(N_STATE * BLOCK), np.zeros(N_INDEX * BLOCK, dtype=np.int64),
-            np.empty((BLOCK, n_levels), dtype=np.int64), np.empty((BLOCK, n_levels, 2)),
-            np.empty((BLOCK, n_levels, 2)), np.empty((BLOCK, n_levels)),
-            np.empty((BLOCK, max_neighbours), dtype=np.int64), np.empty((BLOCK, max_neighbours)),
-            np.empty((BLOCK, max_neighbours, 2)), np.empty(BLOCK, dtype=np.int64))
+    """One thread's work for :func:`plan_vessels`: a block's state, levels and neighbour lists.
+
+    Views of two allocations, one of floats and one of integers, neither
+    cleared (the planner writes every entry before it reads it): a small
+    fleet's step allocates its scratch every call, where each allocation
+    is a measurable part of the step.
+    """
+    lv, nb = BLOCK * n_levels, BLOCK * max_neighbours
+    floats = np.empty(N_STATE * BLOCK + 5 * lv + 3 * nb)
+    ints = np.empty(N_INDEX * BLOCK + lv + nb + BLOCK, dtype=np.int64)
+    f1, f2, f3 = N_STATE * BLOCK, N_STATE * BLOCK + 2 * lv, N_STATE * BLOCK + 4 * lv
+    f4, f5 = f3 + lv, f3 + lv + nb
+    i1, i2, i3 = N_INDEX * BLOCK, N_INDEX * BLOCK + lv, N_INDEX * BLOCK + lv + nb
+    return (floats[:f1], ints[:i1], ints[i1:i2].reshape((BLOCK, n_levels)),
+            floats[f1:f2].reshape((BLOCK, n_levels, 2)), floats[f2:f3].reshape((BLOCK, n_levels, 2)),
+            floats[f3:f4].reshape((BLOCK, n_levels)), ints[i2:i3].reshape((BLOCK, max_neighbours)),
+            floats[f4:f5].reshape((BLOCK, max_neighbours)),
+            floats[f5:f5 + 2 * nb].reshape((BLOCK, max_neighbours, 2)), ints[i3:i3 + BLOCK])
 
 
 @kernel(parallel=True)
