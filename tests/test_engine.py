@@ -12,11 +12,12 @@ from hypothesis import strategies as st
 
 import musv.engine.batch as engine_batch
 from musv.engine import Batch, Memory, Workspace, plan
-from musv.engine.runs import run_kinematic
+from musv.engine.runs import kinematic_batches, run_kinematic
 from musv.guidance import Guidance
 from musv.metrics import compute_metrics
 from musv.scenario import ObstacleSpec, load_scenario
 from musv.simulate import simulate
+from musv.tasks.avoidance import CollisionAvoidance
 
 CONDITION1 = "scenarios/paper/condition1.toml"
 
@@ -114,6 +115,10 @@ def test_compiled_runs_reproduce_the_simulator(path, method):
     assert np.isclose(r.min_inter_vessel_distance_m[0], m.min_inter_vessel_distance_m, atol=1e-5)
     assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-5)
     assert np.isclose(r.formation_rms_error_m[0], m.formation_rms_error_m, atol=1e-5)
+    assert np.isclose(r.final_formation_error_m[0], m.final_formation_error_m, atol=1e-5)
+    assert np.isclose(r.min_inter_vessel_time_s[0], m.min_inter_vessel_time_s, atol=1e-3)
+    assert r.speed_bound_violations[0] == m.speed_bound_violations
+    assert bool(r.bound_exceeded[0]) == (m.speed_bound_violations > 0)
 
 
 def _crowd(n, seed, safe=5.0):
@@ -188,10 +193,32 @@ def test_a_batch_refuses_fleets_with_different_stacks():
                    np.ones((2, 2)))
 
 
+def test_a_batch_refuses_fleets_with_different_inter_vessel_rules():
+    # The rule is one option of the batch: two would silently become the last one.
+    a = make_scenario([[0, 0], [5, 5]])
+    params = dict(a.guidance.params)
+    params["collision_avoidance"] = CollisionAvoidance.Params(inter_vessel_rule="symmetric")
+    b = replace(a, guidance=replace(a.guidance, params=params))
+    with pytest.raises(ValueError, match="inter-vessel rule"):
+        Batch.pack([Guidance.from_scenario(a).tasks, Guidance.from_scenario(b).tasks], np.ones((2, 2)))
+
+
 def test_runs_refuse_what_the_kinematic_batch_cannot_step():
     s = load_scenario("scenarios/paper/nominal/ansb-2m.toml")
     with pytest.raises(ValueError, match="kinematic"):
         run_kinematic([s])
+
+
+def test_runs_group_scenarios_by_what_a_batch_must_share():
+    base = load_scenario(CONDITION1)
+    nsb = replace(base, guidance=replace(base.guidance, method="nsb"))
+    nomoto = load_scenario("scenarios/paper/nominal/ansb-2m.toml")
+    # One speed bound per batch: NSB (unbounded) and ANSB cannot share one.
+    with pytest.raises(ValueError, match="method"):
+        run_kinematic([base, nsb])
+    moved = perturbed(base, 7, 1)[0]
+    groups, refused = kinematic_batches([base, nsb, nomoto, moved])
+    assert groups == [[0, 3], [1]] and refused == [2]
 
 
 @settings(max_examples=40, deadline=None)

@@ -7,10 +7,11 @@ import json
 from pathlib import Path
 
 import pytest
-from test_sweep_spec import TOY_SWEEP, write_toy
+from test_sweep_spec import TOY_BASE, TOY_SWEEP, write_toy
 
 import musv.sweep.run as sweep_run
 from musv.cli import main
+from musv.sweep.design import plan_runs
 from musv.sweep.run import run_sweep
 from musv.sweep.spec import SweepError, load_sweep
 from musv.sweep.table import columns
@@ -90,20 +91,21 @@ def test_interrupted_sweep_keeps_finished_rows_and_resumes(reference, tmp_path, 
     _, rows = reference
     spec = load_sweep(write_toy(tmp_path))
     out = tmp_path / "out"
-    real = sweep_run.execute_run
+    real = sweep_run.execute_runs
     calls = []
 
-    def interrupt_on_the_fourth(spec, settings):
-        calls.append(settings.run_id)
+    def interrupt_on_the_fourth(spec, batch):  # a sweep of 8 runs in this process: batches of one
+        calls.append([settings.run_id for settings in batch])
         if len(calls) == 4:
             raise KeyboardInterrupt
-        return real(spec, settings)
+        return real(spec, batch)
 
-    monkeypatch.setattr(sweep_run, "execute_run", interrupt_on_the_fourth)
+    monkeypatch.setattr(sweep_run, "execute_runs", interrupt_on_the_fourth)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, out, workers=0, report=lambda line: None)
+    assert calls == [[0], [1], [2], [3]]
     assert [r["run_id"] for r in read_table(out)] == ["0", "1", "2"]
-    monkeypatch.setattr(sweep_run, "execute_run", real)
+    monkeypatch.setattr(sweep_run, "execute_runs", real)
     # A row half written when the process died is dropped and its run done again.
     with open(out / "runs.csv", "a") as fh:
         fh.write("3,1,1,ansb,20.0,5")
@@ -151,7 +153,11 @@ def test_report_only_dry_run_and_replay(reference, capsys):
     assert "8 runs = 4 grid point(s) x 2 sample(s)" in capsys.readouterr().out
     assert main(["sweep", str(sweep), "--out", str(out), "--replay", "5"]) == 0
     metrics = json.loads((out / "replay-5" / "metrics.json").read_text())
-    assert metrics["min_inter_vessel_distance_m"] == float(rows[5]["min_inter_vessel_distance_m"])
+    # The replay simulates; the table's kinematic rows come from the compiled
+    # runner (execute_runs): the same run, to round-off.
+    assert metrics["steps"] == int(rows[5]["steps"])
+    assert metrics["min_inter_vessel_distance_m"] == pytest.approx(
+        float(rows[5]["min_inter_vessel_distance_m"]), abs=1e-9)
     assert (out / "replay-5" / "paths.png").stat().st_size > 0
 
 
@@ -159,3 +165,41 @@ def test_report_only_without_a_table_is_an_error(tmp_path):
     spec = load_sweep(write_toy(tmp_path))
     with pytest.raises(SweepError, match="run the sweep first"):
         sweep_run.report_only(spec, tmp_path / "nothing")
+
+
+@pytest.mark.filterwarnings("ignore:.*acts under ANSB only")
+def test_kinematic_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_path):
+    # execute_runs steps kinematic runs in one compiled batch (grouped by what a
+    # batch must share: here the method); each row is the one execute_run, which
+    # simulates, gives: the same outcome, steps and counts, and the metrics to
+    # round-off (positions drift apart by ~1e-14 m per step; a safe-distance
+    # crossing decided by round-off can make that millimetres).
+    sweep = TOY_SWEEP.replace("[grid]\n", "[grid]\nmethod = [\"ansb\", \"nsb\"]\n")
+    spec = load_sweep(write_toy(tmp_path, sweep))
+    plans = plan_runs(spec)
+    assert sweep_run.stepped_together(spec, plans)
+    together = [r.row for r in sweep_run.execute_runs(spec, plans)]
+    alone = [sweep_run.execute_run(spec, settings).row for settings in plans]
+    assert [r["run_id"] for r in together] == [s.run_id for s in plans]
+    assert {r["method"] for r in together} == {"ansb", "nsb"}
+    exact = ("success", "failure", "completed", "steps", "speed_bound_violations", "sailing_time_s",
+             "error", "method", "r_c_m", "r_f_m")
+    for a, b in zip(together, alone, strict=True):
+        for column in exact:
+            assert a[column] == b[column], column
+        for column in ("max_expected_speed_mps", "formation_rms_error_m", "final_formation_error_m",
+                       "min_inter_vessel_distance_m", "min_obstacle_clearance_m"):
+            assert a[column] == pytest.approx(b[column], abs=1e-3), column
+
+
+def test_runs_the_compiled_runner_cannot_step_are_simulated(tmp_path):
+    nomoto = TOY_BASE.replace("[simulation]\n", "[simulation]\nmodel = \"nomoto\"\n")
+    (tmp_path / "toy.toml").write_text(nomoto, encoding="utf-8")
+    one_each = TOY_SWEEP.replace("samples = 2", "samples = 1")
+    (tmp_path / "toy-sweep.toml").write_text(one_each, encoding="utf-8")
+    spec = load_sweep(tmp_path / "toy-sweep.toml")
+    plans = plan_runs(spec)[:2]
+    assert not sweep_run.stepped_together(spec, plans)
+    rows = [r.row for r in sweep_run.execute_runs(spec, plans)]
+    assert rows == [{**sweep_run.execute_run(spec, s).row, "wall_time_s": r["wall_time_s"]}
+                    for s, r in zip(plans, rows, strict=True)]

@@ -124,6 +124,7 @@ class Batch:
         options[BOUNDED] = int(bounded)
         options[MAX_NEIGHBOURS] = max_neighbours
         options[MAX_OBSTACLES] = max_obstacles
+        rules = set()  # the batch holds one inter-vessel rule and motion compensation
         for b, fleet in enumerate(tasks):
             for t, task in enumerate(fleet):
                 gains[b, t] = (task.gain_law.code, task.gain_law.parameter)
@@ -139,6 +140,10 @@ class Batch:
                     obstacles[b] = task.obstacles
                     options[RULE] = task.rule_code
                     options[COMPENSATE] = int(task.compensate_vessel_motion)
+                    rules.add((task.rule, task.compensate_vessel_motion))
+        if len(rules) > 1:
+            raise ValueError("every fleet of a batch must have the same inter-vessel rule and motion "
+                             f"compensation, got {sorted(rules)}")
         shapes = [tuple((o.shape, len(o.vertices)) for o in obs) for obs in obstacles]
         if any(s != shapes[0] for s in shapes):
             raise ValueError("every fleet of a batch must have obstacles of the same shapes")

@@ -10,11 +10,12 @@ are here, and nothing is logged but each run's summary:
 
 * sailing time (the last vessel within the arrival tolerance of its goal) and
   each vessel's arrival time;
-* the largest planned speed, and whether any plan exceeded ``v_max``;
-* the closest approach of two vessels and to any obstacle's boundary (at the
-  samples and, as in :mod:`musv.metrics`, on the straight segments between
-  them for vessel pairs and fixed circles);
-* the RMS formation error (distance to ``c + delta_f,d``, eq. 17).
+* the largest planned speed, and how often a plan exceeded ``v_max``;
+* the closest approach of two vessels (and when) and to any obstacle's
+  boundary (at the samples and, as in :mod:`musv.metrics`, on the straight
+  segments between them for vessel pairs and fixed circles);
+* the RMS formation error (distance to ``c + delta_f,d``, eq. 17) and the
+  largest at the end.
 
 A fleet's result is the same whether it runs alone or in a batch of
 thousands (tests/test_engine.py checks it to 1e-9, and against
@@ -35,8 +36,10 @@ from musv.engine.batch import Batch, Workspace
 from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
 from musv.geometry import FloatArray
 from musv.guidance import Guidance
+from musv.metrics import SPEED_TOL
 from musv.obstacles import CIRCLE, obstacle_boundary
 from musv.scenario.schema import Scenario
+from musv.tasks.avoidance import CollisionAvoidance
 
 
 @dataclass(frozen=True)
@@ -48,10 +51,14 @@ class RunSummary:
         arrival_time_s: (B, N) each vessel's first time at its goal (NaN: never).
         steps: (B,) samples taken (the last one is the arrival).
         max_planned_speed_mps: (B,) largest planned speed of any vessel.
-        bound_exceeded: (B,) whether any plan exceeded its ``v_max`` (by 1e-9).
-        min_inter_vessel_distance_m: (B,) closest approach of two vessels (NaN for one vessel).
+        bound_exceeded: (B,) whether any plan exceeded its ``v_max`` (by
+            ``musv.metrics.SPEED_TOL``); speed_bound_violations: (B,) in how
+            many (sample, vessel) pairs.
+        min_inter_vessel_distance_m: (B,) closest approach of two vessels (NaN for one vessel),
+            at the samples and between them; min_inter_vessel_time_s: (B,) when.
         min_obstacle_clearance_m: (B,) closest approach to an obstacle's boundary (NaN: none).
-        formation_rms_error_m: (B,) RMS over samples and vessels of the formation error.
+        formation_rms_error_m: (B,) RMS over samples and vessels of the formation error;
+            final_formation_error_m: (B,) the largest at the last sample.
         left_out: (B,) vessel-avoidance instances left out for want of slots (0 for small fleets).
     """
 
@@ -60,9 +67,12 @@ class RunSummary:
     steps: np.ndarray
     max_planned_speed_mps: FloatArray
     bound_exceeded: np.ndarray
+    speed_bound_violations: np.ndarray
     min_inter_vessel_distance_m: FloatArray
+    min_inter_vessel_time_s: FloatArray
     min_obstacle_clearance_m: FloatArray
     formation_rms_error_m: FloatArray
+    final_formation_error_m: FloatArray
     left_out: np.ndarray
 
     @property
@@ -71,14 +81,23 @@ class RunSummary:
         return np.isfinite(self.sailing_time_s)
 
 
+# Columns of the per-run outputs: floats (B, N_FLOATS) and integers (B, N_INTS).
+(SAILING, PEAK_SPEED, CLOSEST_PAIR, CLOSEST_PAIR_TIME, CLEARANCE, FORMATION_RMS,
+ FINAL_FORMATION) = range(7)
+N_FLOATS = 7
+STEPS, EXCEEDED, VIOLATIONS, LEFT_OUT = range(4)
+N_INTS = 4
+
+
 @kernel(inline="always")
-def _segment_min(sx: float, sy: float, ex: float, ey: float) -> float:
-    """Closest approach to the origin of a point moving straight from ``s`` to ``e``."""
+def _segment_min(sx: float, sy: float, ex: float, ey: float) -> tuple[float, float]:
+    """Closest approach to the origin of a point moving straight from ``s`` to ``e``, and
+    where along the way (0 at ``s``, 1 at ``e``)."""
     dx, dy = ex - sx, ey - sy
     dd = dx * dx + dy * dy
     tau = 0.0 if dd <= 0.0 else min(max(-(sx * dx + sy * dy) / dd, 0.0), 1.0)
     cx, cy = sx + tau * dx, sy + tau * dy
-    return math.sqrt(cx * cx + cy * cy)
+    return math.sqrt(cx * cx + cy * cy), tau
 
 
 @kernel
@@ -86,15 +105,15 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
                heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-               out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
-               out_left):
+               out_arrival, out_float, out_int):
     n, m = pos.shape[1], shapes.shape[0]
     work = scratch(max_levels, options[MAX_NEIGHBOURS])
     prev = np.empty((n, 2))
     arrived = np.zeros(n, dtype=np.bool_)
     out_arrival[b] = math.nan
-    out_time[b] = math.nan
+    out_float[b, SAILING] = math.nan
     peak, exceeded, pair, clear, ferr2, samples, dropped = 0.0, False, math.inf, math.inf, 0.0, 0, 0
+    pair_time, worst2, violations = math.nan, 0.0, 0
     for k in range(max_steps + 1):
         t = k * dt
         for q in range(m):  # obstacles where they are now (constant velocity)
@@ -125,6 +144,7 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
             cy += pos[b, i, 1]
         cx, cy = cx / n, cy / n
         all_in = True
+        worst2 = 0.0  # the sample's largest squared formation error
         for i in range(n):
             px, py = pos[b, i, 0], pos[b, i, 1]
             gx, gy = goals[b, i, 0] - px, goals[b, i, 1] - py
@@ -133,9 +153,12 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                 out_arrival[b, i] = t
             all_in = all_in and arrived[i]
             peak = max(peak, speed[b, i])
-            exceeded = exceeded or speed[b, i] > v_max[b, i] + 1e-9
+            if speed[b, i] > v_max[b, i] + SPEED_TOL:
+                exceeded = True
+                violations += 1
             fx, fy = px - cx - slots[b, i, 0], py - cy - slots[b, i, 1]
             ferr2 += fx * fx + fy * fy
+            worst2 = max(worst2, fx * fx + fy * fy)
             for q in range(m):
                 db, _, _ = obstacle_boundary(px, py, shapes[q], circles[b, q, 0], circles[b, q, 1],
                                              circles[b, q, 2], poly[b], poly_index[q],
@@ -144,18 +167,20 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                 fixed = shapes[q] == CIRCLE and obs_vel[b, q, 0] == 0.0 and obs_vel[b, q, 1] == 0.0
                 if k > 0 and fixed:
                     ox, oy = circles[b, q, 0], circles[b, q, 1]
-                    seg = _segment_min(prev[i, 0] - ox, prev[i, 1] - oy, px - ox, py - oy)
+                    seg, _ = _segment_min(prev[i, 0] - ox, prev[i, 1] - oy, px - ox, py - oy)
                     clear = min(clear, seg - circles[b, q, 2])
             for j in range(i):
                 rx, ry = px - pos[b, j, 0], py - pos[b, j, 1]
-                if k > 0:
-                    pair = min(pair, _segment_min(prev[i, 0] - prev[j, 0], prev[i, 1] - prev[j, 1],
-                                                  rx, ry))
+                if k > 0:  # on the segment sailed since the last sample, as musv.metrics
+                    d, tau = _segment_min(prev[i, 0] - prev[j, 0], prev[i, 1] - prev[j, 1], rx, ry)
+                    when = (k - 1) * dt + tau * dt
                 else:
-                    pair = min(pair, math.sqrt(rx * rx + ry * ry))
+                    d, when = math.sqrt(rx * rx + ry * ry), 0.0
+                if d < pair:  # the first closest approach
+                    pair, pair_time = d, when
         samples += 1
         if all_in:
-            out_time[b] = t
+            out_float[b, SAILING] = t
             break
         if k == max_steps:
             break
@@ -171,13 +196,14 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
             head[b, i], spd[b, i] = h, s
             pos[b, i, 0] += dt * (s * math.cos(h))
             pos[b, i, 1] += dt * (s * math.sin(h))
-    out_steps[b] = samples
-    out_speed[b] = peak
-    out_exceeded[b] = exceeded
-    out_pair[b] = pair if n > 1 else math.nan
-    out_clear[b] = clear if m > 0 else math.nan
-    out_ferr[b] = math.sqrt(ferr2 / (samples * n))
-    out_left[b] = dropped
+    out_float[b, PEAK_SPEED] = peak
+    out_float[b, CLOSEST_PAIR] = pair if n > 1 else math.nan
+    out_float[b, CLOSEST_PAIR_TIME] = pair_time if n > 1 else math.nan
+    out_float[b, CLEARANCE] = clear if m > 0 else math.nan
+    out_float[b, FORMATION_RMS] = math.sqrt(ferr2 / (samples * n))
+    out_float[b, FINAL_FORMATION] = math.sqrt(worst2)
+    out_int[b, STEPS], out_int[b, EXCEEDED], out_int[b, VIOLATIONS] = samples, exceeded, violations
+    out_int[b, LEFT_OUT] = dropped
 
 
 @kernel(parallel=True)
@@ -185,15 +211,13 @@ def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
                   stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                   start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b,
                   vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-                  out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
-                  out_left):
+                  out_arrival, out_float, out_int):
     for b in prange(pos.shape[0]):
         _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
                    poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
                    tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
                    nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair,
-                   out_clear, out_ferr, out_left)
+                   d_scale, max_levels, out_arrival, out_float, out_int)
 
 
 # Two drivers, one loop apart: a process that asks for one thread must never
@@ -204,32 +228,68 @@ def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, 
                 stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
                 start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
                 heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-                out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair, out_clear, out_ferr,
-                out_left):
+                out_arrival, out_float, out_int):
     for b in range(pos.shape[0]):
         _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
                    poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
                    tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
                    nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_time, out_arrival, out_steps, out_speed, out_exceeded, out_pair,
-                   out_clear, out_ferr, out_left)
+                   d_scale, max_levels, out_arrival, out_float, out_int)
 
 
-def _check(scenario: Scenario, first: Scenario) -> None:
-    sim = scenario.simulation
+def kinematic_problems(scenario: Scenario) -> list[str]:
+    """What keeps ``scenario`` from :func:`run_kinematic` at all (empty: nothing)."""
     problems = []
-    if sim.model != "kinematic":
-        problems.append(f"model {sim.model!r} (only the kinematic model runs here)")
+    if scenario.simulation.model != "kinematic":
+        problems.append(f"model {scenario.simulation.model!r} (only the kinematic model runs here)")
     if scenario.n_legs != 1:
         problems.append("mission waypoints (one leg only)")
     if scenario.environment.active:
         problems.append("a current or wind drift")
     if any(o.track for o in scenario.obstacles):
         problems.append("an obstacle on a timed track (constant velocities only)")
-    if (sim.dt, sim.max_time, sim.guidance_every, sim.arrival_tolerance) != (
-            first.simulation.dt, first.simulation.max_time, first.simulation.guidance_every,
-            first.simulation.arrival_tolerance):
-        problems.append("[simulation] settings unlike the first scenario's")
+    return problems
+
+
+def batch_traits(scenario: Scenario) -> dict[str, tuple]:
+    """What the scenarios of one :func:`run_kinematic` batch must share, by what it is.
+
+    The batch steps every fleet with one clock and holds one stack, one
+    obstacle layout, one speed bound, projection and hold speed, and one
+    inter-vessel rule (:class:`musv.engine.batch.Batch`); start positions,
+    goals, obstacle placement, gains and safe distances may differ.
+    """
+    sim, g = scenario.simulation, scenario.guidance
+    avoidance = g.params.get("collision_avoidance") or CollisionAvoidance.Params()
+    return {
+        "vessel count": (len(scenario.vessels),),
+        "[guidance] priority": tuple(g.priority),
+        "obstacle shapes": tuple((o.shape, len(o.vertices)) for o in scenario.obstacles),
+        "[simulation] settings": (sim.dt, sim.max_time, sim.guidance_every, sim.arrival_tolerance),
+        "[guidance] method, projection or heading hold speed": (g.bounded, g.projection,
+                                                                g.heading_hold_speed),
+        "[guidance.collision_avoidance] rule or motion compensation": (
+            avoidance.inter_vessel_rule, avoidance.compensate_vessel_motion),
+    }
+
+
+def kinematic_batches(scenarios: Sequence[Scenario]) -> tuple[list[list[int]], list[int]]:
+    """``scenarios`` sorted for :func:`run_kinematic`: groups (indices, in order) that can
+    run as one batch each, and the scenarios it cannot run at all."""
+    groups: dict[tuple, list[int]] = {}
+    refused = []
+    for k, scenario in enumerate(scenarios):
+        if kinematic_problems(scenario):
+            refused.append(k)
+        else:
+            groups.setdefault(tuple(batch_traits(scenario).values()), []).append(k)
+    return list(groups.values()), refused
+
+
+def _check(scenario: Scenario, first: Scenario) -> None:
+    problems = kinematic_problems(scenario)
+    mine, theirs = batch_traits(scenario), batch_traits(first)
+    problems += [f"{name} unlike the first scenario's" for name in mine if mine[name] != theirs[name]]
     if problems:
         raise ValueError(f"scenario {scenario.name!r} cannot run in a kinematic batch: "
                          + "; ".join(problems))
@@ -272,9 +332,8 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
     heading = first_memory.heading  # one heading buffer: each vessel reads its own, then writes it
     heading[:] = head
     d_task, d_contrib, d_active, d_scale = ws.no_diagnostics
-    out = {name: np.empty(b) for name in ("time", "speed", "pair", "clear", "ferr")}
     arrival = np.full((b, n), np.nan)
-    steps, exceeded, left = np.zeros(b, np.int64), np.zeros(b, np.bool_), np.zeros(b, np.int64)
+    floats, ints = np.empty((b, N_FLOATS)), np.zeros((b, N_INTS), dtype=np.int64)
     run = _run_parallel if parallel and b > 1 else _run_serial
     run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, slots, shapes, circles0, obs_vel,
         poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed,
@@ -283,8 +342,12 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
         circles0.copy(), first_memory.instance, first_memory.onset, first_memory.count,
         second_memory.instance, second_memory.onset, second_memory.count, ws.velocity, heading,
         ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib, d_active, d_scale, batch.max_levels,
-        out["time"], arrival, steps, out["speed"], exceeded, out["pair"], out["clear"], out["ferr"], left)
-    return RunSummary(sailing_time_s=out["time"], arrival_time_s=arrival, steps=steps,
-                      max_planned_speed_mps=out["speed"], bound_exceeded=exceeded,
-                      min_inter_vessel_distance_m=out["pair"], min_obstacle_clearance_m=out["clear"],
-                      formation_rms_error_m=out["ferr"], left_out=left)
+        arrival, floats, ints)
+    return RunSummary(sailing_time_s=floats[:, SAILING], arrival_time_s=arrival, steps=ints[:, STEPS],
+                      max_planned_speed_mps=floats[:, PEAK_SPEED], bound_exceeded=ints[:, EXCEEDED] != 0,
+                      speed_bound_violations=ints[:, VIOLATIONS],
+                      min_inter_vessel_distance_m=floats[:, CLOSEST_PAIR],
+                      min_inter_vessel_time_s=floats[:, CLOSEST_PAIR_TIME],
+                      min_obstacle_clearance_m=floats[:, CLEARANCE],
+                      formation_rms_error_m=floats[:, FORMATION_RMS],
+                      final_formation_error_m=floats[:, FINAL_FORMATION], left_out=ints[:, LEFT_OUT])

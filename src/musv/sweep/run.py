@@ -20,6 +20,7 @@ import logging
 import math
 import shutil
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -28,8 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from musv import __version__
+from musv.engine.runs import RunSummary, kinematic_batches, kinematic_problems, run_kinematic
 from musv.exceptions import MusvWarning
-from musv.metrics import Metrics, compute_metrics
+from musv.metrics import Metrics, compute_metrics, json_safe
 from musv.simulate import simulate
 from musv.sweep.design import RunSettings, parameter_row, plan_run, plan_runs, scenario_for
 from musv.sweep.spec import SweepError, SweepSpec
@@ -41,8 +43,10 @@ RUNS_FILE = "runs.csv"
 MANIFEST_FILE = "sweep.json"
 SUMMARY_FILE = "summary.md"
 PLOTS_DIR = "plots"
-#: Largest number of runs per Dask task (see :func:`auto_batch`).
+#: Largest number of runs per Dask task (see :func:`auto_batch`): simulated one by
+#: one, and stepped together by the compiled kinematic runner (see :func:`execute_runs`).
 MAX_BATCH = 10
+MAX_KINEMATIC_BATCH = 500
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
 
@@ -67,23 +71,87 @@ class RunResult:
 def execute_run(spec: SweepSpec, settings: RunSettings) -> RunResult:
     """Simulate one run and build its row (parameters, outcome, metrics, wall time)."""
     start = time.perf_counter()
-    row = parameter_row(spec, settings)
     interrupted = False
     try:
         metrics = compute_metrics(simulate(scenario_for(spec, settings))).to_dict()
+        interrupted = bool(metrics["interrupted"])
+    except Exception as exc:  # noqa: BLE001 - one failing run must not end a sweep of thousands
+        return RunResult(_row(spec, settings, None, time.perf_counter() - start, exc))
+    return RunResult(_row(spec, settings, metrics, time.perf_counter() - start), interrupted)
+
+
+def execute_runs(spec: SweepSpec, batch: Sequence[RunSettings]) -> list[RunResult]:
+    """The rows of ``batch``'s runs, in its order.
+
+    Runs that the compiled kinematic runner can step (the kinematic vessel,
+    one leg, no drift: :func:`musv.engine.runs.kinematic_batches`) run
+    together through :func:`musv.engine.runs.run_kinematic`, some hundred
+    times faster than one :func:`musv.simulate.simulate` each, with the same
+    metrics to round-off (tests/test_engine.py); the others are simulated one
+    by one. Each batched run's wall time is its share of the batch's.
+    """
+    results: list[RunResult | None] = [None] * len(batch)
+    scenarios, ready = [], []
+    for k, settings in enumerate(batch):
+        try:
+            scenarios.append(scenario_for(spec, settings))
+            ready.append(k)
+        except Exception:  # noqa: BLE001 - execute_run records the error
+            results[k] = execute_run(spec, settings)
+    groups, refused = kinematic_batches(scenarios)
+    for q in refused:
+        results[ready[q]] = execute_run(spec, batch[ready[q]])
+    for group in groups:
+        start = time.perf_counter()
+        try:
+            summary = run_kinematic([scenarios[q] for q in group], parallel=False)
+        except Exception:  # noqa: BLE001 - one by one, each run records its own error
+            for q in group:
+                results[ready[q]] = execute_run(spec, batch[ready[q]])
+            continue
+        share = (time.perf_counter() - start) / len(group)
+        for r, q in enumerate(group):
+            if summary.left_out[r]:
+                warnings.warn(f"{scenarios[q].name}: vessels had more obstacles or vessels inside "
+                              "their safe distances than the guidance keeps at once (16 each); the "
+                              "rest were left out", MusvWarning, stacklevel=2)
+            results[ready[q]] = RunResult(_row(spec, batch[ready[q]], _metrics(summary, r), share))
+    return [r for r in results if r is not None]
+
+
+def _metrics(summary: RunSummary, r: int) -> dict[str, Any]:
+    """Run ``r`` of a compiled batch as the entries of ``Metrics.to_dict()`` the table keeps."""
+    return json_safe({
+        "completed": bool(summary.arrived[r]), "interrupted": False,
+        "sailing_time_s": float(summary.sailing_time_s[r]),
+        "max_expected_speed_mps": float(summary.max_planned_speed_mps[r]),
+        "formation_rms_error_m": float(summary.formation_rms_error_m[r]),
+        "final_formation_error_m": float(summary.final_formation_error_m[r]),
+        "min_inter_vessel_distance_m": float(summary.min_inter_vessel_distance_m[r]),
+        "min_inter_vessel_time_s": float(summary.min_inter_vessel_time_s[r]),
+        "min_obstacle_clearance_m": float(summary.min_obstacle_clearance_m[r]),
+        "speed_bound_violations": int(summary.speed_bound_violations[r]),
+        "steps": int(summary.steps[r]),
+    })
+
+
+def _row(spec: SweepSpec, settings: RunSettings, metrics: dict[str, Any] | None, wall_time: float,
+         error: Exception | None = None) -> dict[str, Any]:
+    """A run's row: its parameters, then its outcome and metrics (or its error), then its wall time."""
+    row = parameter_row(spec, settings)
+    if metrics is None:
+        row.update(success=False, failure="error", completed=False, error=f"{type(error).__name__}: {error}")
+    else:
         success, failure = judge(metrics, spec.collision_distance)
         row.update({c: metrics[c] for c in METRIC_COLUMNS if c in metrics})
         row.update(success=success, failure=failure, error="")
-        interrupted = bool(metrics["interrupted"])
-    except Exception as exc:  # noqa: BLE001 - one failing run must not end a sweep of thousands
-        row.update(success=False, failure="error", completed=False, error=f"{type(exc).__name__}: {exc}")
-    row["wall_time_s"] = time.perf_counter() - start
-    return RunResult(row, interrupted)
+    row["wall_time_s"] = wall_time
+    return row
 
 
 def run_batch(spec: SweepSpec, batch: Sequence[RunSettings]) -> list[RunResult]:
-    """:func:`execute_run` for each run of ``batch``: the function a Dask task runs."""
-    return [execute_run(spec, s) for s in batch]
+    """:func:`execute_runs`: the function a Dask task runs."""
+    return execute_runs(spec, batch)
 
 
 def _worker_version() -> str:
@@ -93,15 +161,27 @@ def _worker_version() -> str:
     return musv.__version__
 
 
-def auto_batch(n_runs: int, threads: int) -> int:
-    """Runs per Dask task: about ten tasks per worker thread, at most :data:`MAX_BATCH`.
+def auto_batch(n_runs: int, threads: int, kinematic: bool = False) -> int:
+    """Runs per Dask task: about ten tasks per worker thread, at most :data:`MAX_BATCH`
+    (:data:`MAX_KINEMATIC_BATCH` for runs the compiled kinematic runner steps).
 
-    A task costs a few milliseconds of scheduling and a run 0.1-2 s, so one
-    run per task is fine for small sweeps; large sweeps batch to keep the
-    scheduler's load down, but not so much that an interrupted batch loses
-    much work or progress moves in big jumps.
+    A task costs a few milliseconds of scheduling and a simulated run 0.1-2 s,
+    so one run per task is fine for small sweeps; large sweeps batch to keep
+    the scheduler's load down, but not so much that an interrupted batch loses
+    much work or progress moves in big jumps. A compiled kinematic run takes
+    about a millisecond, so its tasks hold hundreds.
     """
-    return max(1, min(MAX_BATCH, n_runs // (10 * max(1, threads))))
+    cap = MAX_KINEMATIC_BATCH if kinematic else MAX_BATCH
+    return max(1, min(cap, n_runs // (10 * max(1, threads))))
+
+
+def stepped_together(spec: SweepSpec, plans: Sequence[RunSettings]) -> bool:
+    """Whether the compiled kinematic runner steps the sweep's runs (judged by the first:
+    a sweep's runs share the base scenario's model, legs and drift)."""
+    try:
+        return bool(plans) and not kinematic_problems(scenario_for(spec, plans[0]))
+    except Exception:  # noqa: BLE001 - the run records its error when it runs
+        return False
 
 
 # --------------------------------------------------------------------------- progress
@@ -191,8 +271,6 @@ def dask_client(scheduler: str | None, workers: int, report: Report) -> Iterator
 
 def _check_workers(client: Any, report: Report) -> None:
     """Fail early when the cluster's workers cannot import musv; warn on another version."""
-    import warnings
-
     try:
         versions = client.run(_worker_version)
     except Exception as exc:  # noqa: BLE001 - whatever the worker raised, the message says it
@@ -209,11 +287,14 @@ def _check_workers(client: Any, report: Report) -> None:
 
 def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings],
                     record: Callable[[RunResult], None]) -> list[str]:
-    for settings in plans:
-        result = execute_run(spec, settings)
-        if result.interrupted:  # simulate() swallowed the Ctrl-C: pass it on
-            raise KeyboardInterrupt
-        record(result)
+    # Simulated runs one at a time (a Ctrl-C stops at the run it reached);
+    # compiled kinematic runs in batches, recorded batch by batch.
+    size = auto_batch(len(plans), 1, kinematic=True) if stepped_together(spec, plans) else 1
+    for first in range(0, len(plans), size):
+        for result in execute_runs(spec, plans[first:first + size]):
+            if result.interrupted:  # simulate() swallowed the Ctrl-C: pass it on
+                raise KeyboardInterrupt
+            record(result)
     return []
 
 
@@ -225,7 +306,7 @@ def _run_on_dask(spec: SweepSpec, plans: Sequence[RunSettings], record: Callable
     if not client.nthreads():
         client.wait_for_workers(1)  # an existing cluster may still be scaling up
     threads = max(1, sum(client.nthreads().values()))
-    size = batch or auto_batch(len(plans), threads)
+    size = batch or auto_batch(len(plans), threads, stepped_together(spec, plans))
     queue = deque(plans[i:i + size] for i in range(0, len(plans), size))
     remote_spec = client.scatter(spec, broadcast=True, hash=False)
     in_flight: dict[Any, Sequence[RunSettings]] = {}
@@ -318,8 +399,6 @@ def prepare(spec: SweepSpec, out: Path, restart: bool = False) -> RunsTable:
                              "perturbations, seed, samples or success criteria differ); use "
                              "--restart to start over or --out for another folder")
         if manifest.get("musv_version") != __version__:
-            import warnings
-
             warnings.warn(f"{table.path}: written by musv {manifest.get('musv_version')}, resumed by "
                           f"{__version__}", MusvWarning, stacklevel=2)
         return table
