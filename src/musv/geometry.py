@@ -16,8 +16,12 @@ keys and plot labels ending in ``_deg``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from musv.compiled import kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -42,16 +46,63 @@ def rotation(angle: float) -> FloatArray:
     return np.array([[c, -s], [s, c]])
 
 
+# atan on [0, 0.66] as P(z) / Q(z), z = r^2: the coefficients of Cephes
+# (S. L. Moshier, Cephes Math Library, atan.c), relative error below 1e-16.
+_P0, _P1, _P2 = -8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1
+_P3, _P4 = -1.228866684490136173410e2, -6.485021904942025371773e1
+_Q0, _Q1, _Q2 = 2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2
+_Q3, _Q4 = 4.853903996359136964868e2, 1.945506571482613964425e2
+#: pi/2 and pi/4 to twice double precision: the part a double drops.
+_MOREBITS = 6.123233995736765886130e-17
+
+
+@kernel(inline="always")
+def atan2(y: float, x: float) -> float:
+    """Heading of ``(x, y)`` from +x toward +y [rad], in ``(-pi, pi]`` (eq. 7).
+
+    The four-quadrant arctangent, within two units in the last place of the
+    C library's ``atan2`` (tests/test_geometry.py), written with selects and
+    no call so that a loop of them compiles to SIMD code (the guidance takes a
+    heading per vessel per step). Unlike the C function it gives ``pi``, never
+    ``-pi``, on the negative x axis (whatever the sign of a zero ``y``, or a
+    ``y`` too small to move the result off ``pi``) and 0 for a zero vector.
+    Finite inputs.
+    """
+    ax, ay = abs(x), abs(y)
+    hi, lo = max(ax, ay), min(ax, ay)
+    t = lo / hi if hi > 0.0 else 0.0  # tan of the angle to the nearer axis, in [0, 1]
+    # Above 0.66, atan t = pi/4 + atan((t - 1) / (t + 1)).
+    big = t > 0.66
+    r = (t - 1.0) / (t + 1.0) if big else t
+    z = r * r
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    a = r + r * z * p / q
+    a = a + (0.25 * math.pi + 0.5 * _MOREBITS) if big else a
+    a = (0.5 * math.pi + _MOREBITS) - a if ay > ax else a
+    a = math.pi - a if x < 0.0 else a
+    return -a if (y < 0.0 and a < math.pi) else a
+
+
+@kernel
+def _headings(vx: np.ndarray, vy: np.ndarray, out: np.ndarray) -> None:
+    for k in range(out.shape[0]):
+        out[k] = atan2(vy[k], vx[k])
+
+
 def heading_of(vector: ArrayLike) -> FloatArray:
     """Heading of ``vector`` ``(..., 2)`` from +x toward +y [rad] (eq. 7 of the paper).
 
     Eq. 7 is the four-quadrant arctangent written out case by case; this is
-    ``atan2(v_y, v_x)``. For a zero vector it returns 0; callers that must not
-    turn toward 0 on a zero velocity hold their previous heading instead
-    (see :func:`musv.commands.heading_speed_command`).
+    :func:`atan2`, the one the guidance uses. For a zero vector it returns 0;
+    callers that must not turn toward 0 on a zero velocity hold their previous
+    heading instead (see :func:`musv.commands.heading_speed_command`).
     """
     v = np.asarray(vector, dtype=float)
-    return np.arctan2(v[..., 1], v[..., 0])
+    flat = v.reshape(-1, 2)
+    out = np.empty(flat.shape[0])
+    _headings(np.ascontiguousarray(flat[:, 0]), np.ascontiguousarray(flat[:, 1]), out)
+    return out.reshape(v.shape[:-1])
 
 
 def norm(vector: ArrayLike) -> FloatArray:

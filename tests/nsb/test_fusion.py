@@ -47,6 +47,21 @@ def test_augmented_no_level_disturbed_by_lower_ones(stack):
         assert np.allclose(np.einsum("nij,nj->ni", jacs[k], lower), 0.0, atol=1e-6 * scale)
 
 
+def test_augmented_projector_stays_a_projector_on_nearly_parallel_rows():
+    # Found by the property test above. Rows 1 and 2 are nearly parallel but of
+    # full rank together (singular values 4.1 and 2.4e-7): nothing is left free
+    # below them. The update P - (J P)^+ (J P) left round-off of about 5e-10
+    # in P; row 3's J P then passed the rank test on that round-off alone, and
+    # P lost a unit projector: the last level moved the top task by 4 m/s.
+    def one(*row):
+        return np.array([[row]], dtype=float)
+    jacs = [one(1e-6, 4.0), one(0.0, 1.0), one(3.0, 0.0), one(0.0, 0.0)]
+    vels = [np.zeros((1, 2))] * 3 + [np.array([[0.0, 1.0]])]
+    res = fuse(jacs, vels, "augmented")
+    assert np.array_equal(res.contributions[0, 2:], np.zeros((2, 2)))
+    assert np.einsum("ij,j->i", jacs[0][0], res.contributions[0, 1:].sum(axis=0)) == pytest.approx(0.0)
+
+
 def test_successive_is_the_literal_recursion_of_eq4():
     rng = np.random.default_rng(3)
     jacs = [rng.normal(size=(2, 1, 2)) for _ in range(3)]

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from musv.nsb import null_projector, pinv
+from musv.nsb.pinv import RANK_TOL
 
 # Realistic magnitudes: entries on a 1e-6 grid (no subnormal round-off games).
 finite = st.floats(-10, 10, allow_nan=False, width=64).map(lambda x: round(x, 6))
@@ -58,8 +59,17 @@ def test_matches_numpy_on_full_rank():
 @settings(max_examples=200, deadline=None)
 @given(jac=st.one_of(jacobians(1), jacobians(2)))
 def test_matches_numpy_svd_pinv(jac):
-    # The closed forms against LAPACK's SVD, rank-deficient stacks included.
-    assert np.allclose(pinv(jac), np.linalg.pinv(jac, rcond=1e-12), atol=1e-7)
+    # The closed forms against LAPACK's SVD, rank-deficient stacks included,
+    # with the same rank rule: singular values at or below RANK_TOL (absolute)
+    # count as zero. (NumPy's own cutoff is relative: [[0, 1e-5], [1e-5, 1]],
+    # singular values 1 and 1e-10, is rank 2 to np.linalg.pinv(rcond=1e-12)
+    # and rank 1 here.) A singular value within round-off of the threshold
+    # could go either way, so such draws are skipped.
+    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    assume(not np.any(np.abs(sv - RANK_TOL) < 1e-3 * RANK_TOL))
+    inverse = np.where(sv > RANK_TOL, 1.0 / np.where(sv > RANK_TOL, sv, 1.0), 0.0)
+    reference = np.swapaxes(vt, -1, -2) @ (inverse[..., None] * np.swapaxes(u, -1, -2))
+    assert np.allclose(pinv(jac), reference, atol=1e-7)
 
 
 def test_rank_one_square_matrix_is_not_inverted():

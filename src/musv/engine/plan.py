@@ -56,6 +56,7 @@ from numba import prange
 
 from musv.compiled import kernel
 from musv.engine.neighbours import BUILT, NX, NY, X0, Y0, bucket, build_grid, obstacle_candidates
+from musv.geometry import atan2
 from musv.nsb.fusion import WEIGHTED, project_step
 from musv.nsb.speed_bound import bound_factor
 from musv.obstacles import CIRCLE, circle_boundary, polygon_boundary_point
@@ -89,6 +90,9 @@ BLOCK = 64
 # its gain law and parameter and up to two reference points.
 LAW, PARAMETER, AX, AY, BX, BY = (r * BLOCK for r in range(18, 24))
 N_STATE = 24
+# Once the stack is done, the last level's rows hold the plan: its velocity,
+# speed and heading (so that step 4 too is a loop over rows, atan2 included).
+PLAN_X, PLAN_Y, PLAN_SPEED, PLAN_HEADING = VX, VY, SCALE, CX
 # The block's integer state, likewise: the vessel's fleet, its number in the
 # fleet, how many levels act on it and how many avoidance instances it left out.
 FLEET, VESSEL, LEVELS, LEFT_OUT = (r * BLOCK for r in range(4))
@@ -470,8 +474,7 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
         # 4. The plan: bounded or not, then eq. 7, holding the last heading
         #    where the plan is too slow to define one.
         for k in range(min(w, BLOCK)):
-            fb, i, vm = index[FLEET + k], index[VESSEL + k], state[VM + k]
-            ux, uy = state[UX + k], state[UY + k]
+            vm, ux, uy = state[VM + k], state[UX + k], state[UY + k]
             if bounded and projection == WEIGHTED:
                 # A weight-based helm has no priorities to keep: scale the whole sum.
                 f = min(1.0, vm / max(math.sqrt(ux * ux + uy * uy), 1e-300))
@@ -480,15 +483,16 @@ def plan_vessels(lo, hi, pos, head, spd, v_max, goals, offsets, centre, shapes, 
                 vx, vy = state[SX + k], state[SY + k]
             else:
                 vx, vy = ux, uy
-            out_unbounded[fb, i, 0], out_unbounded[fb, i, 1] = ux, uy
-            out_vel[fb, i, 0], out_vel[fb, i, 1] = vx, vy
-            out_speed[fb, i] = math.sqrt(vx * vx + vy * vy)
+            state[PLAN_X + k], state[PLAN_Y + k] = vx, vy
+            state[PLAN_SPEED + k] = math.sqrt(vx * vx + vy * vy)
+            state[PLAN_HEADING + k] = atan2(vy, vx)  # eq. 7
         for k in range(w):
             fb, i = index[FLEET + k], index[VESSEL + k]
-            if out_speed[fb, i] >= hold_speed:
-                out_heading[fb, i] = math.atan2(out_vel[fb, i, 1], out_vel[fb, i, 0])
-            else:
-                out_heading[fb, i] = prev_heading[fb, i]
+            out_unbounded[fb, i, 0], out_unbounded[fb, i, 1] = state[UX + k], state[UY + k]
+            out_vel[fb, i, 0], out_vel[fb, i, 1] = state[PLAN_X + k], state[PLAN_Y + k]
+            speed = state[PLAN_SPEED + k]
+            out_speed[fb, i] = speed
+            out_heading[fb, i] = state[PLAN_HEADING + k] if speed >= hold_speed else prev_heading[fb, i]
             out_left_out[fb, i] = index[LEFT_OUT + k]
         if record:
             for k in range(w):

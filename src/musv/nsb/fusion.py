@@ -33,6 +33,7 @@ vessel and level, :func:`fuse_levels` runs it down one vessel's stack, and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,11 +80,27 @@ def project_step(p00: float, p01: float, p10: float, p11: float, a: float, b: fl
         n00, n01, n10, n11 = 1.0 - r00, -r01, -r10, 1.0 - r11
         return (p00 * n00 + p01 * n10, p00 * n01 + p01 * n11,
                 p10 * n00 + p11 * n10, p10 * n01 + p11 * n11)
-    # P_k = P_{k-1} - (J_k P_{k-1})^+ (J_k P_{k-1}): remove the row space of J_k P.
-    q00, q01 = a * p00 + b * p10, a * p01 + b * p11
-    q10, q11 = c * p00 + d * p10, c * p01 + d * p11
-    r00, r01, r10, r11 = rowspace_projector_2x2(q00, q01, q10, q11, RANK_TOL)
-    return p00 - r00, p01 - r01, p10 - r10, p11 - r11
+    # P_k = P_{k-1} - (J_k P_{k-1})^+ (J_k P_{k-1}), the projector onto the null
+    # space of the augmented Jacobian, in the plane: I, the line of a unit
+    # vector n (P = n n^T) or nothing, told apart by its trace (its rank).
+    # Written case by case, not as that difference: on a P_{k-1} that should
+    # be 0 but holds round-off, J_k P_{k-1} can pass the rank test on the
+    # round-off alone, and P_k would stop being a projector.
+    rank = p00 + p11
+    if rank > 1.5:  # nothing above: the null space of J_k
+        r00, r01, r10, r11 = rowspace_projector_2x2(a, b, c, d, RANK_TOL)
+        return 1.0 - r00, -r01, -r10, 1.0 - r11
+    if rank < 0.5:  # nothing left free
+        return 0.0, 0.0, 0.0, 0.0
+    # A line: it stays free unless J_k moves along it (|J_k n| above the
+    # rank tolerance, the singular value of J_k P_{k-1}).
+    first = p00 >= p11
+    scale = 1.0 / math.sqrt(p00 if first else p11)
+    nx, ny = (p00 * scale, p10 * scale) if first else (p01 * scale, p11 * scale)
+    jn0, jn1 = a * nx + b * ny, c * nx + d * ny
+    if jn0 * jn0 + jn1 * jn1 > RANK_TOL * RANK_TOL:
+        return 0.0, 0.0, 0.0, 0.0
+    return p00, p01, p10, p11
 
 
 @kernel
