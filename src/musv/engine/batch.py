@@ -271,8 +271,8 @@ class Workspace:
     def __init__(self, batch: Batch) -> None:
         b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
-        self.start = np.zeros((b, size + 1), dtype=np.int32)
-        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.int32)
+        self.start = np.zeros((b, size + 1), dtype=np.uint32)
+        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.uint32)
         self.frame = np.zeros((b, FRAME_SIZE))
         self.cand = np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32)
         self.n_cand = np.zeros((b, n), dtype=np.int32)

@@ -99,7 +99,7 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
     # returns one beyond): the clearing and the running sums stop there.
     used = fx * fy if fx > 0 else mask + 1
     start[: used + 1] = 0
-    buckets = np.empty(n, dtype=np.int32)
+    buckets = np.empty(n, dtype=np.uint32)  # unsigned: no negative-index wraparound when used
     for i in range(n):
         h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
         buckets[i] = h

@@ -534,11 +534,11 @@ def scratch(n_levels: int, max_neighbours: int) -> tuple:
     """
     lv, nb = BLOCK * n_levels, BLOCK * max_neighbours
     floats = np.empty(N_STATE * BLOCK + 5 * lv + 3 * nb)
-    ints = np.empty(N_INDEX * BLOCK + lv + nb + BLOCK, dtype=np.int64)
+    ints = np.empty(lv + nb + BLOCK, dtype=np.int64)
     f1, f2, f3 = N_STATE * BLOCK, N_STATE * BLOCK + 2 * lv, N_STATE * BLOCK + 4 * lv
     f4, f5 = f3 + lv, f3 + lv + nb
-    i1, i2, i3 = N_INDEX * BLOCK, N_INDEX * BLOCK + lv, N_INDEX * BLOCK + lv + nb
-    return (floats[:f1], ints[:i1], ints[i1:i2].reshape((BLOCK, n_levels)),
+    i1, i2, i3 = 0, lv, lv + nb
+    return (floats[:f1], np.empty(N_INDEX * BLOCK, dtype=np.uint32), ints[i1:i2].reshape((BLOCK, n_levels)),
             floats[f1:f2].reshape((BLOCK, n_levels, 2)), floats[f2:f3].reshape((BLOCK, n_levels, 2)),
             floats[f3:f4].reshape((BLOCK, n_levels)), ints[i2:i3].reshape((BLOCK, max_neighbours)),
             floats[f4:f5].reshape((BLOCK, max_neighbours)),
