@@ -236,6 +236,7 @@ def main() -> None:
               f"{t / (5 * n_fleets) * 1e9:.1f} ns per vessel-step", flush=True)
 
     if args.runs:
+        run_kinematic(randomised_condition1(4))  # warm-up: the parallel driver compiles or loads
         t0 = time.perf_counter()
         runs = randomised_condition1(args.runs)
         t1 = time.perf_counter()
