@@ -188,7 +188,7 @@ def test_kinematic_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_pa
         for column in exact:
             assert a[column] == b[column], column
         for column in ("max_expected_speed_mps", "formation_rms_error_m", "final_formation_error_m",
-                       "min_inter_vessel_distance_m", "min_obstacle_clearance_m"):
+                       "min_inter_vessel_distance_m", "min_inter_vessel_time_s", "min_obstacle_clearance_m"):
             assert a[column] == pytest.approx(b[column], abs=1e-3), column
 
 

@@ -527,10 +527,12 @@ def prepare_fleet(b: int, pos: np.ndarray, vessel_safe: np.ndarray, centre: np.n
 def scratch(n_levels: int, max_neighbours: int) -> tuple:
     """One thread's work for :func:`plan_vessels`: a block's state, levels and neighbour lists.
 
-    Views of two allocations, one of floats and one of integers, neither
-    cleared (the planner writes every entry before it reads it): a small
-    fleet's step allocates its scratch every call, where each allocation
-    is a measurable part of the step.
+    Three allocations, none cleared (the planner writes every entry before it
+    reads it): the floats and the integers as views of one array each, and
+    the block's index rows, unsigned so that indexing with them skips
+    Numba's negative-index wraparound. A small fleet's step allocates its
+    scratch every call, where each allocation is a measurable part of the
+    step.
     """
     lv, nb = BLOCK * n_levels, BLOCK * max_neighbours
     floats = np.empty(N_STATE * BLOCK + 5 * lv + 3 * nb)

@@ -176,8 +176,10 @@ def auto_batch(n_runs: int, threads: int, kinematic: bool = False) -> int:
 
 
 def stepped_together(spec: SweepSpec, plans: Sequence[RunSettings]) -> bool:
-    """Whether the compiled kinematic runner steps the sweep's runs (judged by the first:
-    a sweep's runs share the base scenario's model, legs and drift)."""
+    """Whether the compiled kinematic runner steps the sweep's runs, judged by the first
+    (the runs share the base's model and legs; a swept current may still send some of them
+    to the simulator). Only the batch size follows from it: :func:`execute_runs` sorts
+    every run."""
     try:
         return bool(plans) and not kinematic_problems(scenario_for(spec, plans[0]))
     except Exception:  # noqa: BLE001 - the run records its error when it runs
