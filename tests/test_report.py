@@ -20,8 +20,9 @@ from PIL import Image
 from musv import animation as animation_module
 from musv.animation import MAX_FRAMES, frame_indices, write_animation
 from musv.cli import _Progress, main
-from musv.figures import snapshot_every, write_run_figures
+from musv.figures import plot_speeds, snapshot_every, write_run_figures
 from musv.metrics import compute_metrics
+from musv.plots import NAMED_UP_TO, vessel_label
 from musv.report import render_report, unit_of, write_report
 from musv.scenario import parse_scenario
 from musv.simulate import simulate
@@ -362,3 +363,18 @@ def test_outputs_of_legs_currents_and_moving_obstacles(tmp_path):
     for needed in ("Mission legs", "line_abreast", "Current", "(0, 0.1) m/s", "polygon",
                    "track of 2 waypoints", "Time limit"):
         assert needed in text, needed
+
+
+def test_a_large_fleet_shares_one_legend_entry():
+    # Each vessel named up to NAMED_UP_TO; beyond, a legend naming every one
+    # would fill the figure, so the vessels' lines share the first one's entry.
+    small = simulate(make_scenario([[0.0, 0.0], [0.0, 12.0]], target=(60, 0)))
+    assert [vessel_label(small, i, "planned") for i in range(2)] == ["USV1 planned", "USV2 planned"]
+    grid = [[12.0 * (i % 5), 12.0 * (i // 5)] for i in range(NAMED_UP_TO + 3)]
+    s = make_scenario(grid, target=(300, 20))
+    large = simulate(replace(s, simulation=replace(s.simulation, max_time=5.0)))
+    labels = [vessel_label(large, i) for i in range(large.positions.shape[1])]
+    assert labels[0] == f"USV1-USV{NAMED_UP_TO + 3}" and set(labels[1:]) == {None}
+    legend = plot_speeds(large).axes[0].get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == [f"USV1-USV{NAMED_UP_TO + 3} planned",
+                                                        "maximum speed"]

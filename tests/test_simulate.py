@@ -5,10 +5,14 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from helpers import make_scenario
 
+from musv.exceptions import MusvWarning
+from musv.fleet import FleetState
+from musv.guidance import Guidance
 from musv.scenario import SimulationSpec
-from musv.simulate import simulate
+from musv.simulate import LEVELS_LOGGED_UP_TO, simulate
 
 
 def _nomoto(scenario, **sim):
@@ -53,3 +57,27 @@ def test_projected_speed_reference_slows_a_turning_boat():
     projected = simulate(_nomoto(base, max_time=3.0, speed_reference="projected"))
     assert planned.actual_speed[-1, 0] > 0.9
     assert projected.actual_speed[-1, 0] < 0.1
+
+
+def test_a_large_fleet_logs_its_plans_but_not_every_stack_level():
+    # 150 vessels: L = 2 + 150 levels, 22 800 entries a step, above the limit;
+    # the per-level arrays would grow with the square of the fleet.
+    grid = [[15.0 * (i % 15), 15.0 * (i // 15)] for i in range(150)]
+    s = make_scenario(grid, target=(600, 60))
+    s = replace(s, simulation=replace(s.simulation, dt=1.0, max_time=3.0))
+    assert s.n_vessels * (2 + s.n_vessels) > LEVELS_LOGGED_UP_TO
+    with pytest.warns(MusvWarning, match="no per-level columns"):
+        log = simulate(s)
+    assert log.n_steps == 4 and log.labels == ()
+    assert log.task_velocity.shape == (4, 150, 0, 2) and log.active.shape == (4, 150, 0)
+    # The plans are those of the guidance with every level kept.
+    g = Guidance.from_scenario(s)
+    fleet = FleetState(log.positions[0], log.actual_heading[0], log.actual_speed[0], time=0.0)
+    full, _ = g.step(fleet, g.initial_memory(fleet))
+    assert np.array_equal(log.velocity[0], full.velocity)
+    assert full.task_velocity.shape == (150, len(g.labels), 2)
+
+
+def test_a_small_fleet_logs_every_stack_level():
+    log = simulate(make_scenario([[0.0, 0.0], [0.0, 12.0]], target=(200, 0)))
+    assert log.task_velocity.shape[2] == len(log.labels) == 2 + 2 + 0

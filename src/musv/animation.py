@@ -33,7 +33,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from musv.exceptions import MusvWarning  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.obstacles import spec_moves  # noqa: E402
-from musv.plots import COLOURS, draw_obstacle, formation_order  # noqa: E402
+from musv.plots import COLOURS, draw_obstacle, formation_order, vessel_label  # noqa: E402
 
 #: Default number of frames at most: with 12 frames a second, a ten-second clip.
 MAX_FRAMES = 120
@@ -196,10 +196,10 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
     loops = [np.append(order, order[0]) for order in map(formation_order, log.leg_offsets)]
     outline, = ax.plot([], [], ":", color="black", lw=0.9, zorder=2, label="formation")
     tracks, marks = [], []
-    for i, name in enumerate(log.vessel_names):
+    for i in range(len(log.vessel_names)):
         c = COLOURS[i % len(COLOURS)]
         tracks.append(ax.plot([], [], "-", color=c, lw=1.1, zorder=2)[0])
-        marks.append(ax.plot([], [], "o", color=c, ms=5, zorder=3, label=name)[0])
+        marks.append(ax.plot([], [], "o", color=c, ms=5, zorder=3, label=vessel_label(log, i))[0])
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9,
                     bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9})
     ax.legend(loc="lower right", fontsize=7, ncol=2)

@@ -26,7 +26,7 @@ from musv.geometry import FloatArray  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.metrics import formation_errors  # noqa: E402
 from musv.paper import SNAPSHOT_EVERY  # noqa: E402
-from musv.plots import COLOURS, plot_paths, plot_separation, plot_speed  # noqa: E402
+from musv.plots import COLOURS, plot_paths, plot_separation, plot_speed, vessel_label  # noqa: E402
 from musv.scenario import Scenario  # noqa: E402
 
 #: Formats every figure is written in: PNG to look at and embed, SVG to print or edit.
@@ -98,12 +98,12 @@ def plot_speeds(log: SimLog, *, ax: Axes | None = None, title: str | None = None
     """
     fig, ax = _axes(ax, (8.0, 3.6))
     planned = log.speed
-    for i, name in enumerate(log.vessel_names):
+    for i in range(len(log.vessel_names)):
         c = COLOURS[i % len(COLOURS)]
-        ax.plot(log.time, planned[:, i], "-", color=c, lw=1.0, label=f"{name} planned")
+        ax.plot(log.time, planned[:, i], "-", color=c, lw=1.0, label=vessel_label(log, i, "planned"))
         if log.model != "kinematic":
             ax.plot(log.time, log.actual_speed[:, i], "--", color=c, lw=0.7, alpha=0.8,
-                    label=f"{name} actual")
+                    label=vessel_label(log, i, "actual"))
     v_max = float(np.max(log.v_max))
     ax.axhline(v_max, ls="--", color="red", lw=1.0, label="maximum speed")
     top = max(float(planned.max()), float(log.actual_speed.max()), v_max)
@@ -129,8 +129,9 @@ def plot_formation_error(log: SimLog, *, ax: Axes | None = None,
     """
     fig, ax = _axes(ax, (7.0, 3.6))
     err = formation_errors(log)
-    for i, name in enumerate(log.vessel_names):
-        ax.plot(log.time, err[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=0.9, label=name)
+    for i in range(len(log.vessel_names)):
+        ax.plot(log.time, err[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=0.9,
+                label=vessel_label(log, i))
     ax.plot(log.time, err.mean(axis=1), "-", color="black", lw=1.6, label="fleet mean")
     _time_limits(ax, log)
     ax.set_ylim(0.0, None)
@@ -163,8 +164,9 @@ def plot_obstacle_clearance(log: SimLog, *, ax: Axes | None = None,
     """
     fig, ax = _axes(ax, (7.0, 3.6))
     clear = obstacle_clearance(log)
-    for i, name in enumerate(log.vessel_names):
-        ax.plot(log.time, clear[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0, label=name)
+    for i in range(len(log.vessel_names)):
+        ax.plot(log.time, clear[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0,
+                label=vessel_label(log, i))
     ax.axhline(0.0, color="0.35", lw=1.0, label="obstacle boundary")
     margins = np.array([float(o["influence_radius"]) for o in log.obstacle_specs])
     if margins.size and np.allclose(margins, margins[0]) and margins[0] > 0:

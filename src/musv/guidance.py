@@ -145,13 +145,17 @@ class Guidance:
         return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0])
 
     def step(
-        self, fleet: FleetState, memory: GuidanceMemory
+        self, fleet: FleetState, memory: GuidanceMemory, *, levels: bool = True
     ) -> tuple[GuidanceOutput, GuidanceMemory]:
         """Plan every vessel's velocity for this instant.
 
         Args:
             fleet: positions (and headings, speeds) now.
             memory: from :meth:`initial_memory` or the previous step.
+            levels: also return each stack level's velocity, contribution,
+                activity and bound factor. Without them (a large fleet: they
+                take N x L entries, with L = 2 + M + N) those four arrays have
+                no level columns and ``labels`` is empty; the plan is the same.
 
         Returns:
             The plan, and the memory to pass to the next call.
@@ -161,18 +165,19 @@ class Guidance:
                                count=np.sum(memory.instance >= 0, axis=-1)[None],
                                heading=memory.heading[None])
         p, m = plan(batch, fleet.positions[None], fleet.headings[None], fleet.speeds[None],
-                    fleet.time, engine_memory, diagnostics=True)
+                    fleet.time, engine_memory, diagnostics=levels)
         m = m.tidy()  # unused slots read -1 / NaN
+        n = fleet.positions.shape[0]
         out = GuidanceOutput(
             velocity=p.velocity[0],
             heading=p.heading[0],
             speed=p.speed[0],
             unbounded_velocity=p.unbounded_velocity[0],
-            task_velocity=p.task_velocity[0],
-            contribution=p.contribution[0],
-            active=p.active[0],
-            scale=p.scale[0],
-            labels=self.labels,
+            task_velocity=p.task_velocity[0] if levels else np.zeros((n, 0, 2)),
+            contribution=p.contribution[0] if levels else np.zeros((n, 0, 2)),
+            active=p.active[0] if levels else np.zeros((n, 0), dtype=bool),
+            scale=p.scale[0] if levels else np.zeros((n, 0)),
+            labels=self.labels if levels else (),
             leg=memory.leg,
             left_out=p.left_out[0].copy(),
         )

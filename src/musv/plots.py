@@ -24,6 +24,21 @@ from musv.obstacles import spec_moves  # noqa: E402
 
 COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
            "tab:red", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+#: Fleets up to this size get a legend entry per vessel; a larger one's vessel
+#: lines share one entry (a legend naming 150 vessels would fill the figure).
+NAMED_UP_TO = 12
+
+
+def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:
+    """Legend label of vessel ``i``'s line (``what``: e.g. ``"planned"``), or None
+    when a large fleet's lines share the first one's entry."""
+    if len(log.vessel_names) <= NAMED_UP_TO:
+        name = log.vessel_names[i]
+    elif i == 0:
+        name = f"{log.vessel_names[0]}-{log.vessel_names[-1]}"
+    else:
+        return None
+    return f"{name} {what}".strip()
 
 
 def _axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
@@ -52,9 +67,9 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     for k in [*range(0, log.n_steps, max(1, formation_every)), log.n_steps - 1]:
         loop = loops[int(log.leg[k])]  # the outline of the leg's own formation
         ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1)
-    for i, name in enumerate(log.vessel_names):
+    for i in range(len(log.vessel_names)):
         c = COLOURS[i % len(COLOURS)]
-        ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=name, zorder=2)
+        ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=vessel_label(log, i), zorder=2)
         ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
     for k, o in enumerate(log.obstacle_specs):
         draw_obstacle(ax, o, log.obstacle_centres[:, k])
@@ -144,8 +159,9 @@ def plot_separation(log: SimLog, *, safe_distance: float | None = None, ax: Axes
     n = p.shape[1]
     d[:, np.arange(n), np.arange(n)] = np.inf
     nearest = d.min(axis=2)
-    for i, name in enumerate(log.vessel_names):
-        ax.plot(log.time, nearest[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0, label=name)
+    for i in range(n):
+        ax.plot(log.time, nearest[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0,
+                label=vessel_label(log, i))
     if safe_distance is not None:
         ax.axhline(safe_distance, ls="--", color="red", lw=1.0, label="safe distance")
     ax.set_xlabel("time [s]")

@@ -41,6 +41,11 @@ from musv.scenario.schema import Scenario
 #: ``progress(time_s, max_time_s)``, called every step when given.
 ProgressFn = Callable[[float, float], None]
 
+#: Largest fleet x stack levels (L = 2 + M + N) per step whose every level the log keeps
+#: (task velocities, contributions, activity): about 0.7 MB a step at the limit. A
+#: larger fleet's log has no level columns (see :func:`simulate`).
+LEVELS_LOGGED_UP_TO = 20_000
+
 _RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
              "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
              "command", "obstacle_distance", "obstacle_centres", "leg")
@@ -82,9 +87,21 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     Pure apart from the optional ``progress`` callback. A ``KeyboardInterrupt``
     during the run ends it early: the log returned holds every completed step
     and has ``interrupted=True``.
+
+    The log keeps every stack level of every vessel (``task_velocity``,
+    ``contribution``, ``active``) while the fleet has at most
+    :data:`LEVELS_LOGGED_UP_TO` vessels x levels; a larger fleet's log has no
+    level columns and empty ``labels`` (with a ``MusvWarning``): those arrays
+    grow with the square of the fleet, 34 MB a step for 1000 vessels.
     """
     sim = scenario.simulation
     guidance = Guidance.from_scenario(scenario)
+    levels = scenario.n_vessels * len(guidance.labels) <= LEVELS_LOGGED_UP_TO
+    if not levels:
+        warnings.warn(f"{scenario.name}: {scenario.n_vessels} vessels x {len(guidance.labels)} stack "
+                      f"levels is more than the log keeps per step ({LEVELS_LOGGED_UP_TO}); the log "
+                      "has no per-level columns (task velocities, contributions, active levels)",
+                      MusvWarning, stacklevel=2)
     model = vessel_model(scenario)
     kinematic = isinstance(model, KinematicModel)
     integrate = euler_step if kinematic else rk4_step
@@ -121,7 +138,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
             if memory is None:
                 memory = guidance.initial_memory(fleet)
             if plan is None or k % sim.guidance_every == 0:
-                plan, memory = guidance.step(fleet, memory)
+                plan, memory = guidance.step(fleet, memory, levels=levels)
                 if plan.left_out is not None and plan.left_out.any() and not warned:
                     warned = True
                     warnings.warn(
@@ -185,7 +202,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         method=scenario.guidance.method,
         model=sim.model,
         vessel_names=tuple(v.name for v in scenario.vessels),
-        labels=guidance.labels,
+        labels=guidance.labels if levels else (),
         command_names=tuple(model.command_names),
         goals=goals,
         waypoints=scenario.waypoints(),
