@@ -454,12 +454,13 @@ def run_sweep(
     where = ("this process" if scheduler is None and workers == 0 else
              f"the Dask cluster at {scheduler}" if scheduler else f"a Dask LocalCluster of {workers} "
              "worker process(es)")
+    plans = plan_runs(spec, todo)  # before any cluster starts: a bad draw fails fast
+    how = " (kinematic: stepped together in compiled batches)" if stepped_together(spec, plans) else ""
     report(f"sweep {spec.name}: {spec.n_runs} runs ({spec.n_points} grid point(s) x {spec.samples} "
-           f"sample(s)); {len(finished)} already in {table.path}; running {len(todo)} on {where}")
+           f"sample(s)); {len(finished)} already in {table.path}; running {len(todo)} on {where}{how}")
     errors: list[str] = []
     ran = 0
     if todo:
-        plans = plan_runs(spec, todo)  # before any cluster starts: a bad draw fails fast
         progress = Progress(spec.n_runs, len(finished), len(todo), report, progress_every)
 
         def record(result: RunResult) -> None:
