@@ -286,10 +286,10 @@ def kinematic_batches(scenarios: Sequence[Scenario]) -> tuple[list[list[int]], l
     return list(groups.values()), refused
 
 
-def _check(scenario: Scenario, first: Scenario) -> None:
+def _check(scenario: Scenario, first_traits: dict[str, tuple]) -> None:
     problems = kinematic_problems(scenario)
-    mine, theirs = batch_traits(scenario), batch_traits(first)
-    problems += [f"{name} unlike the first scenario's" for name in mine if mine[name] != theirs[name]]
+    mine = batch_traits(scenario)
+    problems += [f"{name} unlike the first scenario's" for name in mine if mine[name] != first_traits[name]]
     if problems:
         raise ValueError(f"scenario {scenario.name!r} cannot run in a kinematic batch: "
                          + "; ".join(problems))
@@ -298,10 +298,10 @@ def _check(scenario: Scenario, first: Scenario) -> None:
 def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> RunSummary:
     """Run every scenario to arrival with the kinematic vessel; one summary row each.
 
-    The scenarios must share the vessel count, the behaviours and their order,
-    the obstacle shapes and the ``[simulation]`` settings (they are usually
-    perturbations of one base scenario); they may differ in start positions,
-    goals, obstacle placement, gains and safe distances.
+    The scenarios must share what :func:`batch_traits` lists (they are
+    usually perturbations of one base scenario) and be free of
+    :func:`kinematic_problems`; they may differ in start positions, goals,
+    obstacle placement, gains and safe distances.
 
     Args:
         scenarios: B scenarios.
@@ -312,8 +312,9 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
     if not scenarios:
         raise ValueError("no scenarios to run")
     first = scenarios[0]
+    first_traits = batch_traits(first)
     for s in scenarios:
-        _check(s, first)
+        _check(s, first_traits)
     guidances = [Guidance.from_scenario(s) for s in scenarios]
     spec = first.guidance
     batch = Batch.pack([g.tasks for g in guidances], np.stack([g.v_max for g in guidances]),

@@ -287,11 +287,11 @@ def _check_workers(client: Any, report: Report) -> None:
                       "rows may differ from a local run", MusvWarning, stacklevel=2)
 
 
-def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings],
-                    record: Callable[[RunResult], None]) -> list[str]:
+def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings], record: Callable[[RunResult], None],
+                    kinematic: bool) -> list[str]:
     # Simulated runs one at a time (a Ctrl-C stops at the run it reached);
     # compiled kinematic runs in batches, recorded batch by batch.
-    size = auto_batch(len(plans), 1, kinematic=True) if stepped_together(spec, plans) else 1
+    size = auto_batch(len(plans), 1, kinematic=True) if kinematic else 1
     for first in range(0, len(plans), size):
         for result in execute_runs(spec, plans[first:first + size]):
             if result.interrupted:  # simulate() swallowed the Ctrl-C: pass it on
@@ -301,14 +301,14 @@ def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings],
 
 
 def _run_on_dask(spec: SweepSpec, plans: Sequence[RunSettings], record: Callable[[RunResult], None],
-                 client: Any, batch: int | None, report: Report) -> list[str]:
+                 client: Any, batch: int | None, report: Report, kinematic: bool) -> list[str]:
     """Submit ``plans`` in batches, a bounded number in flight; return the errors of lost batches."""
     from distributed import as_completed
 
     if not client.nthreads():
         client.wait_for_workers(1)  # an existing cluster may still be scaling up
     threads = max(1, sum(client.nthreads().values()))
-    size = batch or auto_batch(len(plans), threads, stepped_together(spec, plans))
+    size = batch or auto_batch(len(plans), threads, kinematic)
     queue = deque(plans[i:i + size] for i in range(0, len(plans), size))
     remote_spec = client.scatter(spec, broadcast=True, hash=False)
     in_flight: dict[Any, Sequence[RunSettings]] = {}
@@ -455,7 +455,8 @@ def run_sweep(
              f"the Dask cluster at {scheduler}" if scheduler else f"a Dask LocalCluster of {workers} "
              "worker process(es)")
     plans = plan_runs(spec, todo)  # before any cluster starts: a bad draw fails fast
-    how = " (kinematic: stepped together in compiled batches)" if stepped_together(spec, plans) else ""
+    kinematic = stepped_together(spec, plans)
+    how = " (kinematic: stepped together in compiled batches)" if kinematic else ""
     report(f"sweep {spec.name}: {spec.n_runs} runs ({spec.n_points} grid point(s) x {spec.samples} "
            f"sample(s)); {len(finished)} already in {table.path}; running {len(todo)} on {where}{how}")
     errors: list[str] = []
@@ -471,10 +472,10 @@ def run_sweep(
 
         with table:
             if scheduler is None and workers == 0:
-                errors = _run_in_process(spec, plans, record)
+                errors = _run_in_process(spec, plans, record, kinematic)
             else:
                 with dask_client(scheduler, workers, report) as client:
-                    errors = _run_on_dask(spec, plans, record, client, batch, report)
+                    errors = _run_on_dask(spec, plans, record, client, batch, report, kinematic)
     rows = []
     if table.path.exists():
         table.rewrite_sorted()
