@@ -19,9 +19,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from musv.engine.addresses import address_table
 from musv.engine.neighbours import FRAME_SIZE, table_size
 from musv.engine.plan import (
     BOUNDED,
+    BY_ADDRESS,
     COMPENSATE,
     MAX_NEIGHBOURS,
     MAX_OBSTACLES,
@@ -29,6 +31,7 @@ from musv.engine.plan import (
     PROJECTION,
     RULE,
     plan_batch,
+    plan_batch_by_address,
     plan_batch_serial,
 )
 from musv.geometry import FloatArray
@@ -285,6 +288,7 @@ class Workspace:
         self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
         self.shapes = ((b, n, 2), (b, n))
         self._kept: list[_Kept | None] = [None, None]
+        self._not_by_address: Batch | None = None  # a batch whose arrays address_table refused
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""
@@ -305,8 +309,9 @@ class Workspace:
             self.left_out, *(diagnostics or self.no_diagnostics), batch.max_levels, 1]
 
     def kept(self, batch: Batch, memory: Memory) -> _Kept | None:
-        """What :func:`plan` keeps for a call of ``batch`` without diagnostics that reads
-        ``memory``, one of :attr:`memories` (None for any other memory).
+        """What :func:`plan` keeps for a one-thread call of ``batch`` without diagnostics
+        that reads ``memory``, one of :attr:`memories` (None for any other memory, or if
+        an array of the batch cannot be passed by address).
 
         A small fleet's step costs a few microseconds, and gathering 30
         attributes or building a dataclass a measurable part of one.
@@ -318,31 +323,46 @@ class Workspace:
         else:
             return None
         kept = self._kept[i]
-        if kept is None or kept.batch is not batch:
-            new = self.memories[1 - i]
-            kept = self._kept[i] = _Kept(
-                batch, new, self.arguments(batch, memory, new),
-                Plan(self.velocity, new.heading, self.speed, self.unbounded, self.left_out))
+        if kept is not None and kept.batch is batch:
+            return kept
+        if batch is self._not_by_address:
+            return None
+        new = self.memories[1 - i]
+        full = self.arguments(batch, memory, new)
+        # All but v_max, hold_speed and the counts, in BY_ADDRESS's order.
+        first = N_VARYING + 1
+        table = address_table(full[first:first + 6] + full[first + 7:-2], BY_ADDRESS)
+        if table is None:
+            self._not_by_address = batch
+            return None
+        kept = self._kept[i] = _Kept(
+            batch, new, full, [*full[:first], full[first + 6], full[-2], table],
+            Plan(self.velocity, new.heading, self.speed, self.unbounded, self.left_out))
         return kept
 
 
 class _Kept:
     """A :class:`Workspace`'s record of the calls that read one of its memories.
 
-    ``entry`` is the serial planner's compiled code for ``args`` once Numba's
-    dispatcher has checked their types, and ``obstacles`` the caller's
-    obstacles tuple at that check (None: packed by the batch). The dispatcher
-    works out every argument's type on every call, a measurable part of a
-    small fleet's step; of ``args`` only the state and the obstacles change,
-    :func:`plan` gives the state one type, and the batch packs its obstacles
-    with one type, so later calls go straight to ``entry`` unless the
-    obstacles come from elsewhere than at the check.
+    ``args`` are the arguments of the planner's by-address entry
+    (:func:`musv.engine.plan.plan_batch_by_address`): of the ~30 arrays that
+    stay put from call to call, its table holds the addresses, so that Numba
+    converts one array for them instead of each (:mod:`musv.engine.addresses`);
+    ``arrays`` are the planner's whole argument list, kept to keep those arrays
+    alive as long as the table. ``entry`` is that entry's compiled code once
+    Numba's dispatcher has checked the arguments' types, and ``obstacles``
+    the caller's obstacles tuple at that check (None: packed by the batch).
+    The dispatcher works out every argument's type on every call, a
+    measurable part of a small fleet's step; of ``args`` only the state and
+    the obstacles change, :func:`plan` gives the state one type, and the batch
+    packs its obstacles with one type, so later calls go straight to
+    ``entry`` unless the obstacles come from elsewhere than at the check.
     """
 
-    __slots__ = ("batch", "new", "args", "plan", "entry", "obstacles")
+    __slots__ = ("batch", "new", "arrays", "args", "plan", "entry", "obstacles")
 
-    def __init__(self, batch: Batch, new: Memory, args: list, plan: Plan) -> None:
-        self.batch, self.new, self.args, self.plan = batch, new, args, plan
+    def __init__(self, batch: Batch, new: Memory, arrays: list, args: list, plan: Plan) -> None:
+        self.batch, self.new, self.arrays, self.args, self.plan = batch, new, arrays, args, plan
         self.entry: Callable[..., None] | None = None
         self.obstacles: tuple[np.ndarray, ...] | None = None
 
@@ -371,7 +391,8 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     ws = workspace or Workspace(batch)
     vector_shape, scalar_shape = ws.shapes
     b, n = scalar_shape
-    kept = None if diagnostics else ws.kept(batch, memory)
+    serial = b * n <= PARALLEL_ABOVE
+    kept = ws.kept(batch, memory) if serial and not diagnostics else None
     if kept is not None:
         new, args = kept.new, kept.args
     else:
@@ -385,21 +406,22 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
             args = ws.arguments(batch, memory, new)
     args[0], args[1], args[2] = _state(positions, headings, speeds, vector_shape, scalar_shape)
     args[3], args[4], args[5], args[6], args[7] = obstacles or batch.obstacles_at(time)
-    if b * n > PARALLEL_ABOVE:
+    if kept is not None:
+        if kept.entry is not None and obstacles is kept.obstacles:
+            kept.entry(*args)
+        else:
+            plan_batch_by_address(*args)  # checks the types; compiles, or loads from the cache, once
+            signature = tuple(plan_batch_by_address.typeof_pyval(a) for a in args)
+            kept.entry, kept.obstacles = plan_batch_by_address.get_overload(signature), obstacles
+        return kept.plan, new
+    if serial:
+        plan_batch_serial(*args)
+    else:
         args[-1] = 8 * numba.get_num_threads()
         plan_batch(*args)
-    elif kept is not None and kept.entry is not None and obstacles is kept.obstacles:
-        kept.entry(*args)
-    else:
-        plan_batch_serial(*args)  # checks the types; compiles, or loads from the cache, once
-        if kept is not None:
-            signature = tuple(plan_batch_serial.typeof_pyval(a) for a in args)
-            kept.entry, kept.obstacles = plan_batch_serial.get_overload(signature), obstacles
     if diagnostics:
         return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib,
                     d_active, d_scale), new
-    if kept is not None:
-        return kept.plan, new
     return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
 
 

@@ -55,6 +55,7 @@ import numpy as np
 from numba import prange
 
 from musv.compiled import kernel
+from musv.engine.addresses import view1, view2, view3, view4
 from musv.engine.neighbours import BUILT, NX, NY, X0, Y0, bucket, build_grid, obstacle_candidates
 from musv.geometry import atan2
 from musv.nsb.fusion import WEIGHTED, project_step
@@ -594,3 +595,45 @@ def plan_batch_serial(pos, head, spd, shapes, circles, obs_vel, poly, poly_index
                  prev_heading, nb_id_in, nb_onset_in, nb_count_in, nb_id_out, nb_onset_out, nb_count_out,
                  start, order, frame, cand, n_cand, out_vel, out_heading, out_speed, out_unbounded,
                  out_left_out, d_task, d_contrib, d_active, d_scale, work)
+
+
+#: What :func:`plan_batch_by_address` reads from its table, in order: name,
+#: dtype and dimensions of :func:`plan_batch_serial`'s arguments from ``goals``
+#: to ``d_scale``, less ``hold_speed`` (a number).
+BY_ADDRESS = (
+    ("goals", np.float64, 3), ("offsets", np.float64, 3), ("stack", np.int64, 1),
+    ("gains", np.float64, 3), ("vessel_safe", np.float64, 1), ("options", np.int64, 1),
+    ("prev_heading", np.float64, 2), ("nb_id_in", np.int64, 3), ("nb_onset_in", np.float64, 3),
+    ("nb_count_in", np.int64, 2), ("nb_id_out", np.int64, 3), ("nb_onset_out", np.float64, 3),
+    ("nb_count_out", np.int64, 2), ("start", np.uint32, 2), ("order", np.uint32, 2),
+    ("frame", np.float64, 2), ("cand", np.int32, 3), ("n_cand", np.int32, 2), ("centre", np.float64, 2),
+    ("out_vel", np.float64, 3), ("out_heading", np.float64, 2), ("out_speed", np.float64, 2),
+    ("out_unbounded", np.float64, 3), ("out_left_out", np.int64, 2), ("d_task", np.float64, 4),
+    ("d_contrib", np.float64, 4), ("d_active", np.bool_, 3), ("d_scale", np.float64, 3),
+)
+
+
+@kernel
+def plan_batch_by_address(pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max, hold_speed,
+                          max_levels, table):
+    """:func:`plan_batch_serial` with the arguments that stay put from call to call
+    passed by address (:mod:`musv.engine.addresses`, layout :data:`BY_ADDRESS`:
+    array k of the table is the k-th of them, in the order of the call below).
+
+    ``v_max`` is passed as itself: a batch keeps it read-only, and a view of it
+    by address would be writeable, another type, and so another compilation
+    of the whole planner.
+    """
+    f8, i8, u4, i4 = np.float64, np.int64, np.uint32, np.int32
+    plan_batch_serial(
+        pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max,
+        view3(table, 0, f8), view3(table, 1, f8), view1(table, 2, i8), view3(table, 3, f8),
+        view1(table, 4, f8), view1(table, 5, i8), hold_speed,
+        view2(table, 6, f8), view3(table, 7, i8), view3(table, 8, f8), view2(table, 9, i8),
+        view3(table, 10, i8), view3(table, 11, f8), view2(table, 12, i8),
+        view2(table, 13, u4), view2(table, 14, u4), view2(table, 15, f8), view3(table, 16, i4),
+        view2(table, 17, i4), view2(table, 18, f8),
+        view3(table, 19, f8), view2(table, 20, f8), view2(table, 21, f8), view3(table, 22, f8),
+        view2(table, 23, i8),
+        view4(table, 24, f8), view4(table, 25, f8), view3(table, 26, np.bool_), view3(table, 27, f8),
+        max_levels, np.int64(1))
