@@ -104,16 +104,20 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
         h = bucket(cell_of(pos[i, 0] - ox, cell), cell_of(pos[i, 1] - oy, cell), fx, fy, mask)
         buckets[i] = h
         start[h + 1] += 1
+    # start[h + 1] becomes where bucket h begins, the running sum kept in a
+    # register (adding into the array would chain every sum through a store).
+    total = 0
     for h in range(used):
-        start[h + 1] += start[h]
+        count = start[h + 1]
+        start[h + 1] = total
+        total += count
     for i in range(n):
+        # start[h + 1] is the next free place of bucket h; it ends where h ends,
+        # that is where h + 1 begins, and start[0] stays 0.
         h = buckets[i]
-        # start[h] is the next free place of bucket h; it ends as the start of h + 1
-        order[start[h]] = i
-        start[h] += 1
-    for h in range(used, 0, -1):
-        start[h] = start[h - 1]
-    start[0] = 0
+        place = start[h + 1]
+        order[place] = i
+        start[h + 1] = place + 1
 
 
 @kernel
