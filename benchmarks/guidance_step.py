@@ -3,10 +3,12 @@
 Prints:
 
 * ns per vessel-step of one guidance step (target reaching, formation and
-  collision avoidance active, random obstacles) for fleets of N vessels, the
+  collision avoidance active, random obstacles) for fleets of N vessels; the
   ORCA step of the ``pyrvo`` package (RVO2, an optional benchmark
-  dependency: ``pip install pyrvo``) on the same N, their ratio, and the
-  peak memory of the process so far;
+  dependency: ``pip install pyrvo``) on the same fleet, once with the agents
+  alone and once with the fleet's obstacles too, each with its ratio to
+  musv's step, and the cores ORCA kept busy; and the peak memory of the
+  process so far;
 * µs per guidance step of one 5-vessel fleet, called from Python and inside
   the compiled run loop (paper condition 1, ANSB);
 * ns per vessel-step of batches of 1000 and 10 000 five-vessel fleets;
@@ -44,6 +46,9 @@ from musv.tasks import TASK_TYPES
 
 #: Each step timing is the best of this many rounds (the machine's other load only slows a round).
 ROUNDS = 5
+#: Sides of the polygon that stands for a circular obstacle in ORCA's step
+#: (within 2 % of the radius; 8 to 16 sides time alike, 32 some 25 % slower).
+ORCA_SIDES = 16
 CONDITION1 = Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "condition1.toml"
 
 
@@ -120,14 +125,20 @@ def time_engine(n: int, repeat: int, part: str = "all") -> float:
     return best_of(step, repeat)
 
 
-def time_orca(n: int, repeat: int) -> float | None:
-    """Seconds per ORCA step (pyrvo) for the same fleet, or None without pyrvo."""
+def time_orca(n: int, repeat: int, obstacles: bool) -> tuple[float, float] | None:
+    """Seconds per ORCA step (pyrvo) for the same fleet, and the cores it kept busy
+    meanwhile (CPU time over wall time), or None without pyrvo.
+
+    ``obstacles``: also give ORCA the fleet's obstacles, each circle as the
+    regular polygon of :data:`ORCA_SIDES` sides around it (RVO2 takes polygons).
+    """
     try:
         import pyrvo
     except ImportError:
         return None
     scenario, pos, _, _ = random_fleet(n)
-    # time step, neighbour distance, max neighbours, time horizons, radius, max speed
+    # time step, neighbour distance, max neighbours, time horizons (vessels,
+    # obstacles), radius (two vessels touch at the 5 m safe distance), max speed
     sim = pyrvo.RVOSimulator(1.0, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
     goal = np.asarray(scenario.target)
     for p in pos:
@@ -136,8 +147,17 @@ def time_orca(n: int, repeat: int) -> float | None:
         d = goal - p
         v = 1.5 * d / np.linalg.norm(d)
         sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
+    if obstacles:
+        angles = 2.0 * np.pi * np.arange(ORCA_SIDES) / ORCA_SIDES  # counter-clockwise, as RVO2 wants
+        for o in scenario.obstacles:
+            r = o.radius / np.cos(np.pi / ORCA_SIDES)  # the polygon's sides touch the circle
+            sim.add_obstacle([(float(o.centre[0] + r * np.cos(a)), float(o.centre[1] + r * np.sin(a)))
+                              for a in angles])
+        sim.process_obstacles()
     sim.do_step()  # warm-up
-    return best_of(sim.do_step, repeat)
+    cpu0, t0 = time.process_time(), time.perf_counter()
+    best = best_of(sim.do_step, repeat)
+    return best, (time.process_time() - cpu0) / (time.perf_counter() - t0)
 
 
 def time_batch(n_fleets: int, repeat: int) -> float:
@@ -209,15 +229,24 @@ def main() -> None:
     print(f"one 5-vessel fleet: {single * 1e6:.1f} us per guidance step called from Python, "
           f"{in_loop * 1e6:.2f} us per step in the compiled run loop (condition 1, ANSB)", flush=True)
 
-    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA ns/vessel-step':>20} {'ORCA/musv':>10} "
-          f"{'peak MB':>9}", flush=True)
+    print("ORCA: pyrvo's step on the same fleet, agents only and with the fleet's obstacles; "
+          "'ORCA/musv' is ORCA's time over musv's (whose step always has them)", flush=True)
+    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA agents only':>17} {'ORCA/musv':>10} "
+          f"{'ORCA + obstacles':>17} {'ORCA/musv':>10} {'ORCA cores':>11} {'peak MB':>9}", flush=True)
     for n in args.sizes:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
         t_musv = time_engine(n, repeat)
-        t_orca = time_orca(n, max(1, repeat // 5))
-        orca = f"{t_orca / n * 1e9:20.0f}" if t_orca is not None else f"{'(no pyrvo)':>20}"
-        ratio = f"{t_orca / t_musv:10.1f}" if t_orca else f"{'':>10}"
-        print(f"{n:8d} {t_musv / n * 1e9:20.1f} {orca} {ratio} {peak_memory_mb():9.0f}", flush=True)
+        row = f"{n:8d} {t_musv / n * 1e9:20.1f}"
+        cores = []
+        for with_obstacles in (False, True):
+            orca = time_orca(n, max(1, repeat // 5), with_obstacles)
+            if orca is None:
+                row += f" {'(no pyrvo)':>17} {'':>10}"
+                continue
+            row += f" {orca[0] / n * 1e9:17.0f} {orca[0] / t_musv:10.1f}"
+            cores.append(orca[1])
+        row += f" {max(cores):11.2f}" if cores else f" {'':>11}"
+        print(f"{row} {peak_memory_mb():9.0f}", flush=True)
 
     if args.breakdown:
         n = args.breakdown
