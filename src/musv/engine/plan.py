@@ -33,8 +33,12 @@ what else is in the batch, nor on the number of threads.
 
 Small batches are planned on one thread (:func:`plan_batch_serial`), large
 ones on every core (:func:`plan_batch`); the two differ only in the loop
-over vessels. A process that plans only small batches never starts Numba's
-thread pool, so it can fork worker processes safely.
+over vessels. :func:`plan_batch_by_address` is the serial one with the
+arrays that stay put from call to call passed by address, for the calls of a
+:class:`musv.engine.batch.Workspace` (a small fleet's step is short enough
+for Numba's conversion of each array argument to count). A process that
+plans only small batches never starts Numba's thread pool, so it can fork
+worker processes safely.
 
 Other vessels are found by a dense loop for small fleets and on a grid
 (:mod:`musv.engine.neighbours`) for large ones; each vessel keeps at most
