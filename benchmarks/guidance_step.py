@@ -16,7 +16,7 @@ Prints:
   to arrival).
 
 Run: ``python benchmarks/guidance_step.py [--sizes 5 100 1000 10000 100000] [--runs 10000]
-[--threads 1]``.
+[--threads 1] [--orca-sides 16]``.
 Not a test: numbers depend on the machine; docs/performance.md records them
 with the machine they came from. The first call of each kernel compiles it
 (or loads it from Numba's cache); every figure is taken after a warm-up, and
@@ -46,8 +46,8 @@ from musv.tasks import TASK_TYPES
 
 #: Each step timing is the best of this many rounds (the machine's other load only slows a round).
 ROUNDS = 5
-#: Sides of the polygon that stands for a circular obstacle in ORCA's step
-#: (within 2 % of the radius; 8 to 16 sides time alike, 32 some 25 % slower).
+#: Sides of the polygon that stands for a circular obstacle in ORCA's step, by
+#: default (its corners 2 % out of the circle; ``--orca-sides`` to try others).
 ORCA_SIDES = 16
 CONDITION1 = Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "condition1.toml"
 
@@ -125,12 +125,12 @@ def time_engine(n: int, repeat: int, part: str = "all") -> float:
     return best_of(step, repeat)
 
 
-def time_orca(n: int, repeat: int, obstacles: bool) -> tuple[float, float] | None:
+def time_orca(n: int, repeat: int, obstacles: bool, sides: int = ORCA_SIDES) -> tuple[float, float] | None:
     """Seconds per ORCA step (pyrvo) for the same fleet, and the cores it kept busy
     meanwhile (CPU time over wall time), or None without pyrvo.
 
     ``obstacles``: also give ORCA the fleet's obstacles, each circle as the
-    regular polygon of :data:`ORCA_SIDES` sides around it (RVO2 takes polygons).
+    regular polygon of ``sides`` sides around it (RVO2 takes polygons).
     """
     try:
         import pyrvo
@@ -148,9 +148,9 @@ def time_orca(n: int, repeat: int, obstacles: bool) -> tuple[float, float] | Non
         v = 1.5 * d / np.linalg.norm(d)
         sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
     if obstacles:
-        angles = 2.0 * np.pi * np.arange(ORCA_SIDES) / ORCA_SIDES  # counter-clockwise, as RVO2 wants
+        angles = 2.0 * np.pi * np.arange(sides) / sides  # counter-clockwise, as RVO2 wants
         for o in scenario.obstacles:
-            r = o.radius / np.cos(np.pi / ORCA_SIDES)  # the polygon's sides touch the circle
+            r = o.radius / np.cos(np.pi / sides)  # the polygon's sides touch the circle
             sim.add_obstacle([(float(o.centre[0] + r * np.cos(a)), float(o.centre[1] + r * np.sin(a)))
                               for a in angles])
         sim.process_obstacles()
@@ -211,6 +211,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--breakdown", type=int, default=10_000, metavar="N",
                         help="also time a fleet of N with parts of the law switched off (0: skip)")
+    parser.add_argument("--orca-sides", type=int, default=ORCA_SIDES, metavar="K",
+                        help="sides of the polygon ORCA gets for each circular obstacle")
     parser.add_argument("--threads", type=int, default=0,
                         help="threads for the compiled engine (0: Numba's default, every core)")
     args = parser.parse_args()
@@ -229,21 +231,23 @@ def main() -> None:
     print(f"one 5-vessel fleet: {single * 1e6:.1f} us per guidance step called from Python, "
           f"{in_loop * 1e6:.2f} us per step in the compiled run loop (condition 1, ANSB)", flush=True)
 
-    print("ORCA: pyrvo's step on the same fleet, agents only and with the fleet's obstacles; "
-          "'ORCA/musv' is ORCA's time over musv's (whose step always has them)", flush=True)
-    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA agents only':>17} {'ORCA/musv':>10} "
-          f"{'ORCA + obstacles':>17} {'ORCA/musv':>10} {'ORCA cores':>11} {'peak MB':>9}", flush=True)
+    print("ORCA: pyrvo's step on the same fleet, agents only and with the fleet's obstacles "
+          f"({args.orca_sides}-gons), ns per vessel-step; 'ORCA/musv' is ORCA's time over musv's "
+          "(whose step always has the obstacles)", flush=True)
+    print(f"{'N':>8} {'musv ns/vessel-step':>20} {'ORCA, agents':>13} {'ORCA/musv':>10} "
+          f"{'ORCA, + obstacles':>18} {'ORCA/musv':>10} {'ORCA cores':>11} {'peak MB':>9}", flush=True)
     for n in args.sizes:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
         t_musv = time_engine(n, repeat)
         row = f"{n:8d} {t_musv / n * 1e9:20.1f}"
         cores = []
         for with_obstacles in (False, True):
-            orca = time_orca(n, max(1, repeat // 5), with_obstacles)
+            orca = time_orca(n, max(1, repeat // 5), with_obstacles, args.orca_sides)
             if orca is None:
-                row += f" {'(no pyrvo)':>17} {'':>10}"
+                row += f" {'(no pyrvo)':>{13 if not with_obstacles else 18}} {'':>10}"
                 continue
-            row += f" {orca[0] / n * 1e9:17.0f} {orca[0] / t_musv:10.1f}"
+            width = 18 if with_obstacles else 13
+            row += f" {orca[0] / n * 1e9:{width}.0f} {orca[0] / t_musv:10.1f}"
             cores.append(orca[1])
         row += f" {max(cores):11.2f}" if cores else f" {'':>11}"
         print(f"{row} {peak_memory_mb():9.0f}", flush=True)

@@ -3,7 +3,9 @@ and anything the compiled side would misread is refused."""
 
 from __future__ import annotations
 
+import copy
 import inspect
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -60,12 +62,23 @@ def test_a_table_refuses_what_the_compiled_side_would_misread():
 
 def test_the_planners_layout_names_its_arguments_in_order():
     params = list(inspect.signature(plan_batch_serial.py_func).parameters)
-    expected = params[params.index("goals"):params.index("d_scale") + 1]
+    expected = params[params.index("v_max"):params.index("d_scale") + 1]
     expected.remove("hold_speed")
     assert [name for name, _, _ in BY_ADDRESS] == expected
-    # and the by-address entry passes v_max and hold_speed as themselves
+    # and the by-address entry passes the state, the obstacles and hold_speed as themselves
     own = list(inspect.signature(plan_batch_by_address.py_func).parameters)
-    assert own == [*params[:params.index("goals")], "hold_speed", "max_levels", "table"]
+    assert own == [*params[:N_VARYING], "hold_speed", "max_levels", "table"]
+
+
+def test_the_by_address_entry_reads_array_k_as_the_layout_says():
+    # The entry's view calls are written out by hand: they must read table
+    # entries 0, 1, 2, ... in the order of the call, each with its layout's
+    # dimensions and dtype (a swap of two arrays of one type would compile).
+    source = inspect.getsource(plan_batch_by_address.py_func)
+    calls = re.findall(r"view(\d)\(table, (\d+), (\w+)\)", source)
+    short = {"f8": np.float64, "i8": np.int64, "u4": np.uint32, "i4": np.int32, "b1": np.bool_}
+    assert [int(k) for _, k, _ in calls] == list(range(len(BY_ADDRESS)))
+    assert [(short[d], int(nd)) for nd, _, d in calls] == [(d, nd) for _, d, nd in BY_ADDRESS]
 
 
 def test_plans_by_address_equal_plans_through_the_dispatcher():
@@ -79,7 +92,7 @@ def test_plans_by_address_equal_plans_through_the_dispatcher():
     ws = Workspace(batch)
     assert ws.order.size and ws.cand.size  # the grid is in use
     kept = ws.kept(batch, ws.memories[0])
-    assert kept is not None and len(kept.arrays) - N_VARYING - 4 == len(BY_ADDRESS)
+    assert kept is not None and len(kept.arrays) - N_VARYING - 3 == len(BY_ADDRESS)
     fast = fresh = Memory.initial(batch, np.zeros((2, 60)))
     pos = np.stack([s.initial_positions() for s in fleets])
     for _ in range(6):
@@ -106,3 +119,35 @@ def test_a_batch_that_cannot_go_by_address_plans_the_slow_way_alike():
     a, _ = plan(frozen, pos, head, spd, 0.0, ws.memories[0], workspace=ws)
     b, _ = plan(batch, pos, head, spd, 0.0, Memory.initial(batch, head))
     assert np.array_equal(a.velocity, b.velocity) and np.array_equal(a.heading, b.heading)
+
+
+def test_a_batch_with_other_dtypes_plans_the_slow_way_alike():
+    s = make_scenario([(0.0, 0.0), (3.0, 1.0), (6.0, -1.0)])
+    g = Guidance.from_scenario(s)
+    batch = Batch.pack([g.tasks], g.v_max)
+    other = replace(batch, goals=batch.goals.astype(np.float32))
+    ws = Workspace(other)
+    assert ws.kept(other, ws.memories[0]) is None
+    pos, head, spd = s.initial_positions()[None], np.zeros((1, 3)), np.full((1, 3), 0.5)
+    a, _ = plan(other, pos, head, spd, 0.0, ws.memories[0], workspace=ws)
+    b, _ = plan(batch, pos, head, spd, 0.0, Memory.initial(batch, head))
+    assert np.allclose(a.velocity, b.velocity, rtol=0, atol=1e-5)
+
+
+def test_a_copied_workspace_plans_into_its_own_arrays():
+    # The calls' records hold raw addresses: a deep copy (a checkpoint) must not
+    # keep them, or its plans would land in the original's buffers.
+    s = make_scenario([(0.0, 0.0), (3.0, 1.0), (6.0, -1.0)])
+    g = Guidance.from_scenario(s)
+    batch = Batch.pack([g.tasks], g.v_max)
+    ws = Workspace(batch)
+    pos, head, spd = s.initial_positions()[None], np.zeros((1, 3)), np.full((1, 3), 0.5)
+    memory = ws.memories[0]
+    for _ in range(3):
+        first, memory = plan(batch, pos, head, spd, 0.0, memory, workspace=ws)
+    expected = first.velocity.copy()
+    batch2, ws2, memory2 = copy.deepcopy((batch, ws, memory))
+    ws.velocity[:] = 0.0
+    got, _ = plan(batch2, pos, head, spd, 0.0, memory2, workspace=ws2)
+    assert got.velocity is ws2.velocity and np.array_equal(got.velocity, expected)
+    assert not ws.velocity.any()  # the original's buffers untouched

@@ -6,11 +6,12 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from musv.engine.neighbours import NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
+from musv.engine.neighbours import GRID_ABOVE, NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(33, 400), spread=st.sampled_from([1.0, 30.0, 1e3, 1e6]), seed=st.integers(0, 2**16))
+@given(n=st.integers(GRID_ABOVE + 1, 400), spread=st.sampled_from([1.0, 30.0, 1e3, 1e6]),
+       seed=st.integers(0, 2**16))
 def test_the_grid_lists_every_vessel_once_in_its_bucket_by_number(n, spread, seed):
     # spread 1e6 m: a bounding box of more cells than buckets, so the grid is hashed
     rng = np.random.default_rng(seed)

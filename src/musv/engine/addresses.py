@@ -1,10 +1,11 @@
 """Arrays passed to a compiled function by address: one small table instead of many arguments.
 
 Numba's entry point converts every array argument of a compiled function
-from its Python object on every call (about 0.08 µs an array here). The
-serial planner takes some thirty arrays, most of them a batch's constants
-and a workspace's buffers that stay where they are from call to call: for a
-5-vessel fleet, converting them costs more than planning it. A
+from its Python object on every call (about 0.05 µs an array here,
+docs/performance.md). The serial planner takes some thirty arrays, most of
+them a batch's constants and a workspace's buffers that stay where they are
+from call to call: for a 5-vessel fleet, converting them costs about as
+much as planning it. A
 :class:`musv.engine.batch.Workspace` therefore writes each such array's
 address and shape once into an int64 table (:func:`address_table`), and the
 planner's by-address entry (:func:`musv.engine.plan.plan_batch_by_address`)

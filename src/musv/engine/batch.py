@@ -13,6 +13,7 @@ benchmark pack thousands.
 from __future__ import annotations
 
 import functools
+import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -46,6 +47,12 @@ from musv.tasks.target import TargetReaching
 PARALLEL_ABOVE = 2048
 #: The planner's first arguments, which change from call to call: the state and the obstacles.
 N_VARYING = 8
+# Where, in the planner's arguments (Workspace.arguments), the by-address
+# entry finds the arrays of its table and its own arguments but the table.
+_PARAMETERS = tuple(inspect.signature(plan_batch_serial.py_func).parameters)
+_BY_ADDRESS_AT = tuple(_PARAMETERS.index(name) for name, _, _ in BY_ADDRESS)
+_PASSED_AT = tuple(_PARAMETERS.index(name)
+                   for name in tuple(inspect.signature(plan_batch_by_address.py_func).parameters)[:-1])
 #: Vessel-avoidance instances a vessel carries at once, by default (see :mod:`musv.engine.plan`).
 MAX_NEIGHBOURS_DEFAULT = 16
 #: Obstacle-avoidance instances a vessel carries at once, by default; also how
@@ -116,7 +123,9 @@ class Batch:
         n_batch = len(tasks)
         vm = np.asarray(v_max, dtype=float)
         n = vm.shape[-1]
-        vm = np.ascontiguousarray(np.broadcast_to(vm, (n_batch, n)))
+        # A copy of its own, writeable like the batch's other arrays, so that
+        # every batch gives the planner one type for it (and it can go by address).
+        vm = np.array(np.broadcast_to(vm, (n_batch, n)), dtype=float)
         goals = np.zeros((n_batch, n, 2))
         offsets = np.zeros((n_batch, n, 2))
         gains = np.zeros((n_batch, len(kinds), 2))
@@ -288,7 +297,7 @@ class Workspace:
         self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
         self.shapes = ((b, n, 2), (b, n))
         self._kept: list[_Kept | None] = [None, None]
-        self._not_by_address: Batch | None = None  # a batch whose arrays address_table refused
+        self._not_by_address: Batch | None = None  # a batch whose arrays (or memories') were refused
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""
@@ -311,7 +320,8 @@ class Workspace:
     def kept(self, batch: Batch, memory: Memory) -> _Kept | None:
         """What :func:`plan` keeps for a one-thread call of ``batch`` without diagnostics
         that reads ``memory``, one of :attr:`memories` (None for any other memory, or if
-        an array of the batch cannot be passed by address).
+        an array of the batch or of the memories cannot be passed by address: then
+        every call of ``batch`` goes through Numba's dispatcher).
 
         A small fleet's step costs a few microseconds, and gathering 30
         attributes or building a dataclass a measurable part of one.
@@ -329,16 +339,24 @@ class Workspace:
             return None
         new = self.memories[1 - i]
         full = self.arguments(batch, memory, new)
-        # All but v_max, hold_speed and the counts, in BY_ADDRESS's order.
-        first = N_VARYING + 1
-        table = address_table(full[first:first + 6] + full[first + 7:-2], BY_ADDRESS)
+        try:
+            table = address_table([full[k] for k in _BY_ADDRESS_AT], BY_ADDRESS)
+        except TypeError:  # a batch or memory built by hand with other dtypes
+            table = None
         if table is None:
             self._not_by_address = batch
             return None
         kept = self._kept[i] = _Kept(
-            batch, new, full, [*full[:first], full[first + 6], full[-2], table],
+            batch, new, full, [*(full[k] for k in _PASSED_AT), table],
             Plan(self.velocity, new.heading, self.speed, self.unbounded, self.left_out))
         return kept
+
+    def __getstate__(self) -> dict:
+        """What a copy or a pickle keeps: everything but the calls' records, whose
+        tables hold this workspace's own addresses (a copy would write here)."""
+        state = dict(self.__dict__)
+        state["_kept"], state["_not_by_address"] = [None, None], None
+        return state
 
 
 class _Kept:

@@ -602,10 +602,10 @@ def plan_batch_serial(pos, head, spd, shapes, circles, obs_vel, poly, poly_index
 
 
 #: What :func:`plan_batch_by_address` reads from its table, in order: name,
-#: dtype and dimensions of :func:`plan_batch_serial`'s arguments from ``goals``
+#: dtype and dimensions of :func:`plan_batch_serial`'s arguments from ``v_max``
 #: to ``d_scale``, less ``hold_speed`` (a number).
 BY_ADDRESS = (
-    ("goals", np.float64, 3), ("offsets", np.float64, 3), ("stack", np.int64, 1),
+    ("v_max", np.float64, 2), ("goals", np.float64, 3), ("offsets", np.float64, 3), ("stack", np.int64, 1),
     ("gains", np.float64, 3), ("vessel_safe", np.float64, 1), ("options", np.int64, 1),
     ("prev_heading", np.float64, 2), ("nb_id_in", np.int64, 3), ("nb_onset_in", np.float64, 3),
     ("nb_count_in", np.int64, 2), ("nb_id_out", np.int64, 3), ("nb_onset_out", np.float64, 3),
@@ -618,26 +618,20 @@ BY_ADDRESS = (
 
 
 @kernel
-def plan_batch_by_address(pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max, hold_speed,
-                          max_levels, table):
+def plan_batch_by_address(pos, head, spd, shapes, circles, obs_vel, poly, poly_index, hold_speed, max_levels,
+                          table):
     """:func:`plan_batch_serial` with the arguments that stay put from call to call
     passed by address (:mod:`musv.engine.addresses`, layout :data:`BY_ADDRESS`:
     array k of the table is the k-th of them, in the order of the call below).
-
-    ``v_max`` is passed as itself: a batch keeps it read-only, and a view of it
-    by address would be writeable, another type, and so another compilation
-    of the whole planner.
     """
-    f8, i8, u4, i4 = np.float64, np.int64, np.uint32, np.int32
+    f8, i8, u4, i4, b1 = np.float64, np.int64, np.uint32, np.int32, np.bool_
     plan_batch_serial(
-        pos, head, spd, shapes, circles, obs_vel, poly, poly_index, v_max,
-        view3(table, 0, f8), view3(table, 1, f8), view1(table, 2, i8), view3(table, 3, f8),
-        view1(table, 4, f8), view1(table, 5, i8), hold_speed,
-        view2(table, 6, f8), view3(table, 7, i8), view3(table, 8, f8), view2(table, 9, i8),
-        view3(table, 10, i8), view3(table, 11, f8), view2(table, 12, i8),
-        view2(table, 13, u4), view2(table, 14, u4), view2(table, 15, f8), view3(table, 16, i4),
-        view2(table, 17, i4), view2(table, 18, f8),
-        view3(table, 19, f8), view2(table, 20, f8), view2(table, 21, f8), view3(table, 22, f8),
-        view2(table, 23, i8),
-        view4(table, 24, f8), view4(table, 25, f8), view3(table, 26, np.bool_), view3(table, 27, f8),
-        max_levels, np.int64(1))
+        pos, head, spd, shapes, circles, obs_vel, poly, poly_index,
+        view2(table, 0, f8), view3(table, 1, f8), view3(table, 2, f8), view1(table, 3, i8),
+        view3(table, 4, f8), view1(table, 5, f8), view1(table, 6, i8), hold_speed, view2(table, 7, f8),
+        view3(table, 8, i8), view3(table, 9, f8), view2(table, 10, i8), view3(table, 11, i8),
+        view3(table, 12, f8), view2(table, 13, i8), view2(table, 14, u4), view2(table, 15, u4),
+        view2(table, 16, f8), view3(table, 17, i4), view2(table, 18, i4), view2(table, 19, f8),
+        view3(table, 20, f8), view2(table, 21, f8), view2(table, 22, f8), view3(table, 23, f8),
+        view2(table, 24, i8), view4(table, 25, f8), view4(table, 26, f8), view3(table, 27, b1),
+        view3(table, 28, f8), max_levels, np.int64(1))
