@@ -30,7 +30,7 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -76,13 +76,27 @@ def random_fleet(n: int, seed: int = 0) -> tuple[Scenario, np.ndarray, np.ndarra
 def best_of(step: Callable[[], object], repeat: int) -> float:
     """Seconds per call of ``step``: the best of :data:`ROUNDS` rounds of ``repeat`` calls
     (the machine's other load only slows a round)."""
-    best = float("inf")
+    return best_of_each([step], [repeat])[0][0]
+
+
+def best_of_each(steps: Sequence[Callable[[], object]],
+                 repeats: Sequence[int]) -> tuple[list[float], list[float]]:
+    """Seconds per call of each of ``steps`` (the best of :data:`ROUNDS` rounds of its
+    ``repeats`` calls), and the cores each kept busy (CPU time over wall time).
+
+    The steps take turns within every round, so that a spell of other load
+    on the machine slows them alike and their ratio holds.
+    """
+    best, cpu, wall = [float("inf")] * len(steps), [0.0] * len(steps), [0.0] * len(steps)
     for _ in range(ROUNDS):
-        t0 = time.perf_counter()
-        for _ in range(repeat):
-            step()
-        best = min(best, (time.perf_counter() - t0) / repeat)
-    return best
+        for k, (step, repeat) in enumerate(zip(steps, repeats, strict=True)):
+            c0, t0 = time.process_time(), time.perf_counter()
+            for _ in range(repeat):
+                step()
+            c1, t1 = time.process_time(), time.perf_counter()
+            best[k] = min(best[k], (t1 - t0) / repeat)
+            cpu[k], wall[k] = cpu[k] + c1 - c0, wall[k] + t1 - t0
+    return best, [c / w for c, w in zip(cpu, wall, strict=True)]
 
 
 def time_grid(n: int, repeat: int) -> float:
@@ -100,7 +114,13 @@ def time_grid(n: int, repeat: int) -> float:
 
 
 def time_engine(n: int, repeat: int, part: str = "all") -> float:
-    """Seconds per guidance step (no diagnostics) for a random fleet of ``n``.
+    """Seconds per guidance step (no diagnostics) for a random fleet of ``n``
+    (:func:`engine_step`)."""
+    return best_of(engine_step(n, part), repeat)
+
+
+def engine_step(n: int, part: str = "all") -> Callable[[], None]:
+    """One guidance step (no diagnostics) for a random fleet of ``n``, ready to time.
 
     ``part``: ``"all"``; ``"no obstacles"``; ``"no avoidance"`` (target reaching
     and formation only).
@@ -122,12 +142,12 @@ def time_engine(n: int, repeat: int, part: str = "all") -> float:
     def step() -> None:  # the call as a user's loop makes it
         _, memory[0] = plan(batch, pos, head, spd, 0.0, memory[0], obstacles=obstacles, workspace=workspace)
 
-    return best_of(step, repeat)
+    return step
 
 
-def time_orca(n: int, repeat: int, obstacles: bool, sides: int = ORCA_SIDES) -> tuple[float, float] | None:
-    """Seconds per ORCA step (pyrvo) for the same fleet, and the cores it kept busy
-    meanwhile (CPU time over wall time), or None without pyrvo.
+def orca_step(n: int, obstacles: bool, sides: int = ORCA_SIDES) -> Callable[[], None] | None:
+    """One ORCA step (pyrvo) for the same fleet as :func:`engine_step`'s, ready to
+    time, or None without pyrvo.
 
     ``obstacles``: also give ORCA the fleet's obstacles, each circle as the
     regular polygon of ``sides`` sides around it (RVO2 takes polygons).
@@ -155,9 +175,7 @@ def time_orca(n: int, repeat: int, obstacles: bool, sides: int = ORCA_SIDES) -> 
                               for a in angles])
         sim.process_obstacles()
     sim.do_step()  # warm-up
-    cpu0, t0 = time.process_time(), time.perf_counter()
-    best = best_of(sim.do_step, repeat)
-    return best, (time.process_time() - cpu0) / (time.perf_counter() - t0)
+    return sim.do_step
 
 
 def time_batch(n_fleets: int, repeat: int) -> float:
@@ -238,18 +256,17 @@ def main() -> None:
           f"{'ORCA, + obstacles':>18} {'ORCA/musv':>10} {'ORCA cores':>11} {'peak MB':>9}", flush=True)
     for n in args.sizes:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
-        t_musv = time_engine(n, repeat)
+        orca = [orca_step(n, with_obstacles, args.orca_sides) for with_obstacles in (False, True)]
+        steps = [engine_step(n)] + [s for s in orca if s is not None]
+        # musv and ORCA take turns (best_of_each), so that load on the machine slows both
+        times, cores = best_of_each(steps, [repeat] + [max(1, repeat // 5)] * (len(steps) - 1))
+        t_musv = times[0]
         row = f"{n:8d} {t_musv / n * 1e9:20.1f}"
-        cores = []
-        for with_obstacles in (False, True):
-            orca = time_orca(n, max(1, repeat // 5), with_obstacles, args.orca_sides)
-            if orca is None:
-                row += f" {'(no pyrvo)':>{13 if not with_obstacles else 18}} {'':>10}"
-                continue
-            width = 18 if with_obstacles else 13
-            row += f" {orca[0] / n * 1e9:{width}.0f} {orca[0] / t_musv:10.1f}"
-            cores.append(orca[1])
-        row += f" {max(cores):11.2f}" if cores else f" {'':>11}"
+        if len(steps) == 1:
+            row += f" {'(no pyrvo)':>13} {'':>10} {'(no pyrvo)':>18} {'':>10} {'':>11}"
+        else:
+            row += (f" {times[1] / n * 1e9:13.0f} {times[1] / t_musv:10.1f}"
+                    f" {times[2] / n * 1e9:18.0f} {times[2] / t_musv:10.1f} {max(cores[1:]):11.2f}")
         print(f"{row} {peak_memory_mb():9.0f}", flush=True)
 
     if args.breakdown:
