@@ -116,16 +116,19 @@ def time_grid(n: int, repeat: int) -> float:
 def time_engine(n: int, repeat: int, part: str = "all") -> float:
     """Seconds per guidance step (no diagnostics) for a random fleet of ``n``
     (:func:`engine_step`)."""
-    return best_of(engine_step(n, part), repeat)
+    return best_of(engine_step(random_fleet(n), part), repeat)
 
 
-def engine_step(n: int, part: str = "all") -> Callable[[], None]:
-    """One guidance step (no diagnostics) for a random fleet of ``n``, ready to time.
+Fleet = tuple[Scenario, np.ndarray, np.ndarray, np.ndarray]  # what random_fleet returns
+
+
+def engine_step(fleet: Fleet, part: str = "all") -> Callable[[], None]:
+    """One guidance step (no diagnostics) for ``fleet`` (:func:`random_fleet`), ready to time.
 
     ``part``: ``"all"``; ``"no obstacles"``; ``"no avoidance"`` (target reaching
     and formation only).
     """
-    scenario, pos, head, spd = random_fleet(n)
+    scenario, pos, head, spd = fleet
     if part != "all":
         scenario = replace(scenario, obstacles=())
     if part == "no avoidance":
@@ -145,9 +148,9 @@ def engine_step(n: int, part: str = "all") -> Callable[[], None]:
     return step
 
 
-def orca_step(n: int, obstacles: bool, sides: int = ORCA_SIDES) -> Callable[[], None] | None:
-    """One ORCA step (pyrvo) for the same fleet as :func:`engine_step`'s, ready to
-    time, or None without pyrvo.
+def orca_step(fleet: Fleet, obstacles: bool, sides: int = ORCA_SIDES) -> Callable[[], None] | None:
+    """One ORCA step (pyrvo) for ``fleet`` (:func:`random_fleet`), ready to time, or
+    None without pyrvo.
 
     ``obstacles``: also give ORCA the fleet's obstacles, each circle as the
     regular polygon of ``sides`` sides around it (RVO2 takes polygons).
@@ -156,7 +159,7 @@ def orca_step(n: int, obstacles: bool, sides: int = ORCA_SIDES) -> Callable[[], 
         import pyrvo
     except ImportError:
         return None
-    scenario, pos, _, _ = random_fleet(n)
+    scenario, pos, _, _ = fleet
     # time step, neighbour distance, max neighbours, time horizons (vessels,
     # obstacles), radius (two vessels touch at the 5 m safe distance), max speed
     sim = pyrvo.RVOSimulator(1.0, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
@@ -256,8 +259,9 @@ def main() -> None:
           f"{'ORCA, + obstacles':>18} {'ORCA/musv':>10} {'ORCA cores':>11} {'peak MB':>9}", flush=True)
     for n in args.sizes:
         repeat = max(3, min(args.repeat * 200, 2_000_000 // n))
-        orca = [orca_step(n, with_obstacles, args.orca_sides) for with_obstacles in (False, True)]
-        steps = [engine_step(n)] + [s for s in orca if s is not None]
+        fleet = random_fleet(n)
+        orca = [orca_step(fleet, with_obstacles, args.orca_sides) for with_obstacles in (False, True)]
+        steps = [engine_step(fleet)] + [s for s in orca if s is not None]
         # musv and ORCA take turns (best_of_each), so that load on the machine slows both
         times, cores = best_of_each(steps, [repeat] + [max(1, repeat // 5)] * (len(steps) - 1))
         t_musv = times[0]
