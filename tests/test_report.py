@@ -17,13 +17,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image
 
-from musv import animation as animation_module
-from musv.animation import MAX_FRAMES, frame_indices, write_animation
 from musv.cli import _Progress, main
-from musv.figures import plot_speeds, snapshot_every, write_run_figures
 from musv.metrics import compute_metrics
-from musv.plots import NAMED_UP_TO, vessel_label
-from musv.report import render_report, unit_of, write_report
+from musv.output import animation as animation_module
+from musv.output.animation import MAX_FRAMES, frame_indices, write_animation
+from musv.output.figures import plot_speeds, snapshot_every, write_run_figures
+from musv.output.plots import NAMED_UP_TO, vessel_label
+from musv.output.report import render_report, unit_of, write_report
 from musv.scenario import parse_scenario
 from musv.simulate import simulate
 

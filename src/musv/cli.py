@@ -18,12 +18,12 @@ import warnings
 from pathlib import Path
 
 from musv import __version__
-from musv.animation import write_animation
 from musv.exceptions import MusvError, MusvWarning
-from musv.figures import write_run_figures
 from musv.metrics import compute_metrics
+from musv.output.animation import write_animation
+from musv.output.figures import write_run_figures
+from musv.output.report import write_report
 from musv.paper import GROUPS, reproduce
-from musv.report import write_report
 from musv.scenario import METHODS, load_scenario
 from musv.simulate import simulate
 

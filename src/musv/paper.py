@@ -25,14 +25,12 @@ import numpy as np
 
 from musv.log import SimLog
 from musv.metrics import Metrics, compute_metrics, json_safe
-from musv.plots import plot_paths, plot_separation, plot_speed, save
+from musv.output.plots import SNAPSHOT_EVERY, plot_paths, plot_separation, plot_speed, save
 from musv.scenario import Scenario, load_scenario
 from musv.simulate import simulate
 
 #: Methods in the order of Table 3's columns.
 METHOD_ORDER = ("nsb", "ansb")
-#: Formation snapshots in the paper's path figures: every 200 (NSB) or 20 (ANSB) iterations.
-SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
 
 
 def bundled_scenarios(group: str = "paper") -> Path:

@@ -571,8 +571,8 @@ def _summary(session: _Session, log: Any, out: Path, scenario: Any, args: argpar
     print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
     print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
     if args.report:
-        from musv.figures import write_run_figures
-        from musv.report import write_report
+        from musv.output.figures import write_run_figures
+        from musv.output.report import write_report
 
         figures = write_run_figures(log, scenario, out)
         command = f"musv live {args.scenario} --out {out}"

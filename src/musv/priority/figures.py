@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import matplotlib
 
-matplotlib.use("Agg")  # files only, as musv.plots
+matplotlib.use("Agg")  # files only, as musv.output.plots
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402

@@ -524,7 +524,7 @@ def replay(spec: SweepSpec, run_id: int, out: str | Path) -> Metrics:
     Writes ``log.csv``, ``log.npz``, ``metrics.json``, ``paths.png`` and
     ``speed-usv1.png`` to ``out``, to look at a run the table flags.
     """
-    from musv.plots import plot_paths, plot_speed, save
+    from musv.output.plots import plot_paths, plot_speed, save
 
     if not 0 <= run_id < spec.n_runs:
         raise SweepError(f"run {run_id}: the sweep has runs 0 to {spec.n_runs - 1}")

@@ -1,6 +1,6 @@
 """The figures of a run folder: tracks, speeds, formation error and distances, as PNG and SVG.
 
-:mod:`musv.plots` draws the paper's figures (paths, USV 1's speed,
+:mod:`musv.output.plots` draws the paper's figures (paths, USV 1's speed,
 separation); this module adds what a user reading one run wants beside them
 (every vessel's speed, the formation error, the obstacle clearance) and
 :func:`write_run_figures`, which writes the whole set. Every ``plot_*``
@@ -25,13 +25,19 @@ from matplotlib.figure import Figure  # noqa: E402
 from musv.geometry import FloatArray  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.metrics import formation_errors  # noqa: E402
-from musv.paper import SNAPSHOT_EVERY  # noqa: E402
-from musv.plots import COLOURS, plot_paths, plot_separation, plot_speed, vessel_label  # noqa: E402
+from musv.output.plots import (  # noqa: E402
+    COLOURS,
+    SNAPSHOT_EVERY,
+    plot_paths,
+    plot_separation,
+    plot_speed,
+    vessel_label,
+)
 from musv.scenario import Scenario  # noqa: E402
 
 #: Formats every figure is written in: PNG to look at and embed, SVG to print or edit.
 FORMATS = ("png", "svg")
-#: Resolution of the PNG files [dots per inch], as :func:`musv.plots.save`.
+#: Resolution of the PNG files [dots per inch], as :func:`musv.output.plots.save`.
 PNG_DPI = 130
 #: About this many formation snapshots when neither the scenario nor the paper fixes them.
 TARGET_SNAPSHOTS = 25

@@ -27,6 +27,8 @@ COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
 #: Fleets up to this size get a legend entry per vessel; a larger one's vessel
 #: lines share one entry (a legend naming 150 vessels would fill the figure).
 NAMED_UP_TO = 12
+#: Formation snapshots in the paper's path figures: every 200 (NSB) or 20 (ANSB) iterations.
+SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
 
 
 def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:

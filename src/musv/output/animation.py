@@ -33,7 +33,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from musv.exceptions import MusvWarning  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.obstacles import spec_moves  # noqa: E402
-from musv.plots import COLOURS, draw_obstacle, formation_order, vessel_label  # noqa: E402
+from musv.output.plots import COLOURS, draw_obstacle, formation_order, vessel_label  # noqa: E402
 
 #: Default number of frames at most: with 12 frames a second, a ten-second clip.
 MAX_FRAMES = 120
@@ -157,7 +157,7 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
                     fps: int = FPS) -> tuple[Figure, FuncAnimation, int]:
     """The figure and ``FuncAnimation`` of ``log`` (not yet saved), and its frame count.
 
-    Axes as in :func:`musv.plots.plot_paths` (``x`` right, ``y`` up, equal
+    Axes as in :func:`musv.output.plots.plot_paths` (``x`` right, ``y`` up, equal
     scale). Each frame draws every vessel's track so far, its position, the
     outline (dotted) of the formation of the mission leg being sailed, moving
     obstacles where they are, and the time.

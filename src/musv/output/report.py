@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 
 from musv import __version__
-from musv.figures import RunFigure
 from musv.log import SimLog
 from musv.metrics import Metrics
+from musv.output.figures import RunFigure
 from musv.scenario import Scenario
 
 #: File name of the report in a run folder.
