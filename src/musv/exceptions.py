@@ -22,6 +22,13 @@ class ScenarioError(MusvError, ValueError):
     """
 
     def __init__(self, field: str, message: str, *, source: str | None = None) -> None:
+        """Record where the error is and what was expected.
+
+        Args:
+            field: dotted TOML path of the field, e.g. ``guidance.method``.
+            message: what was expected and what was found.
+            source: the file's name, if the scenario came from one.
+        """
         self.field = field
         self.source = source
         self.detail = message

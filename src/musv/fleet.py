@@ -33,6 +33,7 @@ class FleetState:
     time: float = 0.0
 
     def __post_init__(self) -> None:
+        """Store float arrays, with headings and speeds broadcast to one per vessel."""
         p = np.asarray(self.positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"positions must be shaped (N, 2), got {p.shape}")

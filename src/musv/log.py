@@ -112,7 +112,7 @@ class SimLog:
         """Write ``log.npz`` (every array) and ``log.csv`` (one row per step and vessel)."""
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
+        arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         header = {k: v for k, v in self.__dict__.items() if not isinstance(v, np.ndarray)}
         np.savez_compressed(out / "log.npz", header=json.dumps(header, default=list), **arrays)
         self.write_csv(out / "log.csv")

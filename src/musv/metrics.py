@@ -11,6 +11,7 @@ import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +92,7 @@ class Metrics:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
 
 
-def json_safe(value):
+def json_safe(value: Any) -> Any:
     """``value`` with NaN as ``None`` and NumPy scalars as Python numbers, for JSON."""
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
@@ -108,7 +109,8 @@ def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[Fl
     """Closest approach to the origin of points moving straight from ``rel_start`` to ``rel_end``.
 
     Args:
-        rel_start, rel_end: (..., 2) relative positions at the ends of a step.
+        rel_start: (..., 2) relative positions at the start of a step.
+        rel_end: (..., 2) relative positions at its end.
 
     Returns:
         ``(distance, tau)``: (...) the minimum distance and where in the step
@@ -174,8 +176,9 @@ def _closest_obstacle(log: SimLog) -> tuple[float, float, int, int]:
         better = seg < clearance[:-1, :, k]
         clearance[:-1, :, k] = np.where(better, seg, clearance[:-1, :, k])
         time[:-1, :, k] = np.where(better, log.time[:-1, None] + tau * log.dt, time[:-1, :, k])
-    k, v, o = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
-    return float(clearance[k, v, o]), float(time[k, v, o]), int(v) + 1, int(o) + 1
+    step, vessel, obstacle = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
+    return (float(clearance[step, vessel, obstacle]), float(time[step, vessel, obstacle]), vessel + 1,
+            obstacle + 1)
 
 
 def compute_metrics(log: SimLog) -> Metrics:

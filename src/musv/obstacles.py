@@ -101,8 +101,16 @@ def obstacle_boundary(px: float, py: float, shape: int, cx: float, cy: float, ra
     """Signed boundary distance and outward normal of one obstacle, seen from ``(px, py)``.
 
     Args:
+        px: x [m] of the point seen from.
+        py: y [m] of the point seen from.
         shape: :data:`CIRCLE` (centre ``(cx, cy)``, ``radius``) or :data:`POLYGON`
             (outline ``poly[start:stop]``, not repeated at the end).
+        cx: a circle's centre x [m] (unused for a polygon).
+        cy: a circle's centre y [m] (unused for a polygon).
+        radius: a circle's radius [m] (unused for a polygon).
+        poly: (K, 2) [m] the vertices of every polygon, one after another.
+        start: index in ``poly`` of the polygon's first vertex.
+        stop: one past the index of its last vertex.
 
     Returns:
         ``(distance, nx, ny)``: [m], negative inside; the unit vector pointing

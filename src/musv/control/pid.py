@@ -61,6 +61,7 @@ class PIDGains:
     output_max: Gain = math.inf
 
     def __post_init__(self) -> None:
+        """Store each gain as a float or a read-only array, and check them all."""
         for f in fields(self):
             object.__setattr__(self, f.name, as_parameter(getattr(self, f.name)))
         v = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}

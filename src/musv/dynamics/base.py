@@ -64,10 +64,16 @@ class VesselOutputs:
 class VesselModel(Protocol):
     """A fleet of N vessels sharing one model (parameters may differ per vessel)."""
 
-    #: Column names of the state ``x`` (N, n_x).
-    state_names: tuple[str, ...]
-    #: Column names of the command ``u`` (N, n_u).
-    command_names: tuple[str, ...]
+    # Read-only members, so that a model may keep them as class variables.
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Column names of the state ``x`` (N, n_x)."""
+        ...
+
+    @property
+    def command_names(self) -> tuple[str, ...]:
+        """Column names of the command ``u`` (N, n_u)."""
+        ...
 
     def initial_state(
         self, positions: ArrayLike, headings: ArrayLike, speeds: ArrayLike

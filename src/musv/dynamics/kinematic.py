@@ -38,6 +38,7 @@ class KinematicModel:
     command_names: ClassVar[tuple[str, ...]] = ("heading", "speed")
 
     def __post_init__(self) -> None:
+        """Store the speed cap as a float or a read-only array, and check it."""
         object.__setattr__(self, "max_speed", as_parameter(self.max_speed))
         cap = np.asarray(self.max_speed)
         if cap.ndim > 1 or not np.all(cap > 0):

@@ -1,5 +1,6 @@
-"""The Dolphin-I response model of eq. 6: nonlinear first-order Nomoto steering
-and an algebraic voltage-to-speed map.
+"""The Dolphin-I response model of eq. 6.
+
+Nonlinear first-order Nomoto steering and an algebraic voltage-to-speed map.
 
 Eq. 6::
 
@@ -78,6 +79,7 @@ class NomotoParams:
     voltage_max: Param = 13.25
 
     def __post_init__(self) -> None:
+        """Store each field as a float or a read-only array, and check them in order."""
         for f in fields(self):
             object.__setattr__(self, f.name, as_parameter(getattr(self, f.name)))
         v = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}

@@ -1,5 +1,7 @@
-"""Validation of the Dolphin-I model (eq. 6) and its autopilot (eq. 18) against
-analytic results and the paper's stated figures.
+"""Validation of the Dolphin-I model (eq. 6) and its autopilot (eq. 18).
+
+The model and the autopilot are checked against analytic results and the
+paper's stated figures.
 
 Run ``python -m musv.dynamics.validation`` to print the table quoted in
 ``docs/vessel-models.md``; the exit status is 1 if a check fails. The functions
@@ -16,6 +18,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
 
@@ -31,6 +34,7 @@ from musv.dynamics.nomoto import (
     DEG_PER_RAD,
     NomotoModel,
     NomotoParams,
+    Param,
     speed_map,
     steady_yaw_rate,
     turning_radius,
@@ -39,6 +43,11 @@ from musv.dynamics.nomoto import (
 from musv.geometry import FloatArray
 
 Integrator = Callable[[Derivative, float, FloatArray, FloatArray, float], FloatArray]
+
+
+def _one(value: Param) -> float:
+    """A parameter of the one vessel these checks sail (a float, as :class:`NomotoParams` keeps it)."""
+    return cast(float, value)
 
 #: The paper's integration step and control cycle (IV.D) [s].
 PAPER_DT = 0.1
@@ -74,12 +83,12 @@ def step_response_error(
     Exact only for alpha = 0 (pass such ``params``): then eq. 6 is linear in r.
     """
     model = NomotoModel(params)
-    x, u = model.initial_state([[0.0, 0.0]], [0.0], [params.max_speed])
+    x, u = model.initial_state([[0.0, 0.0]], [0.0], [_one(params.max_speed)])
     u = model.saturate([[rudder, u[0, 1]]], u, dt)
     worst = 0.0
     for k in range(1, round(duration / dt) + 1):
         x = integrator(model.derivative, (k - 1) * dt, x, u, dt)
-        exact = params.K * rudder * (1.0 - math.exp(-k * dt / params.T))
+        exact = _one(params.K) * rudder * (1.0 - math.exp(-k * dt / _one(params.T)))
         worst = max(worst, abs(float(x[0, 3]) - exact))
     return worst
 
@@ -91,7 +100,7 @@ def rk4_error_bound(params: NomotoParams, dt: float) -> float:
     (h = dt/T) instead of exp(-h); after k steps the error is
     |R^k - exp(-k h)| <= k max(R, exp(-h))^(k-1) |R - exp(-h)|.
     """
-    h = dt / params.T
+    h = dt / _one(params.T)
     rk4 = 1.0 - h + h**2 / 2.0 - h**3 / 6.0 + h**4 / 24.0
     rho = max(rk4, math.exp(-h))
     k = np.arange(1, 1000)

@@ -36,6 +36,7 @@ from musv.scenario.schema import (
     GuidanceSpec,
     LegSpec,
     LiveSpec,
+    Method,
     ObstacleSpec,
     Scenario,
     SimulationSpec,
@@ -364,11 +365,17 @@ def _points(r: _Reader, key: str, width: int, minimum: int, what: str) -> list[t
     return [tuple(float(c) for c in p) for p in raw]
 
 
+def _outline(r: _Reader) -> list[tuple[float, float]]:
+    """The ``vertices_m`` of a polygon: at least three ``[x, y]`` points [m]."""
+    points = _points(r, "vertices_m", 2, 3, "at least three points [[x, y], ...] in metres")
+    return [(x, y) for x, y in points]
+
+
 def _obstacle(r: _Reader) -> ObstacleSpec:
     shape = r.text("shape", "circle", choices=OBSTACLE_SHAPES)
     influence = r.number("influence_radius_m", 0.0, low=0.0)
     if shape == "polygon":
-        vertices = _points(r, "vertices_m", 2, 3, "at least three points [[x, y], ...] in metres")
+        vertices = _outline(r)
         from shapely import Polygon
         from shapely.validation import explain_validity
 
@@ -411,7 +418,7 @@ def _leg(r: _Reader, n_vessels: int) -> LegSpec:
 def _environment(r: _Reader) -> Disturbance:
     regions = []
     for region in r.tables("current_region"):
-        vertices = _points(region, "vertices_m", 2, 3, "at least three points [[x, y], ...] in metres")
+        vertices = _outline(region)
         from shapely import Polygon
         from shapely.validation import explain_validity
 
@@ -460,7 +467,7 @@ def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
 
 
 def _guidance(r: _Reader) -> GuidanceSpec:
-    method = r.text("method", "ansb", choices=METHODS)
+    method = typing.cast(Method, r.text("method", "ansb", choices=METHODS))
     kinds = tuple(TASK_TYPES)
     raw_priority = r.raw("priority", list(GuidanceSpec.priority))
     if not isinstance(raw_priority, list) or not raw_priority:
