@@ -26,7 +26,8 @@ from musv.exceptions import ScenarioError
 from musv.fleet import FleetState
 from musv.guidance import Guidance
 from musv.nsb import fuse
-from musv.priority.analysis import (
+from musv.scenario import load_scenario
+from musv.studies.priority.analysis import (
     RunScore,
     Settings,
     analyse,
@@ -35,16 +36,15 @@ from musv.priority.analysis import (
     recommend,
     time_to_form_up,
 )
-from musv.priority.orders import (
+from musv.studies.priority.orders import (
     Candidate,
     PriorityError,
     candidate_orders,
     candidates,
     validate_behaviours,
 )
-from musv.priority.report import ranking_csv
-from musv.priority.vector_graph import angle_deg, fuse_at, vector_graph_fusion
-from musv.scenario import load_scenario
+from musv.studies.priority.report import ranking_csv
+from musv.studies.priority.vector_graph import angle_deg, fuse_at, vector_graph_fusion
 
 ROOT = Path(__file__).resolve().parents[1]
 CONDITION1 = ROOT / "scenarios" / "paper" / "condition1.toml"
@@ -100,7 +100,7 @@ def test_more_than_five_behaviours_is_refused_with_a_clear_message():
 
 
 def test_the_subcommand_module_is_light_to_import():
-    code = ("import sys, musv.priority, musv.priority.cli; "
+    code = ("import sys, musv.studies.priority, musv.studies.priority.cli; "
             "heavy = [m for m in ('numpy', 'matplotlib', 'musv.guidance') if m in sys.modules]; "
             "assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from musv.log import SimLog
-from musv.paper import reproduce
+from musv.studies.paper import reproduce
 
 PAPER_TIMES = {("ANSB", 1): 742, ("ANSB", 2): 502, ("ANSB", 3): 1762,
                ("NSB", 1): 5602, ("NSB", 2): 5002, ("NSB", 3): 6602}

@@ -105,7 +105,7 @@ def test_sweep_through_scheduler_matches_the_local_run(loopback_cluster, tmp_pat
 def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     import socket
 
-    from musv.sweep import run as sweep_run
+    from musv.studies.sweep import run as sweep_run
 
     with socket.socket() as s:  # a loopback port nobody listens on
         s.bind(("127.0.0.1", 0))

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 from test_sweep_spec import TOY_BASE, TOY_SWEEP, write_toy
 
-import musv.sweep.run as sweep_run
+import musv.studies.sweep.run as sweep_run
 from musv.cli import main
-from musv.sweep.design import plan_runs
-from musv.sweep.run import run_sweep
-from musv.sweep.spec import SweepError, load_sweep
-from musv.sweep.table import columns
+from musv.studies.sweep.design import plan_runs
+from musv.studies.sweep.run import run_sweep
+from musv.studies.sweep.spec import SweepError, load_sweep
+from musv.studies.sweep.table import columns
 
 #: Per-run compute time: differs from run to run, so never compared.
 UNCOMPARED = ("wall_time_s",)

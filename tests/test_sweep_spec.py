@@ -12,9 +12,16 @@ import pytest
 
 from musv.cli import main
 from musv.exceptions import ScenarioError
-from musv.sweep.design import apply_settings, generator, grid_values, plan_run, plan_runs, scenario_for
-from musv.sweep.spec import PARAMETERS, SweepSpec, load_sweep
-from musv.sweep.table import (
+from musv.studies.sweep.design import (
+    apply_settings,
+    generator,
+    grid_values,
+    plan_run,
+    plan_runs,
+    scenario_for,
+)
+from musv.studies.sweep.spec import PARAMETERS, SweepSpec, load_sweep
+from musv.studies.sweep.table import (
     RunsTable,
     columns,
     format_cell,
@@ -178,7 +185,7 @@ def test_method_list_in_sweep_table_is_a_grid(tmp_path):
 
 
 def test_cli_module_is_light_to_import():
-    code = ("import sys, musv.sweep.cli; heavy = [m for m in ('numpy', 'dask', 'distributed', "
+    code = ("import sys, musv.studies.sweep.cli; heavy = [m for m in ('numpy', 'dask', 'distributed', "
             "'matplotlib', 'musv.simulate') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""})
@@ -284,7 +291,7 @@ def test_settings_reach_the_scenario(toy):
 
 
 def test_every_parameter_has_a_setter():
-    from musv.sweep.design import SETTERS
+    from musv.studies.sweep.design import SETTERS
 
     assert set(SETTERS) == set(PARAMETERS)
 
@@ -327,7 +334,7 @@ def test_wilson_interval():
 
 
 def test_group_by_bins_continuous_values():
-    from musv.sweep.table import Swept
+    from musv.studies.sweep.table import Swept
 
     rows = [{"x": float(v)} for v in range(10)]
     groups = group_by(rows, Swept("x", continuous=True), bins=5)
@@ -345,7 +352,7 @@ def test_table_drops_a_cut_last_line_and_refuses_another_header(tmp_path):
     path.write_text(path.read_text() + "2,3.")  # killed while writing run 2
     assert table.finished_ids() == {0, 1}
     assert path.read_text().endswith("2.0\n")
-    from musv.sweep.spec import SweepError
+    from musv.studies.sweep.spec import SweepError
 
     with pytest.raises(SweepError, match="columns are not this sweep's"):
         RunsTable(path, ["run_id", "b"]).read()
@@ -353,7 +360,7 @@ def test_table_drops_a_cut_last_line_and_refuses_another_header(tmp_path):
 
 def test_current_speed_sets_a_uniform_current_across_the_course():
     from musv.scenario import load_scenario
-    from musv.sweep.design import SETTERS
+    from musv.studies.sweep.design import SETTERS
 
     base = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "condition1.toml")
     s = SETTERS["current_speed_mps"](base, 0.3)

@@ -23,9 +23,9 @@ from musv.metrics import compute_metrics
 from musv.output.animation import write_animation
 from musv.output.figures import write_run_figures
 from musv.output.report import write_report
-from musv.paper import GROUPS, reproduce
 from musv.scenario import METHODS, load_scenario
 from musv.simulate import simulate
+from musv.studies.paper import GROUPS, reproduce
 
 
 class _Progress:
@@ -141,7 +141,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_sensitivity(args: argparse.Namespace) -> int:
-    from musv.sensitivity import paper_sensitivity
+    from musv.studies.sensitivity import paper_sensitivity
 
     paper_sensitivity(out=args.out, workers=args.workers)
     return 0
@@ -151,8 +151,8 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 #: module provides ``add_arguments(parser)`` and ``run(args) -> int`` and is
 #: imported only to build the parser, so it must stay light to import.
 EXTRA_COMMANDS = {
-    "sweep": ("musv.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
-    "priority": ("musv.priority.cli", "score every priority order of a scenario's behaviours"),
+    "sweep": ("musv.studies.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
+    "priority": ("musv.studies.priority.cli", "score every priority order of a scenario's behaviours"),
     "vessel-sim": ("musv.mavlink.cli",
                    "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
     "live": ("musv.mavlink.live_cli",

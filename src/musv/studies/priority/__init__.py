@@ -8,11 +8,11 @@ the weighted-sum baseline over the whole mission, and ranks them; see
 
 Modules:
 
-* :mod:`musv.priority.orders`: the orders, the checks, :class:`Candidate` (pure Python).
-* :mod:`musv.priority.vector_graph`: the instantaneous analysis.
-* :mod:`musv.priority.analysis`: whole runs, scores, ranking, recommendation.
-* :mod:`musv.priority.figures`, :mod:`musv.priority.report`: the graphs and files.
-* :mod:`musv.priority.cli`: the subcommand.
+* :mod:`musv.studies.priority.orders`: the orders, the checks, :class:`Candidate` (pure Python).
+* :mod:`musv.studies.priority.vector_graph`: the instantaneous analysis.
+* :mod:`musv.studies.priority.analysis`: whole runs, scores, ranking, recommendation.
+* :mod:`musv.studies.priority.figures`, :mod:`musv.studies.priority.report`: the graphs and files.
+* :mod:`musv.studies.priority.cli`: the subcommand.
 
 This package is imported by the ``musv`` parser, so it stays light: the
 numerical modules load on first use of the names below.
@@ -23,7 +23,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from musv.priority.orders import (
+from musv.studies.priority.orders import (
     MAX_BEHAVIOURS,
     MIN_BEHAVIOURS,
     Candidate,
@@ -34,21 +34,21 @@ from musv.priority.orders import (
 )
 
 _LAZY = {
-    "analyse": "musv.priority.analysis",
-    "PriorityAnalysis": "musv.priority.analysis",
-    "RankedRun": "musv.priority.analysis",
-    "Recommendation": "musv.priority.analysis",
-    "RunScore": "musv.priority.analysis",
-    "Settings": "musv.priority.analysis",
-    "rank_runs": "musv.priority.analysis",
-    "recommend": "musv.priority.analysis",
-    "score_run": "musv.priority.analysis",
-    "InstantFusion": "musv.priority.vector_graph",
-    "angle_deg": "musv.priority.vector_graph",
-    "instantaneous": "musv.priority.vector_graph",
-    "vector_graph_fusion": "musv.priority.vector_graph",
-    "plot_vector_graph": "musv.priority.figures",
-    "write_outputs": "musv.priority.report",
+    "analyse": "musv.studies.priority.analysis",
+    "PriorityAnalysis": "musv.studies.priority.analysis",
+    "RankedRun": "musv.studies.priority.analysis",
+    "Recommendation": "musv.studies.priority.analysis",
+    "RunScore": "musv.studies.priority.analysis",
+    "Settings": "musv.studies.priority.analysis",
+    "rank_runs": "musv.studies.priority.analysis",
+    "recommend": "musv.studies.priority.analysis",
+    "score_run": "musv.studies.priority.analysis",
+    "InstantFusion": "musv.studies.priority.vector_graph",
+    "angle_deg": "musv.studies.priority.vector_graph",
+    "instantaneous": "musv.studies.priority.vector_graph",
+    "vector_graph_fusion": "musv.studies.priority.vector_graph",
+    "plot_vector_graph": "musv.studies.priority.figures",
+    "write_outputs": "musv.studies.priority.report",
 }
 
 __all__ = [

@@ -41,7 +41,7 @@ def bundled_scenarios(group: str = "paper") -> Path:
             return Path(str(packaged))
     except ModuleNotFoundError:
         pass
-    return Path(__file__).resolve().parents[2] / "scenarios" / group  # source checkout
+    return Path(__file__).resolve().parents[3] / "scenarios" / group  # source checkout
 
 
 def _load_all(folder: Path) -> list[Scenario]:

@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from musv.metrics import compute_metrics
-from musv.paper import METHOD_ORDER, nominal_scenarios, paper_scenarios
 from musv.scenario import Scenario
 from musv.simulate import simulate
+from musv.studies.paper import METHOD_ORDER, nominal_scenarios, paper_scenarios
 
 
 def _param(kind: str, **changes) -> Callable[[Scenario], Scenario]:

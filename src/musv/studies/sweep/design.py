@@ -1,6 +1,6 @@
 """From a sweep to its runs: the grid, the random draws and the scenario of each run.
 
-Everything here is a pure function of the :class:`~musv.sweep.spec.SweepSpec`
+Everything here is a pure function of the :class:`~musv.studies.sweep.spec.SweepSpec`
 and a run id, so a run's parameters never depend on which worker ran it, in
 which order, or whether the sweep was resumed.
 
@@ -15,7 +15,7 @@ other children. ``key`` is the sample index when the sweep is ``paired``
 (every grid point sees the same perturbed missions: common random numbers,
 so the comparison across a gridded parameter is not blurred by the draws)
 and the run id otherwise; ``stream`` is fixed per perturbation
-(:class:`~musv.sweep.spec.Parameter.stream`), so adding a perturbation to a
+(:class:`~musv.studies.sweep.spec.Parameter.stream`), so adding a perturbation to a
 sweep file leaves the others' draws as they were.
 """
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from musv.exceptions import ScenarioError
 from musv.scenario import Scenario
-from musv.sweep.spec import (
+from musv.studies.sweep.spec import (
     MAX_REDRAWS,
     OBSTACLE_STREAM,
     PARAMETERS,
@@ -185,7 +185,7 @@ def _current(s: Scenario, speed: float) -> Scenario:
     return replace(s, environment=replace(s.environment, current=current))
 
 
-#: How each scalar parameter of :data:`~musv.sweep.spec.PARAMETERS` is set on a scenario.
+#: How each scalar parameter of :data:`~musv.studies.sweep.spec.PARAMETERS` is set on a scenario.
 SETTERS: dict[str, Callable[[Scenario, float], Scenario]] = {
     "r_c_m": _task_param("target_reaching", "regulation_radius_m"),
     "r_f_m": _task_param("formation", "threshold_m"),

@@ -1,7 +1,7 @@
 """``musv priority SCENARIO``: rank every priority order of a scenario's behaviours.
 
 Light to import (the ``musv`` parser imports it to build its subcommands):
-only the standard library and :mod:`musv.priority.orders` at the top; NumPy,
+only the standard library and :mod:`musv.studies.priority.orders` at the top; NumPy,
 matplotlib and the engine are imported inside :func:`run`.
 """
 
@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from musv.priority.orders import DEFAULT_PIN, MAX_BEHAVIOURS
+from musv.studies.priority.orders import DEFAULT_PIN, MAX_BEHAVIOURS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,9 +59,9 @@ def run(args: argparse.Namespace) -> int:
         0. User mistakes raise :class:`musv.exceptions.MusvError` subclasses,
         which ``musv``'s ``main`` prints as one line.
     """
-    from musv.priority.analysis import Settings, analyse
-    from musv.priority.report import ranking_table_md, write_outputs
     from musv.scenario import load_scenario
+    from musv.studies.priority.analysis import Settings, analyse
+    from musv.studies.priority.report import ranking_table_md, write_outputs
 
     scenario = load_scenario(args.scenario)
     settings = Settings.for_scenario(

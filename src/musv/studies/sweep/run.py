@@ -1,7 +1,7 @@
 """Running a sweep: on Dask, streamed to ``runs.csv``, resumable.
 
-The client (this process) plans the runs (:mod:`musv.sweep.design`), sends
-batches of plain :class:`~musv.sweep.design.RunSettings` to the workers with
+The client (this process) plans the runs (:mod:`musv.studies.sweep.design`), sends
+batches of plain :class:`~musv.studies.sweep.design.RunSettings` to the workers with
 the spec (scattered once, so the base scenario travels as data and the
 workers need no shared file system, only the same musv), and appends each
 row as its batch comes back. Only runs without a row in ``runs.csv`` are
@@ -33,9 +33,9 @@ from musv.engine.runs import RunSummary, kinematic_batches, kinematic_problems, 
 from musv.exceptions import MusvWarning
 from musv.metrics import Metrics, compute_metrics, json_safe
 from musv.simulate import simulate
-from musv.sweep.design import RunSettings, parameter_row, plan_run, plan_runs, scenario_for
-from musv.sweep.spec import SweepError, SweepSpec
-from musv.sweep.table import METRIC_COLUMNS, RunsTable, columns, judge, parse_rows, summary_markdown
+from musv.studies.sweep.design import RunSettings, parameter_row, plan_run, plan_runs, scenario_for
+from musv.studies.sweep.spec import SweepError, SweepSpec
+from musv.studies.sweep.table import METRIC_COLUMNS, RunsTable, columns, judge, parse_rows, summary_markdown
 
 Report = Callable[[str], None]
 
@@ -499,7 +499,7 @@ def write_reports(spec: SweepSpec, out: Path, rows: Sequence[dict[str, Any]], *,
     tmp.write_text(summary_markdown(spec, rows), encoding="utf-8")
     tmp.replace(written[0])
     if plots:
-        from musv.sweep.plots import write_plots
+        from musv.studies.sweep.plots import write_plots
 
         written += write_plots(spec, rows, out / PLOTS_DIR)
     return written

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from musv.priority.analysis import PriorityAnalysis, RankedRun
-from musv.priority.vector_graph import InstantFusion
+from musv.studies.priority.analysis import PriorityAnalysis, RankedRun
+from musv.studies.priority.vector_graph import InstantFusion
 
 
 def fmt(value: float, digits: int) -> str:
@@ -204,7 +204,7 @@ def write_outputs(analysis: PriorityAnalysis, out: str | Path) -> dict[str, Path
     Returns:
         ``{name: path}`` of the files written.
     """
-    from musv.priority.figures import plot_vector_graph, save_figure
+    from musv.studies.priority.figures import plot_vector_graph, save_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

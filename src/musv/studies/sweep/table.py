@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from musv.sweep.spec import LABELS, SweepError, SweepSpec
+from musv.studies.sweep.spec import LABELS, SweepError, SweepSpec
 
 ID_COLUMNS = ("run_id", "grid_point", "sample")
 #: Outcome and metrics of a run (see :func:`judge` and ``musv.metrics.Metrics``).

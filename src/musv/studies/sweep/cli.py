@@ -1,4 +1,4 @@
-"""``musv sweep SWEEP.toml``: the command line of :mod:`musv.sweep`.
+"""``musv sweep SWEEP.toml``: the command line of :mod:`musv.studies.sweep`.
 
 Imported by ``musv.cli`` to build its parser, so this module imports only the
 standard library at the top; the engine, NumPy, matplotlib and Dask are
@@ -57,8 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``musv sweep``; 0 when done, 1 when runs were lost by the cluster (rerun to retry)."""
-    from musv.sweep.run import describe, replay, report_only, run_sweep
-    from musv.sweep.spec import load_sweep
+    from musv.studies.sweep.run import describe, replay, report_only, run_sweep
+    from musv.studies.sweep.spec import load_sweep
 
     spec = load_sweep(args.sweep)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name

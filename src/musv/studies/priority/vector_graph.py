@@ -22,7 +22,7 @@ They differ for cooperative formation: its task ``sigma_f = p_i - c`` has
 it, while the vector graph leaves the direction normal to ``v_f`` free. Hence
 the engine's "formation above target reaching" plan points straight at the
 desired formation point but never toward the target; the whole-run analysis
-(:mod:`musv.priority.analysis`) shows what that order does over a mission.
+(:mod:`musv.studies.priority.analysis`) shows what that order does over a mission.
 
 Angles are unsigned, in degrees, in ``[0, 180]``; NaN where the fused velocity
 or the distance to the point is zero (no direction).
@@ -40,8 +40,8 @@ from musv.geometry import TINY, FloatArray
 from musv.guidance import Guidance, GuidanceMemory, GuidanceOutput
 from musv.log import SimLog
 from musv.nsb import FusionResult, fuse
-from musv.priority.orders import Candidate
 from musv.scenario import Scenario
+from musv.studies.priority.orders import Candidate
 from musv.tasks import formation_centre
 
 #: The two fusions compared at each sampled state (see the module docstring).

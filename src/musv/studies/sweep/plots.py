@@ -4,7 +4,7 @@ One PNG per swept column (and per method, when several are swept): success
 rate with its Wilson 95 % interval, then box plots with every run drawn as a
 point of the sailing time (runs that arrived) and the formation RMS error.
 Gridded values are one group each; random values are grouped into
-equal-count bins (:func:`musv.sweep.table.group_by`).
+equal-count bins (:func:`musv.studies.sweep.table.group_by`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from musv.sweep.spec import SweepSpec  # noqa: E402
-from musv.sweep.table import Group, Swept, group_by, method_groups, stats, swept  # noqa: E402
+from musv.studies.sweep.spec import SweepSpec  # noqa: E402
+from musv.studies.sweep.table import Group, Swept, group_by, method_groups, stats, swept  # noqa: E402
 
 
 def _distribution(ax: Axes, groups: Sequence[Group], values: list[list[float]], ylabel: str,

@@ -93,7 +93,7 @@ class Parameter:
         return value > self.low if self.low_open else value >= self.low
 
 
-#: Every scalar parameter, by its sweep-file key. Applied in :mod:`musv.sweep.design`.
+#: Every scalar parameter, by its sweep-file key. Applied in :mod:`musv.studies.sweep.design`.
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
     Parameter("r_c_m", "r_c, ANSB regulation radius (eq. 10) [m]", 0.0, True, True,
               "target_reaching", False, 1),

@@ -3,7 +3,7 @@
 A figure has two panels for one priority order, drawn in velocity space with
 the vessel at the origin (x to the right, y up, as the project's other
 figures): on the left the paper's vector-graph fusion, on the right the plan
-the engine computes (see :mod:`musv.priority.vector_graph`). In each:
+the engine computes (see :mod:`musv.studies.priority.vector_graph`). In each:
 
 * each behaviour's own velocity ``v_k`` (eq. 8), dashed, from the origin;
 * its contribution after projection into the null space above it, solid,
@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from musv.priority.vector_graph import InstantFusion  # noqa: E402
+from musv.studies.priority.vector_graph import InstantFusion  # noqa: E402
 
 #: One colour per behaviour kind, stable across figures (others cycle below).
 KIND_COLOURS = {"collision_avoidance": "tab:red", "target_reaching": "tab:blue",

@@ -4,7 +4,7 @@ The paper argues the order "target reaching above cooperative formation" from
 vector graphs (II.B, Figs. 2-3) at one instant. Over a mission what matters is
 whether the fleet stays safe, arrives, and how fast and how well in formation;
 this module measures exactly that for every order of a scenario's behaviours
-(:mod:`musv.priority.orders`) and for the weighted-sum baseline of
+(:mod:`musv.studies.priority.orders`) and for the weighted-sum baseline of
 weight-based helms (``guidance.projection = "weighted"``, no null-space
 projection).
 
@@ -35,16 +35,16 @@ import numpy as np
 from musv.geometry import FloatArray
 from musv.log import SimLog
 from musv.metrics import compute_metrics, formation_errors
-from musv.priority.orders import (
+from musv.scenario import Scenario
+from musv.simulate import simulate
+from musv.studies.priority.orders import (
     DEFAULT_PIN,
     Candidate,
     PriorityError,
     candidates,
     validate_behaviours,
 )
-from musv.priority.vector_graph import InstantFusion, instantaneous
-from musv.scenario import Scenario
-from musv.simulate import simulate
+from musv.studies.priority.vector_graph import InstantFusion, instantaneous
 from musv.tasks import TASK_TYPES
 
 #: Form-up tolerance as a fraction of the formation radius (10 %).
@@ -355,7 +355,7 @@ class PriorityAnalysis:
         candidates: the orders analysed, then the baseline.
         ranked: the ranked runs.
         recommendation: the recommended order.
-        instants: the instantaneous analysis (:func:`musv.priority.vector_graph.instantaneous`).
+        instants: the instantaneous analysis (:func:`musv.studies.priority.vector_graph.instantaneous`).
         reference_time_s: [s] length of the reference run.
         vessel: 0-based vessel drawn in the vector graphs.
     """
@@ -393,7 +393,7 @@ def resolve_pin(behaviours: Sequence[str], pin: str | None, explicit: bool) -> s
         behaviours: the scenario's behaviours.
         pin: requested pin (``None``: ``--no-pin``).
         explicit: whether the user named it (then a missing kind is an error,
-            raised by :func:`musv.priority.orders.candidate_orders`).
+            raised by :func:`musv.studies.priority.orders.candidate_orders`).
     """
     if pin is not None and not explicit and pin not in behaviours:
         return None
