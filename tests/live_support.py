@@ -1,7 +1,7 @@
 """Shared by the ``musv live`` tests: a socket-free closed loop, and a fleet of ``musv vessel-sim``.
 
-:func:`closed_loop` runs :class:`musv.mavlink.live.Bridge` against
-:class:`musv.mavlink.vessel_sim.VesselSim` cores in one process, on one
+:func:`closed_loop` runs :class:`musv.bridges.mavlink.live.Bridge` against
+:class:`musv.bridges.mavlink.vessel_sim.VesselSim` cores in one process, on one
 simulated clock, passing the very pymavlink message objects the network loop
 would send and receive; :func:`fleet` starts one ``musv vessel-sim``
 subprocess per vessel on loopback and always stops them.
@@ -28,9 +28,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from helpers import stop_process  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from musv.mavlink import rover  # noqa: E402
-from musv.mavlink.live import Bridge, LiveConfig, command_message  # noqa: E402
-from musv.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
+from musv.bridges.mavlink import rover  # noqa: E402
+from musv.bridges.mavlink.live import Bridge, LiveConfig, command_message  # noqa: E402
+from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
 from musv.scenario import load_scenario  # noqa: E402
 from musv.scenario.schema import Scenario  # noqa: E402
 

@@ -1,7 +1,7 @@
 """``musv live``'s core without sockets: clamping, staleness, message conversion, the closed loop.
 
-The closed-loop tests run :class:`musv.mavlink.live.Bridge` against
-:class:`musv.mavlink.vessel_sim.VesselSim` cores on one simulated clock
+The closed-loop tests run :class:`musv.bridges.mavlink.live.Bridge` against
+:class:`musv.bridges.mavlink.vessel_sim.VesselSim` cores on one simulated clock
 (``live_support.closed_loop``), every message through the MAVLink wire format.
 """
 
@@ -22,13 +22,9 @@ pytest.importorskip("pymavlink")
 from live_support import closed_loop, short_scenario  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from musv.cli import main  # noqa: E402
-from musv.dynamics import NomotoParams, speed_map  # noqa: E402
-from musv.exceptions import ScenarioError  # noqa: E402
-from musv.log import SimLog  # noqa: E402
-from musv.mavlink import rover  # noqa: E402
-from musv.mavlink.geo import GeoOrigin  # noqa: E402
-from musv.mavlink.live import (  # noqa: E402
+from musv.bridges.mavlink import rover  # noqa: E402
+from musv.bridges.mavlink.geo import GeoOrigin  # noqa: E402
+from musv.bridges.mavlink.live import (  # noqa: E402
     Bridge,
     FleetView,
     LiveConfig,
@@ -49,6 +45,10 @@ from musv.mavlink.live import (  # noqa: E402
     view_scenario,
     wrap_yaw,
 )
+from musv.cli import main  # noqa: E402
+from musv.dynamics import NomotoParams, speed_map  # noqa: E402
+from musv.exceptions import ScenarioError  # noqa: E402
+from musv.log import SimLog  # noqa: E402
 from musv.metrics import compute_metrics  # noqa: E402
 from musv.scenario import load_scenario, parse_scenario  # noqa: E402
 from musv.simulate import simulate  # noqa: E402

@@ -1,4 +1,4 @@
-"""``musv.mavlink``: the vessel simulator's core, without sockets.
+"""``musv.bridges.mavlink``: the vessel simulator's core, without sockets.
 
 The vehicle (:class:`VesselSim`) is driven with decoded pymavlink messages and
 explicit simulated times; the faults and the projection are tested on their own.
@@ -15,12 +15,12 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 mavlink = pytest.importorskip("pymavlink.dialects.v20.ardupilotmega")
 
+from musv.bridges.mavlink import rover  # noqa: E402
+from musv.bridges.mavlink.faults import FaultConfig, FaultInjector  # noqa: E402
+from musv.bridges.mavlink.geo import EARTH_RADIUS_M, GeoOrigin  # noqa: E402
+from musv.bridges.mavlink.rover import RoverMode  # noqa: E402
+from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
 from musv.dynamics import NomotoParams  # noqa: E402
-from musv.mavlink import rover  # noqa: E402
-from musv.mavlink.faults import FaultConfig, FaultInjector  # noqa: E402
-from musv.mavlink.geo import EARTH_RADIUS_M, GeoOrigin  # noqa: E402
-from musv.mavlink.rover import RoverMode  # noqa: E402
-from musv.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
 
 GCS = (255, 190)
 

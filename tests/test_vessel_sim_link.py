@@ -28,9 +28,9 @@ mavutil = pytest.importorskip("pymavlink.mavutil")
 
 from helpers import stop_process  # noqa: E402
 
+from musv.bridges.mavlink import rover  # noqa: E402
+from musv.bridges.mavlink.geo import GeoOrigin  # noqa: E402
 from musv.dynamics import NomotoParams  # noqa: E402
-from musv.mavlink import rover  # noqa: E402
-from musv.mavlink.geo import GeoOrigin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ORIGIN = "47.0,8.0,400"

@@ -153,9 +153,9 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 EXTRA_COMMANDS = {
     "sweep": ("musv.studies.sweep.cli", "parameter grids and Monte-Carlo runs on Dask"),
     "priority": ("musv.studies.priority.cli", "score every priority order of a scenario's behaviours"),
-    "vessel-sim": ("musv.mavlink.cli",
+    "vessel-sim": ("musv.bridges.mavlink.cli",
                    "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
-    "live": ("musv.mavlink.live_cli",
+    "live": ("musv.bridges.mavlink.live_cli",
              "run a scenario's guidance on live boats over MAVLink (ArduPilot Rover, GUIDED mode)"),
 }
 

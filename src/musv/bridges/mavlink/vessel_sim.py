@@ -8,7 +8,7 @@ Two layers:
   and produces the telemetry due at a given time (:meth:`VesselSim.outgoing`).
   Time is passed in, never read from a clock, so tests drive it step by step.
 * :func:`serve`, the thin network loop: it reads packets from a pymavlink
-  connection, passes them through the :class:`~musv.mavlink.faults.FaultInjector`,
+  connection, passes them through the :class:`~musv.bridges.mavlink.faults.FaultInjector`,
   and writes the replies and the telemetry back, at wall-clock rate times a
   speed-up factor.
 
@@ -32,7 +32,7 @@ Every received target is clamped to the vessel's limits (speed within
 rudder and voltage are saturated by the model; both what was received and what
 was applied are recorded (:class:`CommandRecord`, :class:`ActuatorRecord`).
 
-Frame: project x is north, y is east (:mod:`musv.mavlink.geo`), so the
+Frame: project x is north, y is east (:mod:`musv.bridges.mavlink.geo`), so the
 project heading is MAVLink's yaw.
 """
 
@@ -48,18 +48,18 @@ from typing import Any
 
 import numpy as np
 
+from musv.bridges.mavlink import rover
+from musv.bridges.mavlink.faults import FaultInjector
+from musv.bridges.mavlink.geo import GeoOrigin
+from musv.bridges.mavlink.rover import RoverMode
 from musv.control import AutopilotConfig, AutopilotState, autopilot_step
 from musv.dynamics import NomotoModel, NomotoParams, rk4_step, speed_map
-from musv.mavlink import rover
-from musv.mavlink.faults import FaultInjector
-from musv.mavlink.geo import GeoOrigin
-from musv.mavlink.rover import RoverMode
 
 try:  # pymavlink is the optional extra ``musv[live]``; name it when it is missing.
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 except ImportError as exc:  # pragma: no cover - depends on the installation
     raise ImportError(
-        "musv.mavlink.vessel_sim needs pymavlink: pip install 'musv[live]'") from exc
+        "musv.bridges.mavlink.vessel_sim needs pymavlink: pip install 'musv[live]'") from exc
 
 #: A callable returning one position-noise sample, (north, east) [m].
 NoiseFn = Callable[[], tuple[float, float]]

@@ -107,10 +107,10 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:
         print("musv: error: vessel-sim needs pymavlink: pip install 'musv[live]'", file=sys.stderr)
         return 2
-    from musv.mavlink.faults import FaultConfig, FaultInjector
-    from musv.mavlink.geo import GeoOrigin
-    from musv.mavlink.rover import RoverMode
-    from musv.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig, serve
+    from musv.bridges.mavlink.faults import FaultConfig, FaultInjector
+    from musv.bridges.mavlink.geo import GeoOrigin
+    from musv.bridges.mavlink.rover import RoverMode
+    from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig, serve
 
     try:
         north, east = _pair(args.start, "start")

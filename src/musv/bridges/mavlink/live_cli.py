@@ -3,7 +3,7 @@
 Light to import (the ``musv`` parser imports it to build its subcommands):
 only the standard library at the top; NumPy, the engine and pymavlink are
 imported inside :func:`run`. The guidance, the telemetry table, staleness and
-command clamping are in :mod:`musv.mavlink.live` (:class:`~musv.mavlink.live.Bridge`);
+command clamping are in :mod:`musv.bridges.mavlink.live` (:class:`~musv.bridges.mavlink.live.Bridge`);
 this module is the network loop around it and the command line.
 """
 
@@ -125,14 +125,14 @@ class _Link:
 
 
 def _settings(args: argparse.Namespace, scenario: Any) -> tuple[list[str], tuple[int, ...], Any]:
-    """Addresses, system ids and :class:`~musv.mavlink.live.LiveConfig` from the options and ``[live]``.
+    """Addresses, system ids and the bridge's settings from the options and ``[live]``.
 
     The command line wins over the scenario's ``[live]`` table, which wins
     over the defaults.
     """
-    from musv.mavlink.address import address_problem
-    from musv.mavlink.geo import GeoOrigin
-    from musv.mavlink.live import LiveConfig
+    from musv.bridges.mavlink.address import address_problem
+    from musv.bridges.mavlink.geo import GeoOrigin
+    from musv.bridges.mavlink.live import LiveConfig
 
     spec = scenario.live
     n = scenario.n_vessels
@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
         from pymavlink import mavutil
     except ImportError:
         raise LiveCliError("live: needs pymavlink: pip install 'musv[live]'") from None
-    from musv.mavlink.live import Bridge
+    from musv.bridges.mavlink.live import Bridge
     from musv.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -377,7 +377,7 @@ class _Session:
             pass
 
     def _command_message(self, cmd: Any, now: float) -> Any:
-        from musv.mavlink.live import command_message
+        from musv.bridges.mavlink.live import command_message
 
         tel = self.bridge.telemetry[cmd.vessel]
         return command_message(self.dialect, cmd, self.bridge.config.command, tel.sysid, tel.compid,
@@ -389,7 +389,7 @@ class _Session:
         self.bridge.commands_sent += len(commands)
 
     def _heartbeat(self) -> None:
-        from musv.mavlink import rover
+        from musv.bridges.mavlink import rover
 
         for link in self.links:
             with contextlib.suppress(Exception):
@@ -405,7 +405,7 @@ class _Session:
 
     def _request_control(self) -> None:
         """Ask for GUIDED and arming where the flags allow it and the vessel is not there yet."""
-        from musv.mavlink import rover
+        from musv.bridges.mavlink import rover
 
         for i, tel in enumerate(self.bridge.telemetry):
             if tel.heartbeat_at is None:
@@ -418,7 +418,7 @@ class _Session:
                 self._command_long(i, rover.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
 
     def _control_missing(self) -> list[str]:
-        from musv.mavlink import rover
+        from musv.bridges.mavlink import rover
 
         out = []
         for tel in self.bridge.telemetry:
@@ -446,7 +446,7 @@ class _Session:
 
     def run(self, should_stop: Any) -> None:
         """Wait for the fleet, then guide it until done, the time limit or ``should_stop()``."""
-        from musv.mavlink import rover
+        from musv.bridges.mavlink import rover
 
         bridge = self.bridge
         deadline = time.monotonic() + self.wait
@@ -506,7 +506,7 @@ class _Session:
 
     def stop_all(self) -> None:
         """Stop every vessel, a few times over; and HOLD when mode changes are allowed (``--guided``)."""
-        from musv.mavlink import rover
+        from musv.bridges.mavlink import rover
 
         now = self.now()
         for k in range(STOP_REPEATS):

@@ -1,6 +1,6 @@
 """The core of ``musv live``: telemetry in, guidance, clamped commands out; no sockets, no clock.
 
-:class:`Bridge` is what the network loop (:mod:`musv.mavlink.live_cli`) drives:
+:class:`Bridge` is what the network loop (:mod:`musv.bridges.mavlink.live_cli`) drives:
 
 * :meth:`Bridge.handle` takes each decoded MAVLink message from a vessel's
   link, at session time ``now``; anything malformed, unexpected or from a
@@ -13,7 +13,7 @@
   :class:`~musv.log.SimLog`, the format ``musv run`` writes);
 * :meth:`Bridge.stop_commands` is the stop sent on exit.
 
-Frame: the scenario frame is the local tangent plane of :mod:`musv.mavlink.geo`,
+Frame: the scenario frame is the local tangent plane of :mod:`musv.bridges.mavlink.geo`,
 x north and y east, so a position is ``LOCAL_POSITION_NED``'s ``(x, y)`` and a
 heading is MAVLink's yaw. Angles are radians everywhere here.
 
@@ -42,13 +42,13 @@ from typing import Any
 
 import numpy as np
 
+from musv.bridges.mavlink import rover
+from musv.bridges.mavlink.geo import GeoOrigin
 from musv.dynamics import voltage_for_speed
 from musv.exceptions import MusvError
 from musv.fleet import FleetState
 from musv.guidance import Guidance, GuidanceMemory, GuidanceOutput
 from musv.log import SimLog
-from musv.mavlink import rover
-from musv.mavlink.geo import GeoOrigin
 from musv.obstacles import Obstacle, boundary
 from musv.scenario.load import check_scenario
 from musv.scenario.schema import FormationSpec, Scenario
@@ -364,7 +364,7 @@ def local_from_message(msg: Any, config: LiveConfig) -> tuple[float, float, floa
 
     LOCAL_POSITION_NED is taken as is (the frame's origin is every vessel's
     EKF origin); GLOBAL_POSITION_INT is projected about ``config.origin``
-    (:class:`~musv.mavlink.geo.GeoOrigin`, equirectangular). Only the
+    (:class:`~musv.bridges.mavlink.geo.GeoOrigin`, equirectangular). Only the
     configured source is read.
     """
     kind = msg.get_type()
