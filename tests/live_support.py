@@ -29,10 +29,10 @@ from helpers import stop_process  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from musv.bridges.mavlink import rover  # noqa: E402
-from musv.bridges.mavlink.live import Bridge, LiveConfig, command_message  # noqa: E402
+from musv.bridges.mavlink.live import Bridge, command_message  # noqa: E402
 from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
 from musv.scenario import load_scenario  # noqa: E402
-from musv.scenario.schema import Scenario  # noqa: E402
+from musv.scenario.schema import LiveSpec, Scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "scenarios" / "paper" / "nominal" / "ansb-2m.toml"
@@ -67,7 +67,7 @@ class LoopResult:
     commands: list[list]  # per tick, the commands sent
 
 
-def closed_loop(scenario: Scenario, config: LiveConfig, *, t_end: float,
+def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
                 link_up: Callable[[int, float], bool] = lambda i, t: True,
                 on_tick: Callable[[Bridge, float], None] | None = None) -> LoopResult:
     """The bridge and one VesselSim per vessel, exchanging messages on one simulated clock.
@@ -102,7 +102,7 @@ def closed_loop(scenario: Scenario, config: LiveConfig, *, t_end: float,
 
     receivers = [mavlink.MAVLink(None) for _ in sims]
     sim_receivers = [mavlink.MAVLink(None) for _ in sims]
-    dt, period = 0.1, config.period
+    dt, period = 0.1, bridge.period
     next_tick = None
     sent = []
     k = 0

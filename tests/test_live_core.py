@@ -27,10 +27,10 @@ from musv.bridges.mavlink.geo import GeoOrigin  # noqa: E402
 from musv.bridges.mavlink.live import (  # noqa: E402
     Bridge,
     FleetView,
-    LiveConfig,
     LiveError,
     Telemetry,
     accept_position,
+    check_live,
     clamp_command,
     command_message,
     full_label,
@@ -51,6 +51,7 @@ from musv.exceptions import ScenarioError  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.metrics import compute_metrics  # noqa: E402
 from musv.scenario import load_scenario, parse_scenario  # noqa: E402
+from musv.scenario.schema import LiveSpec  # noqa: E402
 from musv.simulate import simulate  # noqa: E402
 
 finite = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -109,10 +110,10 @@ def test_attitude_command_message_carries_the_heading_in_its_quaternion() -> Non
 
 def test_thrust_maps(tmp_path: Path) -> None:
     s = short_scenario(tmp_path)
-    rover_map = thrust_function(LiveConfig(command="attitude"), s, 0)
+    rover_map = thrust_function(LiveSpec(command="attitude"), s, 0)
     assert rover_map(0.5) == pytest.approx(0.5)  # v_max 1 m/s is the cruise speed
-    assert thrust_function(LiveConfig(command="attitude", cruise_speed=2.0), s, 0)(0.5) == pytest.approx(0.25)
-    nomoto = thrust_function(LiveConfig(command="attitude", thrust_map="nomoto"), s, 0)
+    assert thrust_function(LiveSpec(command="attitude", cruise_speed=2.0), s, 0)(0.5) == pytest.approx(0.25)
+    nomoto = thrust_function(LiveSpec(command="attitude", thrust_map="nomoto"), s, 0)
     p = NomotoParams()
     assert nomoto(0.0) == 0.0
     assert nomoto(float(p.max_speed)) == pytest.approx(1.0)
@@ -137,7 +138,7 @@ def test_positions_are_refused_when_not_finite_or_out_of_order_and_a_reboot_is_t
 
 
 def test_staleness_rule_lost_then_back_after_fresh_samples() -> None:
-    cfg = LiveConfig(stale_after=3.0, fresh_samples=3)
+    cfg = LiveSpec(stale_after=3.0, fresh_samples=3)
     tel = Telemetry(name="USV2", sysid=2)
     accept_position(tel, 0.0, 0.0, 0.8, 0.6, 0, now=0.0)
     assert update_lost(tel, 2.9, cfg) is None and not tel.lost
@@ -157,7 +158,7 @@ def test_staleness_rule_lost_then_back_after_fresh_samples() -> None:
 
 def test_global_position_is_projected_into_the_scenario_frame() -> None:
     origin = GeoOrigin(47.0, 8.0, 400.0)
-    cfg = LiveConfig(position="global", origin=origin)
+    cfg = LiveSpec(position="global", origin=(47.0, 8.0, 400.0))
     for north, east in ((0.0, 0.0), (400.0, 300.0), (-1234.5, 987.6)):
         lat, lon = origin.to_geodetic(north, east)
         msg = mavlink.MAVLink_global_position_int_message(
@@ -169,7 +170,7 @@ def test_global_position_is_projected_into_the_scenario_frame() -> None:
     local = mavlink.MAVLink_local_position_ned_message(10, 1.0, 2.0, 0.0, 0.1, 0.2, 0.0)
     assert local_from_message(local, cfg) is None  # only the configured source is read
     with pytest.raises(LiveError, match="origin"):
-        LiveConfig(position="global")
+        check_live(LiveSpec(position="global"))
 
 
 def _heartbeat(mode: int = rover.RoverMode.GUIDED, armed: bool = True,
@@ -188,7 +189,7 @@ def _from(msg, sysid: int):
 
 def test_the_bridge_ignores_what_is_malformed_unexpected_or_from_another_system(tmp_path: Path) -> None:
     s = short_scenario(tmp_path)
-    bridge = Bridge(s, LiveConfig())
+    bridge = Bridge(s, LiveSpec())
     nan_position = mavlink.MAVLink_local_position_ned_message(10, math.nan, 2.0, 0.0, 0.1, 0.2, 0.0)
     good = mavlink.MAVLink_local_position_ned_message(20, 1.0, 2.0, 0.0, 0.1, 0.2, 0.0)
     nan_attitude = mavlink.MAVLink_attitude_message(30, 0.0, 0.0, math.inf, 0.0, 0.0, 0.0)
@@ -244,7 +245,7 @@ def test_closed_loop_matches_the_offline_simulation(tmp_path: Path) -> None:
     """
     s = short_scenario(tmp_path)
     offline = compute_metrics(simulate(s))
-    result = closed_loop(s, LiveConfig(), t_end=1000.0)
+    result = closed_loop(s, LiveSpec(), t_end=1000.0)
     log = result.bridge.session_log()
     live = compute_metrics(log)
     assert log.completed and result.bridge.done
@@ -274,7 +275,7 @@ def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path
     def on_tick(bridge: Bridge, t: float) -> None:
         seen.append((t, [tel.lost for tel in bridge.telemetry]))
 
-    result = closed_loop(s, LiveConfig(), t_end=1000.0, link_up=lambda i, t: i != 2 or not (
+    result = closed_loop(s, LiveSpec(), t_end=1000.0, link_up=lambda i, t: i != 2 or not (
         dead[0] <= t < dead[1]), on_tick=on_tick)
     bridge = result.bridge
     log = bridge.session_log()

@@ -58,7 +58,7 @@ def test_interrupted_run_keeps_a_readable_partial_record(tmp_path, paper_dir, mo
                 raise KeyboardInterrupt  # what Ctrl-C raises in the loop
         return real(scenario, progress=progress_then_stop)
 
-    monkeypatch.setattr("musv.cli.simulate", interrupt_after_50)
+    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_50)
     out = tmp_path / "partial"
     assert main(["run", str(paper_dir / "condition2.toml"), "--out", str(out)]) == 130
     metrics = json.loads((out / "metrics.json").read_text())

@@ -100,7 +100,7 @@ def test_more_than_five_behaviours_is_refused_with_a_clear_message():
 
 
 def test_the_subcommand_module_is_light_to_import():
-    code = ("import sys, musv.studies.priority, musv.studies.priority.cli; "
+    code = ("import sys, musv.studies.priority, musv.cli.priority; "
             "heavy = [m for m in ('numpy', 'matplotlib', 'musv.guidance') if m in sys.modules]; "
             "assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

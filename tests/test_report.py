@@ -17,7 +17,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image
 
-from musv.cli import _Progress, main
+from musv.cli import main
+from musv.cli.run import Progress
 from musv.metrics import compute_metrics
 from musv.output import animation as animation_module
 from musv.output.animation import MAX_FRAMES, frame_indices, write_animation
@@ -210,7 +211,7 @@ def test_interrupted_run_report_says_so(tmp_path, monkeypatch):
                 raise KeyboardInterrupt  # what Ctrl-C raises in the loop
         return real(scenario, progress=progress_then_stop)
 
-    monkeypatch.setattr("musv.cli.simulate", interrupt_after_20)
+    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_20)
     out = tmp_path / "partial"
     assert main(["run", str(write_toy_scenario(tmp_path)), "--out", str(out)]) == 130
     text = (out / "report.html").read_text(encoding="utf-8")
@@ -307,7 +308,7 @@ def test_report_of_a_nomoto_run_names_the_model(tmp_path, paper_dir):
 
 
 def test_progress_bar_on_a_terminal_only(capsys):
-    bar = _Progress("run")
+    bar = Progress("run")
     assert not bar.tty  # pytest's captured stderr is not a terminal
     bar(50.0, 100.0)
     bar.close()
@@ -378,3 +379,10 @@ def test_a_large_fleet_shares_one_legend_entry():
     legend = plot_speeds(large).axes[0].get_legend()
     assert [t.get_text() for t in legend.get_texts()] == [f"USV1-USV{NAMED_UP_TO + 3} planned",
                                                         "maximum speed"]
+
+
+def test_the_run_folder_writer_names_every_figure_as_the_figures_module_does():
+    from musv.output import figures, run_folder
+
+    assert run_folder.ALL_FIGURES == figures.RUN_FIGURES
+    assert run_folder.FIGURE_FORMATS == figures.FORMATS

@@ -185,7 +185,7 @@ def test_method_list_in_sweep_table_is_a_grid(tmp_path):
 
 
 def test_cli_module_is_light_to_import():
-    code = ("import sys, musv.studies.sweep.cli; heavy = [m for m in ('numpy', 'dask', 'distributed', "
+    code = ("import sys, musv.cli.sweep; heavy = [m for m in ('numpy', 'dask', 'distributed', "
             "'matplotlib', 'musv.simulate') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={"PYTHONPATH": str(ROOT / "src"), "PATH": ""})

@@ -235,29 +235,47 @@ def vessel_safe_distance(scenario: Scenario) -> float | None:
     return None if params is None else float(params.vessel_safe_distance_m)
 
 
+#: Every figure of a run folder, in the order the report shows them.
+RUN_FIGURES = ("paths", "speed-usv1", "speeds", "formation-error", "distances")
+
+
 def write_run_figures(log: SimLog, scenario: Scenario, out_dir: str | Path,
-                      formats: tuple[str, ...] = FORMATS) -> list[RunFigure]:
-    """Write every figure of a run folder; return them in the order the report shows them.
+                      formats: tuple[str, ...] = FORMATS,
+                      stems: tuple[str, ...] = RUN_FIGURES) -> list[RunFigure]:
+    """Write the figures of a run folder; return them in the order the report shows them.
 
     Files (each as PNG and SVG): ``paths`` (tracks with formation snapshots),
     ``speed-usv1`` (vessel 1's planned speed, and its actual speed under a
     vessel model), ``speeds`` (every vessel), ``formation-error`` and
     ``distances`` (separation and obstacle clearance).
+
+    Args:
+        log: the run.
+        scenario: the scenario it ran (its safe distance, its snapshot spacing).
+        out_dir: the run folder (created if missing).
+        formats: file formats of each figure.
+        stems: which of :data:`RUN_FIGURES` to draw (in the order of :data:`RUN_FIGURES`).
     """
+    unknown = sorted(set(stems) - set(RUN_FIGURES))
+    if unknown:
+        raise ValueError(f"unknown run figure(s) {unknown}; expected some of {RUN_FIGURES}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     every = snapshot_every(log, scenario)
     method = log.method.upper()
     first = log.vessel_names[0] if log.vessel_names else "vessel 1"
     speed_what = "expected and actual speed" if log.model != "kinematic" else "expected speed"
-    specs = [
-        ("paths", f"Tracks with the formation every {every * log.dt:g} s, obstacles and target",
-         plot_paths(log, formation_every=every,
-                    title=f"{log.scenario}: tracks ({method}; formation every {every * log.dt:g} s)")),
-        ("speed-usv1", f"{first}: {speed_what} against its maximum speed", plot_speed(log)),
-        ("speeds", "Every vessel's speed", plot_speeds(log)),
-        ("formation-error", "Distance of each vessel to its formation point", plot_formation_error(log)),
-        ("distances", "Separation between vessels and clearance to obstacles",
-         plot_distances(log, safe_distance=vessel_safe_distance(scenario))),
-    ]
-    return [RunFigure(stem, title, save_formats(fig, out, stem, formats)) for stem, title, fig in specs]
+    # Drawn one at a time, and only those asked for: each figure is released once written.
+    specs = {
+        "paths": (f"Tracks with the formation every {every * log.dt:g} s, obstacles and target",
+                  lambda: plot_paths(log, formation_every=every, title=(
+                      f"{log.scenario}: tracks ({method}; formation every {every * log.dt:g} s)"))),
+        "speed-usv1": (f"{first}: {speed_what} against its maximum speed", lambda: plot_speed(log)),
+        "speeds": ("Every vessel's speed", lambda: plot_speeds(log)),
+        "formation-error": ("Distance of each vessel to its formation point",
+                            lambda: plot_formation_error(log)),
+        "distances": ("Separation between vessels and clearance to obstacles",
+                      lambda: plot_distances(log, safe_distance=vessel_safe_distance(scenario))),
+    }
+    return [RunFigure(stem, specs[stem][0], save_formats(specs[stem][1](), out, stem, formats))
+            for stem in RUN_FIGURES if stem in stems]

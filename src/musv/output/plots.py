@@ -32,8 +32,10 @@ SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
 
 
 def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:
-    """Legend label of vessel ``i``'s line (``what``: e.g. ``"planned"``), or None
-    when a large fleet's lines share the first one's entry."""
+    """Legend label of vessel ``i``'s line (``what``: e.g. ``"planned"``).
+
+    ``None`` when a large fleet's lines share the first one's entry.
+    """
     if len(log.vessel_names) <= NAMED_UP_TO:
         name = log.vessel_names[i]
     elif i == 0:
@@ -103,6 +105,7 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray) -> None:
     """An obstacle (filled) and its influence margin (dashed); a moving one's track too.
 
     Args:
+        ax: the axes to draw on.
         obstacle: the fields of :class:`musv.obstacles.Obstacle`.
         centres: (T, 2) [m] its centre at each logged sample.
     """

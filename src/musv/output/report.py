@@ -398,9 +398,14 @@ def write_report(log: SimLog, metrics: Metrics, scenario: Scenario, out_dir: str
     """Write ``report.html`` into ``out_dir`` and return its path.
 
     Args:
-        log, metrics, scenario, figures, animation, mp4, command: as in
-            :func:`render_report`.
+        log: the run's log.
+        metrics: its metrics.
+        scenario: the scenario that was run (with the method actually used).
         out_dir: the run folder; the files already in it are listed in the report.
+        figures: the figures to embed, in order (their PNG files are read).
+        animation: the GIF to embed, if one was made.
+        mp4: the MP4 beside it, if one was made (named, not embedded).
+        command: the command line that reproduces the run.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

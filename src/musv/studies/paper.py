@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from musv.log import SimLog
-from musv.metrics import Metrics, compute_metrics, json_safe
+from musv.metrics import Metrics, json_safe
 from musv.output.plots import SNAPSHOT_EVERY, plot_paths, plot_separation, plot_speed, save
+from musv.output.run_folder import write_run_folder
 from musv.scenario import Scenario, load_scenario
 from musv.simulate import simulate
 
@@ -236,10 +237,10 @@ def run_experiment(exp: Experiment, out: Path) -> tuple[dict, Metrics]:
     """Run one experiment; write its log, metrics and figures; return its summary row."""
     scenario = exp.scenario
     log = simulate(scenario)
-    m = compute_metrics(log)
+    # The run's own folder holds its record; the paper's figures go beside the folders.
+    m = write_run_folder(log, scenario, out / exp.label, figures=(), animation=False,
+                         report=False).metrics
     method = scenario.guidance.method
-    log.save(out / exp.label)
-    m.save(out / exp.label / "metrics.json")
     ref = scenario.reference
     path_fig = int(ref.get("path_figure", ref.get(f"{method}_path_figure", 0)))
     speed_fig = int(ref.get("speed_figure", ref.get(f"{method}_speed_figure", 0)))

@@ -7,13 +7,15 @@
 * :mod:`musv.bridges.mavlink.faults`: packet loss, latency, a dead link, position noise.
 * :mod:`musv.bridges.mavlink.vessel_sim`: one Dolphin-I vessel as ArduPilot Rover in
   GUIDED mode (:class:`~musv.bridges.mavlink.vessel_sim.VesselSim`, pure) and the
-  network loop that puts it behind a MAVLink endpoint (``musv vessel-sim``).
+  network loop that puts it behind a MAVLink endpoint (``musv vessel-sim``,
+  :mod:`musv.cli.vessel_sim`).
 * :mod:`musv.bridges.mavlink.live`: the core of ``musv live`` (telemetry table,
   staleness, the guidance on the fleet it sees, clamped commands, the session
-  log), socket-free; :mod:`musv.bridges.mavlink.live_cli`, its network loop and
-  command line; :mod:`musv.bridges.mavlink.address`, MAVLink addresses checked early.
+  log), socket-free; :mod:`musv.bridges.mavlink.session`, its network loop
+  (the command line is :mod:`musv.cli.live`);
+  :mod:`musv.bridges.mavlink.address`, MAVLink addresses checked early.
 
 pymavlink is an optional dependency (``pip install musv[live]``); only
-:mod:`musv.bridges.mavlink.vessel_sim` imports it at the top, the command lines
-inside ``run``. See ``docs/live.md``.
+:mod:`musv.bridges.mavlink.vessel_sim` imports it at the top, the network loop
+and the command lines inside their functions. See ``docs/live.md``.
 """

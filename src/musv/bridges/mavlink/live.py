@@ -1,6 +1,6 @@
 """The core of ``musv live``: telemetry in, guidance, clamped commands out; no sockets, no clock.
 
-:class:`Bridge` is what the network loop (:mod:`musv.bridges.mavlink.live_cli`) drives:
+:class:`Bridge` is what the network loop (:mod:`musv.bridges.mavlink.session`) drives:
 
 * :meth:`Bridge.handle` takes each decoded MAVLink message from a vessel's
   link, at session time ``now``; anything malformed, unexpected or from a
@@ -51,7 +51,14 @@ from musv.guidance import Guidance, GuidanceMemory, GuidanceOutput
 from musv.log import SimLog
 from musv.obstacles import Obstacle, boundary
 from musv.scenario.load import check_scenario
-from musv.scenario.schema import FormationSpec, Scenario
+from musv.scenario.schema import (
+    LIVE_COMMANDS,
+    LIVE_POSITIONS,
+    LIVE_THRUST_MAPS,
+    FormationSpec,
+    LiveSpec,
+    Scenario,
+)
 
 #: A lost vessel's obstacle: influence radius as a share of its radius (IV.A's r_in = 0.2 r).
 LOST_INFLUENCE_SHARE = 0.2
@@ -69,56 +76,54 @@ class LiveError(MusvError, ValueError):
     """``musv live`` cannot run as asked (an option, an address, a vessel that never answered)."""
 
 
-@dataclass(frozen=True)
-class LiveConfig:
-    """The bridge's settings (``[live]`` and the command line, ``docs/live.md``).
+#: The settings of the bridge recorded in the session log's ``meta["live"]["settings"]``.
+LOGGED_SETTINGS = ("rate_hz", "stale_after", "stale_horizon", "fresh_samples", "command", "position",
+                   "thrust_map", "cruise_speed")
 
-    Attributes:
-        rate_hz: guidance and command rate [Hz of session time].
-        stale_after: a vessel whose last position is older than this is lost [s].
-        stale_horizon: a lost vessel's obstacle grows with its last speed for at most this long [s].
-        fresh_samples: new positions a lost vessel must send before it rejoins.
-        command: ``"velocity"`` or ``"attitude"``.
-        position: ``"local"`` (LOCAL_POSITION_NED) or ``"global"`` (GLOBAL_POSITION_INT).
-        origin: geodetic origin of the frame (``"global"``).
-        thrust_map: ``"rover"`` or ``"nomoto"`` (attitude commands).
-        cruise_speed: speed at thrust 1 for ``"rover"`` [m/s]; ``None``: each vessel's ``v_max``.
+
+def check_live(spec: LiveSpec) -> LiveSpec:
+    """``spec`` when the bridge can run with it; else :class:`LiveError` naming the setting.
+
+    The scenario loader checks a ``[live]`` table as it reads it; this checks
+    the settings again once the command line has changed some of them
+    (``musv live --rate ...``), and for a :class:`~musv.scenario.schema.LiveSpec`
+    made in code.
     """
+    checks = [
+        ("rate", math.isfinite(spec.rate_hz) and 0.0 < spec.rate_hz <= 50.0, "a rate in (0, 50] Hz"),
+        ("stale-after", math.isfinite(spec.stale_after) and spec.stale_after > 0.0, "a time > 0 s"),
+        ("stale-horizon", math.isfinite(spec.stale_horizon) and spec.stale_horizon >= 0.0,
+         "a time >= 0 s"),
+        ("fresh-samples", spec.fresh_samples >= 1, "an integer >= 1"),
+        ("command", spec.command in LIVE_COMMANDS, "'velocity' or 'attitude'"),
+        ("position", spec.position in LIVE_POSITIONS, "'local' or 'global'"),
+        ("thrust-map", spec.thrust_map in LIVE_THRUST_MAPS, "'rover' or 'nomoto'"),
+        ("cruise-speed", spec.cruise_speed is None or (
+            math.isfinite(spec.cruise_speed) and spec.cruise_speed > 0.0), "a speed > 0 m/s"),
+        ("wait", math.isfinite(spec.wait) and spec.wait > 0.0, "a time > 0 s"),
+    ]
+    for name, ok, expected in checks:
+        if not ok:
+            raise LiveError(f"live: {name}: expected {expected}, got {getattr(spec, _attr(name))!r}")
+    if spec.origin is not None:
+        try:
+            origin_of(spec)
+        except (TypeError, ValueError) as exc:
+            raise LiveError(f"live: origin: {exc}") from None
+    if spec.position == "global" and spec.origin is None:
+        raise LiveError("live: position: 'global' needs the frame's origin (--origin LAT,LON[,ALT] "
+                        "or [live] origin_lat_deg, origin_lon_deg)")
+    return spec
 
-    rate_hz: float = 2.0
-    stale_after: float = 3.0
-    stale_horizon: float = 5.0
-    fresh_samples: int = 3
-    command: str = "velocity"
-    position: str = "local"
-    origin: GeoOrigin | None = None
-    thrust_map: str = "rover"
-    cruise_speed: float | None = None
 
-    def __post_init__(self) -> None:
-        checks = [
-            ("rate", math.isfinite(self.rate_hz) and 0.0 < self.rate_hz <= 50.0, "a rate in (0, 50] Hz"),
-            ("stale-after", math.isfinite(self.stale_after) and self.stale_after > 0.0, "a time > 0 s"),
-            ("stale-horizon", math.isfinite(self.stale_horizon) and self.stale_horizon >= 0.0,
-             "a time >= 0 s"),
-            ("fresh-samples", self.fresh_samples >= 1, "an integer >= 1"),
-            ("command", self.command in ("velocity", "attitude"), "'velocity' or 'attitude'"),
-            ("position", self.position in ("local", "global"), "'local' or 'global'"),
-            ("thrust-map", self.thrust_map in ("rover", "nomoto"), "'rover' or 'nomoto'"),
-            ("cruise-speed", self.cruise_speed is None or (
-                math.isfinite(self.cruise_speed) and self.cruise_speed > 0.0), "a speed > 0 m/s"),
-        ]
-        for name, ok, expected in checks:
-            if not ok:
-                raise LiveError(f"live: {name}: expected {expected}, got {getattr(self, _attr(name))!r}")
-        if self.position == "global" and self.origin is None:
-            raise LiveError("live: position: 'global' needs the frame's origin (--origin LAT,LON[,ALT] "
-                            "or [live] origin_lat_deg, origin_lon_deg)")
+def origin_of(spec: LiveSpec) -> GeoOrigin | None:
+    """The frame's geodetic origin of ``spec`` (``(lat, lon, alt)`` in the scenario), or ``None``."""
+    return None if spec.origin is None else GeoOrigin(*spec.origin)
 
-    @property
-    def period(self) -> float:
-        """Guidance period [s of session time]."""
-        return 1.0 / self.rate_hz
+
+def period_of(spec: LiveSpec) -> float:
+    """Guidance period [s of session time]: one over ``rate_hz``."""
+    return 1.0 / spec.rate_hz
 
 
 def _attr(option: str) -> str:
@@ -221,7 +226,7 @@ def command_message(dialect: Any, cmd: Command, kind: str, target_system: int, t
         0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
 
 
-def thrust_function(config: LiveConfig, scenario: Scenario, i: int):
+def thrust_function(config: LiveSpec, scenario: Scenario, i: int):
     """``speed [m/s] -> thrust [0, 1]`` of vessel ``i`` for attitude commands.
 
     ``"rover"``: ArduPilot Rover turns SET_ATTITUDE_TARGET's thrust (-1..1)
@@ -319,7 +324,7 @@ def accept_position(tel: Telemetry, north: float, east: float, v_north: float, v
     return None
 
 
-def update_lost(tel: Telemetry, now: float, config: LiveConfig) -> str | None:
+def update_lost(tel: Telemetry, now: float, config: LiveSpec) -> str | None:
     """Apply the staleness rule at ``now``; a line saying what changed, or ``None``.
 
     A vessel becomes lost once its last position is older than
@@ -359,12 +364,12 @@ def lost_obstacle(tel: Telemetry, now: float, safe_distance: float, horizon: flo
                     influence_radius=LOST_INFLUENCE_SHARE * r)
 
 
-def local_from_message(msg: Any, config: LiveConfig) -> tuple[float, float, float, float, int] | None:
+def local_from_message(msg: Any, config: LiveSpec) -> tuple[float, float, float, float, int] | None:
     """``(north, east, v_north, v_east, time_boot_ms)`` from a position message, or ``None``.
 
     LOCAL_POSITION_NED is taken as is (the frame's origin is every vessel's
     EKF origin); GLOBAL_POSITION_INT is projected about ``config.origin``
-    (:class:`~musv.bridges.mavlink.geo.GeoOrigin`, equirectangular). Only the
+    (as a :class:`~musv.bridges.mavlink.geo.GeoOrigin`, equirectangular). Only the
     configured source is read.
     """
     kind = msg.get_type()
@@ -374,7 +379,7 @@ def local_from_message(msg: Any, config: LiveConfig) -> tuple[float, float, floa
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise ValueError(f"latitude/longitude out of range ({lat}, {lon})")
-        north, east = config.origin.to_local(lat, lon)
+        north, east = origin_of(config).to_local(lat, lon)
         return (north, east, msg.vx * 0.01, msg.vy * 0.01, int(msg.time_boot_ms))
     return None
 
@@ -473,16 +478,26 @@ class Bridge:
 
     Attributes:
         scenario: the mission (after :meth:`start`, with the measured start positions).
-        config: the bridge's settings.
+        config: the bridge's settings: the scenario's ``[live]`` table, with
+            the command line's changes (checked by :func:`check_live`).
         telemetry: one :class:`Telemetry` per vessel, in scenario order.
         events: ``(session time [s], text)`` lines for the operator, oldest first;
             the caller prints and clears them.
         ignored: reason -> count of messages dropped on every link.
     """
 
-    def __init__(self, scenario: Scenario, config: LiveConfig, sysids: tuple[int, ...] | None = None):
+    def __init__(self, scenario: Scenario, config: LiveSpec | None = None,
+                 sysids: tuple[int, ...] | None = None):
+        """Set up the telemetry table; nothing is sent or started.
+
+        Args:
+            scenario: the mission.
+            config: the settings (default: ``scenario.live``).
+            sysids: each vessel's MAVLink system id (default: ``config.sysids``, else 1, 2, ...).
+        """
+        config = check_live(scenario.live if config is None else config)
         n = scenario.n_vessels
-        sysids = tuple(sysids) if sysids else tuple(range(1, n + 1))
+        sysids = tuple(sysids or config.sysids) or tuple(range(1, n + 1))
         if len(sysids) != n or len(set(sysids)) != n or not all(1 <= s <= 255 for s in sysids):
             raise LiveError(f"live: sysids: expected {n} different system ids 1-255, got {list(sysids)}")
         self.scenario = scenario
@@ -501,6 +516,11 @@ class Bridge:
         self._lost_log: list[dict[str, Any]] = []
         self._thrust = None
         self.commands_sent = 0
+
+    @property
+    def period(self) -> float:
+        """Guidance period [s of session time]: one over ``config.rate_hz``."""
+        return period_of(self.config)
 
     # ------------------------------------------------------------ input
 
@@ -812,9 +832,9 @@ class Bridge:
         arrays = {key: np.stack(v[:n_rec]) for key, v in self._rec.items()}
         second = "thrust" if self.config.command == "attitude" else "speed"
         info = {
-            "settings": {**{f.name: getattr(self.config, f.name) for f in dataclasses.fields(self.config)
-                            if f.name != "origin"},
-                         "origin": dataclasses.asdict(self.config.origin) if self.config.origin else None},
+            "settings": {**{name: getattr(self.config, name) for name in LOGGED_SETTINGS},
+                         "origin": dataclasses.asdict(origin_of(self.config)) if self.config.origin
+                         else None},
             "sysids": [tel.sysid for tel in self.telemetry],
             "lost_events": list(self._lost_log),
             "ignored": dict(self.ignored),
@@ -828,7 +848,7 @@ class Bridge:
             leg_offsets=np.stack([s.leg_scenario(k).slot_offsets() for k in range(s.n_legs)]),
             target=np.asarray(s.target, dtype=float),
             obstacle_specs=tuple(dataclasses.asdict(o) for o in s.obstacles),
-            v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.config.period,
+            v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.period,
             completed=bool(arrays["arrived"][-1].all()), interrupted=interrupted,
             meta={"live": info}, **arrays)
 

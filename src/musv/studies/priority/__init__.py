@@ -12,7 +12,7 @@ Modules:
 * :mod:`musv.studies.priority.vector_graph`: the instantaneous analysis.
 * :mod:`musv.studies.priority.analysis`: whole runs, scores, ranking, recommendation.
 * :mod:`musv.studies.priority.figures`, :mod:`musv.studies.priority.report`: the graphs and files.
-* :mod:`musv.studies.priority.cli`: the subcommand.
+* :mod:`musv.cli.priority`: the subcommand.
 
 This package is imported by the ``musv`` parser, so it stays light: the
 numerical modules load on first use of the names below.

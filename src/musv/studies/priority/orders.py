@@ -1,6 +1,6 @@
 """Which priority orders a scenario's behaviours admit, and the checks on them.
 
-Pure Python on purpose (no NumPy): :mod:`musv.studies.priority.cli` imports this module
+Pure Python on purpose (no NumPy): :mod:`musv.cli.priority` imports this module
 to build its parser, and ``musv --help`` must stay fast.
 
 A scenario's *behaviours* are the task kinds of its ``guidance.priority``

@@ -8,7 +8,7 @@ one row per finished run to ``runs.csv`` so that an interrupted sweep resumes
 swept parameter (:mod:`musv.studies.sweep.table`, :mod:`musv.studies.sweep.plots`). The file
 format and the outputs are described in ``docs/sweeps.md``.
 
-This package is imported by the command line to build its parser, so it
+The command line (:mod:`musv.cli.sweep`) loads it only when a sweep runs, and it
 imports nothing heavy itself: the names below are loaded on first use.
 """
 

@@ -519,26 +519,21 @@ def report_only(spec: SweepSpec, out: str | Path, *, plots: bool = True) -> list
 
 
 def replay(spec: SweepSpec, run_id: int, out: str | Path) -> Metrics:
-    """Rerun one run of the sweep in this process and write it like ``musv run`` does.
+    """Rerun one run of the sweep in this process and write its run folder as ``musv run`` does.
 
     Writes ``log.csv``, ``log.npz``, ``metrics.json``, ``paths.png`` and
-    ``speed-usv1.png`` to ``out``, to look at a run the table flags.
+    ``speed-usv1.png`` to ``out`` (:func:`musv.output.run_folder.write_run_folder`),
+    to look at a run the table flags.
     """
-    from musv.output.plots import plot_paths, plot_speed, save
+    from musv.output.run_folder import write_run_folder
 
     if not 0 <= run_id < spec.n_runs:
         raise SweepError(f"run {run_id}: the sweep has runs 0 to {spec.n_runs - 1}")
     scenario = scenario_for(spec, plan_run(spec, run_id))
     log = simulate(scenario)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    log.save(out)
-    metrics = compute_metrics(log)
-    metrics.save(out / "metrics.json")
-    every = 200 if scenario.guidance.method == "nsb" else 20  # the paper's snapshot spacing
-    save(plot_paths(log, formation_every=every), str(out / "paths.png"))
-    save(plot_speed(log), str(out / "speed-usv1.png"))
-    return metrics
+    folder = write_run_folder(log, scenario, out, figures=("paths", "speed-usv1"), formats=("png",),
+                              animation=False, report=False)
+    return folder.metrics
 
 
 def describe(spec: SweepSpec, first: int = 3) -> str:

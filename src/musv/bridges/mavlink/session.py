@@ -1,20 +1,20 @@
-"""``musv live``: run a scenario's guidance on boats that speak MAVLink as ArduPilot Rover does.
+"""The network loop of ``musv live``: a scenario's guidance on boats that speak MAVLink as
+ArduPilot Rover does.
 
-Light to import (the ``musv`` parser imports it to build its subcommands):
-only the standard library at the top; NumPy, the engine and pymavlink are
-imported inside :func:`run`. The guidance, the telemetry table, staleness and
-command clamping are in :mod:`musv.bridges.mavlink.live` (:class:`~musv.bridges.mavlink.live.Bridge`);
-this module is the network loop around it and the command line.
+The guidance, the telemetry table, staleness and command clamping are in
+:mod:`musv.bridges.mavlink.live` (:class:`~musv.bridges.mavlink.live.Bridge`);
+this module is the loop around it (:func:`run_session`): the links, the
+heartbeats, arming and mode requests, the stop on exit and the session log,
+rewritten as the session goes (:func:`musv.output.run_folder.save_log`). The
+command line is :mod:`musv.cli.live`. pymavlink is imported inside
+:func:`run_session`.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import math
-import os
 import select
-import shutil
 import signal
 import sys
 import threading
@@ -41,76 +41,6 @@ class LiveCliError(MusvError, ValueError):
     """An option of ``musv live`` is wrong, or a vessel cannot be reached."""
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Declare the options of ``musv live``.
-
-    Args:
-        parser: the subcommand's parser (filled in place).
-    """
-    parser.description = (
-        "Run a scenario's NSB/ANSB guidance on live vessels over MAVLink (ArduPilot Rover boats, or "
-        "musv vessel-sim for a dry run): read each vessel's position, heading and speed, plan at "
-        "--rate, send each one its velocity and yaw (or heading and thrust) in GUIDED mode, avoid "
-        "vessels whose telemetry goes stale, stop every vessel on exit, and log the session as "
-        "musv run logs a simulation. Nothing is armed or switched to GUIDED without --arm / "
-        "--guided. See docs/live.md.")
-    parser.add_argument("scenario", help="scenario file (TOML); its [live] table gives defaults")
-    link = parser.add_argument_group("vessels")
-    link.add_argument("--connect", action="append", metavar="URL",
-                      help="one MAVLink address per vessel, in [[vessel]] order, repeated "
-                           "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyUSB0,BAUD); "
-                           "default: [live] connections")
-    link.add_argument("--sysids", metavar="A,B,...",
-                      help="each vessel's MAVLink system id (default: [live] sysids, else 1, 2, ...)")
-    link.add_argument("--position", choices=("local", "global"),
-                      help="read LOCAL_POSITION_NED (every vessel's EKF origin the same) or "
-                           "GLOBAL_POSITION_INT projected about --origin (default: [live] position, "
-                           "else local)")
-    link.add_argument("--origin", metavar="LAT,LON[,ALT]",
-                      help="geodetic origin of the scenario frame, x north, y east [deg, deg, m]")
-    cmd = parser.add_argument_group("commands")
-    cmd.add_argument("--command", choices=("velocity", "attitude"),
-                     help="SET_POSITION_TARGET_LOCAL_NED velocity and yaw, or SET_ATTITUDE_TARGET "
-                          "heading and thrust (default: [live] command, else velocity)")
-    cmd.add_argument("--thrust-map", choices=("rover", "nomoto"),
-                     help="attitude commands: thrust = speed / cruise speed (ArduPilot Rover), or "
-                          "the voltage share of the speed (musv vessel-sim) (default rover)")
-    cmd.add_argument("--cruise-speed", type=float, metavar="MPS",
-                     help="speed at thrust 1 for --thrust-map rover, Rover's WP_SPEED [m/s] "
-                          "(default: each vessel's v_max)")
-    cmd.add_argument("--rate", type=float, metavar="HZ",
-                     help="guidance and command rate [Hz] (default: [live] rate_hz, else 2)")
-    cmd.add_argument("--arm", action="store_true",
-                     help="arm every vessel that is disarmed (never done without this flag)")
-    cmd.add_argument("--guided", action="store_true",
-                     help="switch every vessel to GUIDED at the start and to HOLD on exit (never "
-                          "done without this flag)")
-    safety = parser.add_argument_group("staleness")
-    safety.add_argument("--stale-after", type=float, metavar="S",
-                        help="a vessel with no position for this long is lost [s] (default 3)")
-    safety.add_argument("--stale-horizon", type=float, metavar="S",
-                        help="a lost vessel's radius grows with its last speed for at most this "
-                             "long [s] (default 5)")
-    safety.add_argument("--fresh-samples", type=int, metavar="N",
-                        help="positions a lost vessel must send before it rejoins (default 3)")
-    run_group = parser.add_argument_group("session")
-    run_group.add_argument("--speedup", type=float, default=1.0, metavar="K",
-                           help="session seconds per wall-clock second, for a dry run against "
-                                "musv vessel-sim --speedup K (default 1; real boats: 1)")
-    run_group.add_argument("--wait", type=float, metavar="S",
-                           help="wait this long for every vessel's heartbeat and position [s, wall "
-                                "clock] (default: [live] wait_s, else 30)")
-    run_group.add_argument("--max-time", type=float, metavar="S",
-                           help="end the session after this long [s] (default: the scenario's "
-                                "max_time_s)")
-    run_group.add_argument("--out", help="output folder (default results/<name>-live/)")
-    run_group.add_argument("--save-every", type=float, default=10.0, metavar="S",
-                           help="rewrite the partial session log this often [s, wall clock] "
-                                "(default 10)")
-    run_group.add_argument("--report", action="store_true",
-                           help="also write the figures and report.html at the end, as musv run")
-
-
 @dataclass
 class _Link:
     """One open MAVLink connection and the vessels on it."""
@@ -122,59 +52,6 @@ class _Link:
     datagrams: bool = False
     #: The parser's expected length when empty, to reset it between datagrams.
     expected0: int = 0
-
-
-def _settings(args: argparse.Namespace, scenario: Any) -> tuple[list[str], tuple[int, ...], Any]:
-    """Addresses, system ids and the bridge's settings from the options and ``[live]``.
-
-    The command line wins over the scenario's ``[live]`` table, which wins
-    over the defaults.
-    """
-    from musv.bridges.mavlink.address import address_problem
-    from musv.bridges.mavlink.geo import GeoOrigin
-    from musv.bridges.mavlink.live import LiveConfig
-
-    spec = scenario.live
-    n = scenario.n_vessels
-    names = ", ".join(v.name for v in scenario.vessels)
-    addresses = list(args.connect) if args.connect else list(spec.connections)
-    if not addresses:
-        raise LiveCliError(f"live: --connect: no vessel addresses; give --connect URL once per vessel "
-                           f"({n}: {names}) or [live] connections in the scenario")
-    if len(addresses) != n:
-        raise LiveCliError(f"live: --connect: {len(addresses)} address(es) for {n} vessels ({names}); "
-                           "give one per [[vessel]], in order")
-    for k, text in enumerate(addresses):
-        problem = address_problem(text)
-        if problem:
-            raise LiveCliError(f"live: --connect #{k + 1} ({scenario.vessels[k].name}): {problem}")
-    if args.sysids:
-        try:
-            sysids = tuple(int(s) for s in args.sysids.split(","))
-        except ValueError:
-            raise LiveCliError(f"live: --sysids: expected integers A,B,..., got {args.sysids!r}") from None
-    else:
-        sysids = spec.sysids or tuple(range(1, n + 1))
-    if len(sysids) != n or len(set(sysids)) != n or not all(1 <= s <= 255 for s in sysids):
-        raise LiveCliError(f"live: --sysids: expected {n} different system ids 1-255, one per vessel, "
-                           f"got {list(sysids)}")
-    try:
-        origin = GeoOrigin.parse(args.origin) if args.origin else (
-            GeoOrigin(*spec.origin) if spec.origin else None)
-    except ValueError as exc:
-        raise LiveCliError(f"live: --origin: {exc}") from None
-
-    def pick(option: Any, table: Any) -> Any:
-        return table if option is None else option
-
-    config = LiveConfig(
-        rate_hz=pick(args.rate, spec.rate_hz), stale_after=pick(args.stale_after, spec.stale_after),
-        stale_horizon=pick(args.stale_horizon, spec.stale_horizon),
-        fresh_samples=pick(args.fresh_samples, spec.fresh_samples),
-        command=pick(args.command, spec.command), position=pick(args.position, spec.position),
-        origin=origin, thrust_map=pick(args.thrust_map, spec.thrust_map),
-        cruise_speed=pick(args.cruise_speed, spec.cruise_speed))
-    return addresses, sysids, config
 
 
 def _open_links(mavutil: Any, addresses: list[str], names: list[str]) -> list[_Link]:
@@ -202,42 +79,55 @@ def _open_links(mavutil: Any, addresses: list[str], names: list[str]) -> list[_L
     return list(links.values())
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run one live session until every vessel has arrived, ``--max-time``, Ctrl-C or SIGTERM.
+@dataclass(frozen=True)
+class SessionOutcome:
+    """How a session ended.
 
-    Returns:
-        0 when the session ended (arrived or at the time limit), 130 when it
-        was interrupted. A user's mistake raises a :class:`~musv.exceptions.MusvError`,
-        which ``musv``'s ``main`` prints as one line.
+    Attributes:
+        log: the session log as written (``None`` when the guidance never started).
+        interrupted: stopped by Ctrl-C or SIGTERM.
+        arrived: every vessel in the formation arrived.
+        packets_sent: MAVLink packets sent to the vessels.
+        messages_ignored: messages received and ignored, on every link.
     """
-    # ArduPilot speaks MAVLink 2; pymavlink picks the wire version from this
-    # variable when the dialect is loaded, so it must be set before the import.
-    os.environ.setdefault("MAVLINK20", "1")
-    try:
-        from pymavlink import mavutil
-    except ImportError:
-        raise LiveCliError("live: needs pymavlink: pip install 'musv[live]'") from None
-    from musv.bridges.mavlink.live import Bridge
-    from musv.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    addresses, sysids, config = _settings(args, scenario)
-    speedup = args.speedup
-    if not (math.isfinite(speedup) and speedup > 0):
-        raise LiveCliError(f"live: --speedup: expected a finite value > 0, got {speedup}")
-    wait = args.wait if args.wait is not None else scenario.live.wait
-    max_time = args.max_time if args.max_time is not None else scenario.simulation.max_time
-    for name, value in (("--wait", wait), ("--max-time", max_time), ("--save-every", args.save_every)):
-        if not (math.isfinite(value) and value > 0):
-            raise LiveCliError(f"live: {name}: expected a finite value > 0 [s], got {value}")
-    out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-live"
-    bridge = Bridge(scenario, config, sysids)
+    log: Any
+    interrupted: bool
+    arrived: bool
+    packets_sent: int
+    messages_ignored: int
+
+
+def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, out: Path,
+                arm: bool, guided: bool, save_every: float) -> SessionOutcome:
+    """Run one live session until every vessel has arrived, ``max_time``, Ctrl-C or SIGTERM.
+
+    Args:
+        scenario: the mission.
+        config: the settings, a :class:`~musv.scenario.schema.LiveSpec` (the
+            scenario's ``[live]`` table with the command line's changes):
+            ``connections`` one address per vessel, ``sysids``, ``wait``, the rate ...
+        speedup: session seconds per wall-clock second.
+        max_time: end the session after this long [s of session time].
+        out: the session's folder: ``log.npz``, ``log.csv`` (rewritten every
+            ``save_every`` wall-clock seconds and at the end) and ``events.log``.
+        arm, guided: ask for arming, and for GUIDED at the start and HOLD on exit.
+        save_every: [s, wall clock].
+
+    Raises:
+        LiveCliError: a link cannot be opened, or the fleet is not ready after ``config.wait``.
+    """
+    from pymavlink import mavutil
+
+    from musv.bridges.mavlink.live import Bridge
+
+    bridge = Bridge(scenario, config)
     _warm_up(scenario)
     names = [v.name for v in scenario.vessels]
-    links = _open_links(mavutil, addresses, names)
+    links = _open_links(mavutil, list(config.connections), names)
     out.mkdir(parents=True, exist_ok=True)
-    session = _Session(bridge, links, speedup=speedup, wait=wait, max_time=max_time, out=out,
-                       arm=args.arm, guided=args.guided, save_every=args.save_every,
+    session = _Session(bridge, links, speedup=speedup, wait=config.wait, max_time=max_time, out=out,
+                       arm=arm, guided=guided, save_every=save_every,
                        events=(out / "events.log").open("w", buffering=1))
     stop = {"requested": False}
 
@@ -248,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     session.say(f"musv live: {scenario.name} ({scenario.guidance.method.upper()}), "
                 f"{scenario.n_vessels} vessels on {len(links)} link(s), {config.command} commands at "
                 f"{config.rate_hz:g} Hz, positions from {config.position}, speedup {speedup:g}; "
-                f"arm {'yes' if args.arm else 'no'}, set GUIDED {'yes' if args.guided else 'no'}")
+                f"arm {'yes' if arm else 'no'}, set GUIDED {'yes' if guided else 'no'}")
     log = None
     try:
         session.run(lambda: stop["requested"])
@@ -260,9 +150,8 @@ def run(args: argparse.Namespace) -> int:
         for link in links:
             with contextlib.suppress(Exception):
                 link.connection.close()
-    if log is not None:
-        _summary(session, log, out, scenario, args)
-    return 130 if stop["requested"] else 0
+    return SessionOutcome(log=log, interrupted=stop["requested"], arrived=bridge.done,
+                          packets_sent=session.sent, messages_ignored=sum(bridge.ignored.values()))
 
 
 def _warm_up(scenario: Any) -> None:
@@ -476,7 +365,7 @@ class _Session:
         start = self.now()
         bridge.start(start)
         self.say("musv live: guidance started; formation laid out from the reported positions", 0.0)
-        period = bridge.config.period
+        period = bridge.period
         next_tick = start
         last_save = time.monotonic()
         while not should_stop():
@@ -522,13 +411,11 @@ class _Session:
     # ------------------------------------------------------------ the log
 
     def _save(self, log: Any) -> None:
-        """Write ``log`` into a scratch folder, then move each file into place, so a reader
+        """Write ``log`` into the session's folder, each file replaced whole, so a reader
         (or a second Ctrl-C) never finds a half-written file."""
-        scratch = self.out / ".partial"
-        log.save(scratch)
-        for name in ("log.npz", "log.csv"):
-            os.replace(scratch / name, self.out / name)
-        shutil.rmtree(scratch, ignore_errors=True)
+        from musv.output.run_folder import save_log
+
+        save_log(log, self.out)
 
     def _save_in_background(self) -> None:
         if self._saver is not None and self._saver.is_alive():
@@ -553,29 +440,3 @@ class _Session:
         self._save(log)
         self.events.close()
         return log
-
-
-def _summary(session: _Session, log: Any, out: Path, scenario: Any, args: argparse.Namespace) -> None:
-    from musv.metrics import compute_metrics
-
-    m = compute_metrics(log)
-    m.save(out / "metrics.json")
-    state = "interrupted" if log.interrupted else (
-        "arrived" if session.bridge.done else "time limit")
-    ignored = sum(session.bridge.ignored.values())
-    print(f"{scenario.name} live ({scenario.guidance.method.upper()}): {state} after "
-          f"{log.time[-1]:.0f} s; {log.n_steps} guidance steps, {session.sent} packets sent, "
-          f"{ignored} messages ignored")
-    print(f"  sailing time          {m.sailing_time_s:.0f} s")
-    print(f"  closest vessels       {m.min_inter_vessel_distance_m:.2f} m")
-    print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
-    print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
-    if args.report:
-        from musv.output.figures import write_run_figures
-        from musv.output.report import write_report
-
-        figures = write_run_figures(log, scenario, out)
-        command = f"musv live {args.scenario} --out {out}"
-        report = write_report(log, m, scenario, out, figures, command=command)
-        print(f"  report                {report}")
-    print(f"session in {out}/", flush=True)

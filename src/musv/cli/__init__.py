@@ -1,0 +1,73 @@
+"""Command line: ``musv run``, ``validate``, ``reproduce``, ``sensitivity``, and the rest.
+
+The rest: ``sweep``, ``priority``, ``vessel-sim`` and ``live``. Thin: it parses
+arguments, calls the library and prints. A user's mistake (a malformed
+scenario, a missing file) is reported in one line naming the file and the
+field, with exit status 2 and no traceback.
+
+Each subcommand is one module of this package (:data:`COMMANDS`) with
+``add_arguments(parser)`` and ``run(args) -> int``. Building the parser imports
+every one of them, so they import only the standard library at the top; NumPy,
+matplotlib, Numba, Dask and pymavlink are imported inside ``run``, when the
+subcommand runs. ``musv --help`` and ``musv <command> --help`` thus answer at
+once (``tests/test_cli_light.py`` keeps it so).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+
+from musv import __version__
+from musv.exceptions import MusvError, MusvWarning
+
+#: Subcommands: name -> (module of this package, one line of help), in the order ``--help`` lists them.
+COMMANDS = {
+    "run": ("musv.cli.run", "simulate one scenario file and write its run folder"),
+    "validate": ("musv.cli.validate", "check a scenario file without running it"),
+    "reproduce": ("musv.cli.reproduce", "reproduce the paper's Table 3 and figures"),
+    "sensitivity": ("musv.cli.sensitivity", "rerun the paper's conditions with each "
+                    "interpretation varied (the tables of docs/paper-reproduction.md)"),
+    "sweep": ("musv.cli.sweep", "parameter grids and Monte-Carlo runs on Dask"),
+    "priority": ("musv.cli.priority", "score every priority order of a scenario's behaviours"),
+    "vessel-sim": ("musv.cli.vessel_sim",
+                   "a Dolphin-I vessel behind a MAVLink endpoint, as ArduPilot Rover in GUIDED mode"),
+    "live": ("musv.cli.live",
+             "run a scenario's guidance on live boats over MAVLink (ArduPilot Rover, GUIDED mode)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``musv``."""
+    parser = argparse.ArgumentParser(
+        prog="musv", description="Formation guidance of multiple USVs with NSB / ANSB.")
+    parser.add_argument("--version", action="version", version=f"musv {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module_name, text) in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        command = sub.add_parser(name, help=text)
+        module.add_arguments(command)
+        command.set_defaults(func=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``musv`` command."""
+    args = build_parser().parse_args(argv)
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        label = "warning" if issubclass(category, MusvWarning) else category.__name__
+        print(f"musv: {label}: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            return int(args.func(args))
+        except MusvError as exc:
+            print(f"musv: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("musv: interrupted; results written so far are kept", file=sys.stderr)
+            return 130
