@@ -40,19 +40,19 @@ figure with its target and whether it is met:
    nominal 10 m ANSB case, the starts perturbed, a fixed seed), into a
    temporary folder, ``--mc-workers`` local workers. With ``--mc-runs K``
    below 1000 the command runs a temporary copy of the sweep file with
-   ``samples = K`` (the same seed: the first K runs of the 1000), after a
-   one-run warm-up sweep (``max_time_s`` cut) that loads the compiled code
-   into the workers' cache; the line gives the measured wall time for K and,
-   labelled as an extrapolation, the time for 1000: what of the measured
-   wall time is not the runs' compute (``runs.csv``'s ``wall_time_s``,
-   summed over the runs and divided by the workers: start-up, reporting,
-   the last runs' imbalance), counted once, plus 1000 times the mean compute
-   time per run over the workers. With ``--mc-runs 1000`` it measures the whole. Target: at most
-   120 s for 1000.
+   ``samples = K`` (the same seed: the first K runs of the 1000); either
+   comes after a one-run warm-up sweep (``max_time_s`` cut) that fills
+   Numba's cache for the workers. The line gives the measured wall time for
+   K and, labelled as an extrapolation, the time for 1000: what of the
+   measured wall time is not the runs' compute (``runs.csv``'s
+   ``wall_time_s``, summed over the runs and divided by the workers:
+   start-up, reporting, the last runs' imbalance), counted once, plus 1000
+   times the mean compute time per run over the workers. With
+   ``--mc-runs 1000`` it measures the whole. Target: at most 120 s for 1000.
 5. **fleet**: the N = 10 000 fleet step of ``benchmarks/guidance_step.py``
    (its ``time_engine``: a random fleet with obstacles, ANSB, through the
    engine with a reused workspace, default threads), ns per vessel-step.
-   Target: at most 50 ns.
+   Target: at most 50 ns. For information, the same on one thread.
 
 Run: ``python benchmarks/user_paths.py [--only step,closed-loop,reproduce,monte-carlo,fleet]
 [--skip-reproduce] [--mc-runs 8] [--profile]``. ``--profile`` also profiles
@@ -463,15 +463,15 @@ def figure_monte_carlo(args: argparse.Namespace) -> None:
     k, workers = args.mc_runs, args.mc_workers
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        (folder / "warm-up").mkdir()
+        warm = sweep_copy(folder / "warm-up", 1, max_time_s=5.0)
+        _, done = musv_command("sweep", str(warm), "--out", str(folder / "warm-up-out"),
+                               "--workers", str(workers))
+        if failed("musv sweep (warm-up)", done):
+            return
         if k >= MC_TOTAL:
             sweep = MONTE_CARLO
         else:
-            (folder / "warm-up").mkdir()
-            warm = sweep_copy(folder / "warm-up", 1, max_time_s=5.0)
-            _, done = musv_command("sweep", str(warm), "--out", str(folder / "warm-up-out"),
-                                   "--workers", str(workers))
-            if failed("musv sweep (warm-up)", done):
-                return
             (folder / "measured").mkdir()
             sweep = sweep_copy(folder / "measured", k)
         before = load()
@@ -522,6 +522,15 @@ def figure_fleet(args: argparse.Namespace) -> None:
     print(f"5. N = {n} fleet step (guidance_step.py's time_engine, {numba.get_num_threads()} threads): "
           f"{ns:.1f} ns per vessel-step; target <= {TARGET_FLEET_NS:g} ns: {verdict(ns, TARGET_FLEET_NS)} "
           f"[load {before} -> {load()}]", flush=True)
+    threads = numba.get_num_threads()
+    if threads > 1:
+        numba.set_num_threads(1)
+        try:
+            one = guidance_step.time_engine(n, repeat) / n * 1e9
+        finally:
+            numba.set_num_threads(threads)
+        print(f"   information: on one thread {one:.1f} ns per vessel-step (a parallel step waits for "
+              "its slowest thread, so other load on the cores slows it more)", flush=True)
 
 
 # --- profiles -------------------------------------------------------------------------------------
