@@ -38,7 +38,8 @@ import numba
 import numpy as np
 
 from musv.engine import Batch, Memory, Workspace, plan
-from musv.engine.plan import prepare_fleet
+from musv.engine.batch import world
+from musv.engine.plan import prepare_share
 from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
 from musv.scenario import FormationSpec, GuidanceSpec, ObstacleSpec, Scenario, VesselSpec, load_scenario
@@ -102,15 +103,13 @@ def best_of_each(steps: Sequence[Callable[[], object]],
 def time_grid(n: int, repeat: int) -> float:
     """Seconds to bin a random fleet of ``n`` on its grid and list its candidate obstacles
     (``musv.engine.plan.prepare_fleet``, one thread, part of every step of a large fleet)."""
-    scenario, pos, _, _ = random_fleet(n)
+    scenario, pos, head, spd = random_fleet(n)
     g = Guidance.from_scenario(scenario)
     batch = Batch.pack([g.tasks], g.v_max)
-    shapes, circles, _, poly, index = batch.obstacles_at(0.0)
     ws = Workspace(batch)
-    args = (0, pos[None], batch.vessel_safe, ws.centre, ws.start, ws.order, ws.frame, shapes, circles,
-            poly, index, ws.cand, ws.n_cand)
-    prepare_fleet(*args)
-    return best_of(lambda: prepare_fleet(*args), repeat)
+    args = (0, 1, world(batch, pos[None], head[None], spd[None], batch.obstacles_at(0.0)), batch.stack, ws.grid)
+    prepare_share(*args)
+    return best_of(lambda: prepare_share(*args), repeat)
 
 
 def time_engine(n: int, repeat: int, part: str = "all") -> float:

@@ -60,9 +60,8 @@ def test_a_batched_step_equals_each_fleet_alone():
 
 
 def test_a_workspace_plans_as_fresh_calls_whatever_the_obstacles_source():
-    # A workspace's calls skip Numba's type dispatch once it has checked their
-    # arguments (engine.batch._Kept); obstacles from elsewhere than at that
-    # check go through the dispatcher again. Every path must plan alike.
+    # A workspace's buffers are reused from call to call; obstacles packed by
+    # the batch or passed in by the caller must plan alike.
     s = perturbed(load_scenario(CONDITION1), 4, 1)[0]
     moving = replace(s, obstacles=(*s.obstacles, ObstacleSpec((60.0, 10.0), 3.0, 1.0, velocity=(0.2, -0.1))))
     g = Guidance.from_scenario(moving)
@@ -83,7 +82,6 @@ def test_a_workspace_plans_as_fresh_calls_whatever_the_obstacles_source():
             assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
         assert np.array_equal(fast.tidy().instance, fresh.tidy().instance)
         assert np.array_equal(fast.tidy().onset, fresh.tidy().onset, equal_nan=True)
-    assert all(kept.entry is not None for kept in ws._kept)  # the fast path was taken
 
 
 def test_batched_runs_equal_runs_one_at_a_time():

@@ -1,4 +1,4 @@
-"""The grid of musv.engine.neighbours: every vessel listed once, in its own bucket, by number."""
+"""The grid of musv.neighbours: every vessel listed once, in its own bucket, by number."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from musv.engine.neighbours import GRID_ABOVE, NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
+from musv.neighbours import GRID_ABOVE, NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
 
 
 @settings(max_examples=60, deadline=None)

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from musv.engine import Batch, Memory, plan
+from musv.engine import Batch, Memory
+from musv.engine.batch import FleetPlanner
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
 from musv.scenario.schema import GuidanceSpec, Scenario
@@ -36,9 +37,10 @@ class GuidanceMemory:
     """What the guidance remembers between steps.
 
     Attributes:
-        instance: (N, K) the avoidance instances acting on each vessel, in
-            stack order: obstacle ``k`` as ``k``, vessel ``j`` as ``M + j``
-            (-1: an empty slot).
+        instance: (N, K) the instances acting on each vessel that a behaviour
+            remembers (collision avoidance's), by dense level column: with
+            avoidance first in the stack, obstacle ``k`` as ``k`` and vessel
+            ``j`` as ``M + j`` (-1: an empty slot).
         onset: (N, K) their onset errors ``d - D_a0`` (eq. 13), taken when
             each became active.
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
@@ -122,12 +124,17 @@ class Guidance:
                    waypoints=scenario.waypoints(), arrival_radii=np.array(radii))
 
     def __post_init__(self) -> None:
-        # The engine's packed form of each leg (a batch of one fleet).
+        # The engine's packed form of each leg (a batch of one fleet), and its
+        # planner, which keeps its buffers and compiled entry between calls.
         batches = tuple(
             Batch.pack([tasks], self.v_max, projection=self.spec.projection,
                        bounded=self.spec.bounded, hold_speed=self.spec.heading_hold_speed)
             for tasks in self.leg_tasks)
         object.__setattr__(self, "_batches", batches)
+        object.__setattr__(self, "_planners", tuple(FleetPlanner(b) for b in batches))
+        n = len(self.v_max)
+        object.__setattr__(self, "_no_levels", (np.zeros((n, 0, 2)), np.zeros((n, 0, 2)),
+                                                np.zeros((n, 0), dtype=bool), np.zeros((n, 0))))
 
     @property
     def tasks(self) -> tuple[Task, ...]:
@@ -145,7 +152,7 @@ class Guidance:
         return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0])
 
     def step(
-        self, fleet: FleetState, memory: GuidanceMemory, *, levels: bool = True
+        self, fleet: FleetState, memory: GuidanceMemory, *, levels: bool = False
     ) -> tuple[GuidanceOutput, GuidanceMemory]:
         """Plan every vessel's velocity for this instant.
 
@@ -153,38 +160,53 @@ class Guidance:
             fleet: positions (and headings, speeds) now.
             memory: from :meth:`initial_memory` or the previous step.
             levels: also return each stack level's velocity, contribution,
-                activity and bound factor. Without them (a large fleet: they
-                take N x L entries, with L = 2 + M + N) those four arrays have
-                no level columns and ``labels`` is empty; the plan is the same.
+                activity and bound factor (for logs and plots; they take
+                N x L entries, with L = 2 + M + N). Without them those four
+                arrays have no level columns and ``labels`` is empty; the plan
+                is the same.
 
         Returns:
-            The plan, and the memory to pass to the next call.
+            The plan, and the memory to pass to the next call. Both are the
+            caller's to keep: no later call writes into them.
+
+        Raises:
+            ValueError: if the fleet's or the memory's shapes are not this guidance's.
         """
-        batch = self._batches[memory.leg]
-        engine_memory = Memory(instance=memory.instance[None], onset=memory.onset[None],
-                               count=np.sum(memory.instance >= 0, axis=-1)[None],
-                               heading=memory.heading[None])
-        p, m = plan(batch, fleet.positions[None], fleet.headings[None], fleet.speeds[None],
-                    fleet.time, engine_memory, diagnostics=levels)
-        m = m.tidy()  # unused slots read -1 / NaN
-        n = fleet.positions.shape[0]
-        out = GuidanceOutput(
-            velocity=p.velocity[0],
-            heading=p.heading[0],
-            speed=p.speed[0],
-            unbounded_velocity=p.unbounded_velocity[0],
-            task_velocity=p.task_velocity[0] if levels else np.zeros((n, 0, 2)),
-            contribution=p.contribution[0] if levels else np.zeros((n, 0, 2)),
-            active=p.active[0] if levels else np.zeros((n, 0), dtype=bool),
-            scale=p.scale[0] if levels else np.zeros((n, 0)),
-            labels=self.labels if levels else (),
-            leg=memory.leg,
-            left_out=p.left_out[0].copy(),
-        )
+        n = len(self.v_max)
+        positions = fleet.positions
+        if positions.shape != (n, 2) or memory.instance.shape[0] != n:
+            raise ValueError(f"this guidance is for {n} vessels; got a fleet of positions "
+                             f"{positions.shape} and a memory for {memory.instance.shape[0]}")
         leg = memory.leg
+        engine_memory = Memory(heading=_as(memory.heading[None], _FLOAT),
+                               instance=_as(memory.instance[None], _INT),
+                               onset=_as(memory.onset[None], _FLOAT))
+        out, new, diag = self._planners[leg](positions[None], fleet.headings[None], fleet.speeds[None],
+                                              fleet.time, engine_memory, levels)
+        if diag is not None:
+            task_velocity, contribution, active, scale = diag.task[0], diag.contrib[0], diag.active[0], \
+                diag.scale[0]
+        else:
+            task_velocity, contribution, active, scale = self._no_levels
+        plan = GuidanceOutput(
+            velocity=out.velocity[0], heading=new.heading[0], speed=out.speed[0],
+            unbounded_velocity=out.unbounded[0], task_velocity=task_velocity, contribution=contribution,
+            active=active, scale=scale, labels=self.labels if levels else (), leg=leg,
+            left_out=out.left_out[0])
         if leg < len(self.leg_tasks) - 1:
-            centre = fleet.positions.mean(axis=0)
+            centre = positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
-        return out, GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0],
-                                   leg=leg)
+        return plan, GuidanceMemory(instance=new.instance[0], onset=new.onset[0], heading=new.heading[0],
+                                    leg=leg)
+
+
+_FLOAT, _INT = np.dtype(np.float64), np.dtype(np.int64)
+
+
+def _as(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """``values`` as a C-contiguous array of ``dtype``, copied only if it must be (the
+    engine's compiled entry takes one type for each)."""
+    if type(values) is np.ndarray and (values.dtype is dtype or values.dtype == dtype) and values.flags.carray:
+        return values
+    return np.ascontiguousarray(values, dtype=dtype)

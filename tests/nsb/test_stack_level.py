@@ -1,6 +1,6 @@
 """The engine's one-level-at-a-time stack equals fusion (eq. 4) followed by the speed bound.
 
-``musv.engine.plan.stack_level`` adds each acting level as it comes: its
+``musv.nsb.stack.stack_level`` adds each acting level as it comes: its
 contribution ``P v``, the plain and the bounded running sums, and the
 projector below it. Folded down a stack, it must give exactly what
 ``fuse`` and then ``bound_speed`` give for the whole stack at once, and a
@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from musv.engine.plan import stack_level
+from musv.nsb.stack import stack_level
 from musv.nsb import bound_speed, fuse
 from musv.nsb.fusion import AUGMENTED, PROJECTIONS, SUCCESSIVE, WEIGHTED
 

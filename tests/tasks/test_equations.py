@@ -29,8 +29,7 @@ def _eval(task, positions, onset=None, v_max=1.5, headings=None, speeds=None):
         instance, value = memory.instance.copy(), memory.onset.copy()
         instance[0, :, : onset.shape[1]] = np.arange(onset.shape[1])
         value[0, :, : onset.shape[1]] = onset
-        memory = replace(memory, instance=instance, onset=value,
-                         count=np.full_like(memory.count, onset.shape[1]))
+        memory = memory._replace(instance=instance, onset=value)
     out, _ = plan(batch, p[None], head[None], spd[None], 0.0, memory, diagnostics=True)
     return SimpleNamespace(velocity=out.task_velocity[0], active=out.active[0])
 

@@ -2,9 +2,10 @@
 
 :class:`Batch` is what does not change during a mission leg, for B fleets of
 N vessels that share one priority stack (the same behaviours in the same
-order): each fleet's goals, slot offsets, gains, obstacles, safe distances and
-limits. :func:`plan` runs :func:`musv.engine.plan.plan_batch` on the fleets'
-states and returns the plan and the memory for the next step.
+order): each behaviour's ``Data`` (packed by the behaviour itself,
+:meth:`musv.tasks.base.Task.pack`), the obstacles and the limits. :func:`plan`
+runs the compiled planner (:mod:`musv.engine.plan`) on the fleets' states and returns the
+plan and the memory for the next step.
 
 :class:`musv.guidance.Guidance` is a batch of one; Monte-Carlo studies and the
 benchmark pack thousands.
@@ -13,51 +14,29 @@ benchmark pack thousands.
 from __future__ import annotations
 
 import functools
-import inspect
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
 
-from musv.engine.addresses import address_table
-from musv.engine.neighbours import FRAME_SIZE, table_size
-from musv.engine.plan import (
-    BOUNDED,
-    BY_ADDRESS,
-    COMPENSATE,
-    MAX_NEIGHBOURS,
-    MAX_OBSTACLES,
-    N_OPTIONS,
-    PROJECTION,
-    RULE,
-    plan_batch,
-    plan_batch_by_address,
-    plan_batch_serial,
-)
+from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
+from musv.engine.plan import plan_batch_serial, plan_fleet, plan_share, prepare_share
 from musv.geometry import FloatArray
+from musv.neighbours import FRAME_SIZE, table_size
 from musv.nsb.fusion import PROJECTIONS
 from musv.obstacles import Obstacle, pack_obstacles
-from musv.tasks.avoidance import CollisionAvoidance
-from musv.tasks.base import Task
-from musv.tasks.formation import CooperativeFormation
-from musv.tasks.target import TargetReaching
+from musv.tasks.base import TASK_TYPES, Limits, Task
 
 #: Batches of fewer vessels (fleets x vessels) than this are planned on one thread.
 PARALLEL_ABOVE = 2048
-#: The planner's first arguments, which change from call to call: the state and the obstacles.
-N_VARYING = 8
-# Where, in the planner's arguments (Workspace.arguments), the by-address
-# entry finds the arrays of its table and its own arguments but the table.
-_PARAMETERS = tuple(inspect.signature(plan_batch_serial.py_func).parameters)
-_BY_ADDRESS_AT = tuple(_PARAMETERS.index(name) for name, _, _ in BY_ADDRESS)
-_PASSED_AT = tuple(_PARAMETERS.index(name)
-                   for name in tuple(inspect.signature(plan_batch_by_address.py_func).parameters)[:-1])
 #: Vessel-avoidance instances a vessel carries at once, by default (see :mod:`musv.engine.plan`).
-MAX_NEIGHBOURS_DEFAULT = 16
+MAX_NEIGHBOURS_DEFAULT = Limits().max_neighbours
 #: Obstacle-avoidance instances a vessel carries at once, by default; also how
 #: many candidate obstacles the grid lists per vessel before it checks them all.
-MAX_OBSTACLES_DEFAULT = 16
+MAX_OBSTACLES_DEFAULT = Limits().max_obstacles
 
 
 @dataclass(frozen=True)
@@ -66,36 +45,27 @@ class Batch:
 
     Attributes:
         tasks: per fleet, its behaviours, highest priority first.
-        stack: (T,) the behaviours' engine codes.
-        gains: (B, T, 2) each behaviour's gain law ``(code, parameter)``.
-        goals: (B, N, 2) [m] target-reaching goals (zero without the behaviour).
-        offsets: (B, N, 2) [m] formation slot offsets (zero without it).
-        v_max: (B, N) [m/s].
+        stack: the packed stack (:class:`musv.engine.groups.Stack`): each
+            behaviour's ``Data``, the levels' order, the fusion settings, ``v_max``.
         obstacles: per fleet, its M obstacles.
-        vessel_safe: (B,) [m] inter-vessel safe distance (0 without avoidance).
-        options: (6,) int: inter-vessel rule, compensation, projection, bounded, max
-            neighbours, max obstacles (:mod:`musv.engine.plan`).
-        hold_speed: [m/s] plans slower than this hold the last heading (eq. 7).
+        limits: instances a vessel carries at once.
         labels: names of the dense levels (one per possible instance).
+        slot_ranges: each level's memory slots ``(first, end)``.
     """
 
     tasks: tuple[tuple[Task, ...], ...]
-    stack: np.ndarray
-    gains: FloatArray
-    goals: FloatArray
-    offsets: FloatArray
-    v_max: FloatArray
+    stack: Stack
     obstacles: tuple[tuple[Obstacle, ...], ...]
-    vessel_safe: FloatArray
-    options: np.ndarray
-    hold_speed: float
+    limits: Limits
     labels: tuple[str, ...]
+    slot_ranges: tuple[tuple[int, int], ...]
 
     @classmethod
     def pack(cls, tasks: Sequence[Sequence[Task]], v_max: FloatArray, *, projection: str = "successive",
              bounded: bool = True, hold_speed: float = 1e-3,
              max_neighbours: int = MAX_NEIGHBOURS_DEFAULT,
-             max_obstacles: int = MAX_OBSTACLES_DEFAULT) -> Batch:
+             max_obstacles: int = MAX_OBSTACLES_DEFAULT,
+             obstacles: Sequence[Sequence[Obstacle]] | None = None) -> Batch:
         """Pack B fleets' task stacks.
 
         Args:
@@ -105,9 +75,11 @@ class Batch:
             v_max: (B, N) [m/s], or (N,) shared.
             projection: one of :data:`musv.nsb.fusion.PROJECTIONS`.
             bounded: enforce the ANSB speed bound.
-            hold_speed: [m/s] see :attr:`hold_speed`.
+            hold_speed: [m/s] plans slower than this hold the last heading (eq. 7).
             max_neighbours: vessel-avoidance instances per vessel at once.
             max_obstacles: obstacle-avoidance instances per vessel at once.
+            obstacles: per fleet, its obstacles; by default those of the
+                fleet's behaviours that have any (collision avoidance).
         """
         tasks = tuple(tuple(t) for t in tasks)
         if not tasks or not tasks[0]:
@@ -115,65 +87,57 @@ class Batch:
         kinds = tuple(t.kind for t in tasks[0])
         if any(tuple(t.kind for t in fleet) != kinds for fleet in tasks):
             raise ValueError(f"every fleet of a batch must have the stack {kinds}")
+        if len(set(kinds)) != len(kinds):
+            raise ValueError(f"a behaviour may appear once in a stack, got {kinds}")
         if projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         if max_neighbours < 1 or max_obstacles < 1:
             raise ValueError(f"max_neighbours and max_obstacles must be at least 1, got "
                              f"{max_neighbours} and {max_obstacles}")
+        limits = Limits(max_obstacles=max_obstacles, max_neighbours=max_neighbours)
         n_batch = len(tasks)
         vm = np.asarray(v_max, dtype=float)
         n = vm.shape[-1]
         # A copy of its own, writeable like the batch's other arrays, so that
-        # every batch gives the planner one type for it (and it can go by address).
+        # every batch gives the planner one type for it.
         vm = np.array(np.broadcast_to(vm, (n_batch, n)), dtype=float)
-        goals = np.zeros((n_batch, n, 2))
-        offsets = np.zeros((n_batch, n, 2))
-        gains = np.zeros((n_batch, len(kinds), 2))
-        vessel_safe = np.zeros(n_batch)
-        obstacles: list[tuple[Obstacle, ...]] = [() for _ in range(n_batch)]
-        options = np.zeros(N_OPTIONS, dtype=np.int64)
-        options[PROJECTION] = PROJECTIONS.index(projection)
-        options[BOUNDED] = int(bounded)
-        options[MAX_NEIGHBOURS] = max_neighbours
-        options[MAX_OBSTACLES] = max_obstacles
-        rules = set()  # the batch holds one inter-vessel rule and motion compensation
-        for b, fleet in enumerate(tasks):
-            for t, task in enumerate(fleet):
-                gains[b, t] = (task.gain_law.code, task.gain_law.parameter)
-                if isinstance(task, TargetReaching):
-                    goals[b] = task.goals
-                elif isinstance(task, CooperativeFormation):
-                    offsets[b] = task.offsets
-                elif isinstance(task, CollisionAvoidance):
-                    if task.n_vessels != n:
-                        raise ValueError(f"fleet {b}: avoidance is set for {task.n_vessels} "
-                                         f"vessels, the fleet has {n}")
-                    vessel_safe[b] = task.vessel_safe_distance
-                    obstacles[b] = task.obstacles
-                    options[RULE] = task.rule_code
-                    options[COMPENSATE] = int(task.compensate_vessel_motion)
-                    rules.add((task.rule, task.compensate_vessel_motion))
-        if len(rules) > 1:
-            raise ValueError("every fleet of a batch must have the same inter-vessel rule and motion "
-                             f"compensation, got {sorted(rules)}")
+        # The behaviours' Data in one canonical order (by kind), so that every
+        # order of one set of behaviours is one compiled planner; each level
+        # says which of them it is.
+        canonical = sorted(kinds)
+        behaviours = tuple(TASK_TYPES[kind].pack([fleet[kinds.index(kind)] for fleet in tasks], n, limits)
+                           for kind in canonical)
+        first = tasks[0]
+        widths = [t.n_instances for t in first]
+        slots = [t.n_slots(limits) for t in first]
+        dense = np.concatenate([[0], np.cumsum(widths)[:-1]]).astype(np.int64)
+        slot = np.concatenate([[0], np.cumsum(slots)[:-1]]).astype(np.int64)
+        if obstacles is None:
+            obstacles = [next((tuple(t.obstacles) for t in fleet if hasattr(t, "obstacles")), ())
+                         for fleet in tasks]
+        obstacles = tuple(tuple(o) for o in obstacles)
         shapes = [tuple((o.shape, len(o.vertices)) for o in obs) for obs in obstacles]
         if any(s != shapes[0] for s in shapes):
             raise ValueError("every fleet of a batch must have obstacles of the same shapes")
-        return cls(tasks=tasks, stack=np.array([t.code for t in tasks[0]], dtype=np.int64),
-                   gains=gains, goals=goals, offsets=offsets, v_max=vm,
-                   obstacles=tuple(obstacles), vessel_safe=vessel_safe, options=options,
-                   hold_speed=float(hold_speed),
-                   labels=tuple(label for task in tasks[0] for label in task.labels()))
+        stack = Stack(behaviours=behaviours,
+                      order=np.array([canonical.index(k) for k in kinds], dtype=np.int64),
+                      dense=dense, slot=slot, projection=PROJECTIONS.index(projection),
+                      bounded=bool(bounded), hold_speed=float(hold_speed),
+                      max_levels=max(1, sum(t.max_levels(limits) for t in first)),
+                      max_neighbours=int(max_neighbours), v_max=vm)
+        return cls(tasks=tasks, stack=stack, obstacles=obstacles, limits=limits,
+                   labels=tuple(label for task in first for label in task.labels()),
+                   slot_ranges=tuple((int(s), int(s) + k) for s, k in zip(slot, slots, strict=True)))
 
     @property
     def n_batch(self) -> int:
         """B, the number of fleets."""
-        return self.goals.shape[0]
+        return self.stack.v_max.shape[0]
 
     @property
     def n_vessels(self) -> int:
         """N, vessels per fleet."""
-        return self.goals.shape[1]
+        return self.stack.v_max.shape[1]
 
     @property
     def n_obstacles(self) -> int:
@@ -181,67 +145,57 @@ class Batch:
         return len(self.obstacles[0])
 
     @property
+    def v_max(self) -> FloatArray:
+        """(B, N) [m/s] each vessel's speed limit."""
+        return self.stack.v_max
+
+    @property
     def max_neighbours(self) -> int:
         """K, vessel-avoidance instances a vessel carries at once."""
-        return int(self.options[MAX_NEIGHBOURS])
+        return self.limits.max_neighbours
 
     @property
     def max_obstacles(self) -> int:
         """Obstacle-avoidance instances a vessel carries at once."""
-        return int(self.options[MAX_OBSTACLES])
+        return self.limits.max_obstacles
 
     @property
     def slots(self) -> int:
-        """Avoidance instances a vessel carries at once: obstacles, then vessels."""
-        return self.max_obstacles + self.max_neighbours
+        """Memory slots per vessel, all behaviours together (at least 1)."""
+        return max(1, self.slot_ranges[-1][1]) if self.slot_ranges else 1
 
-    @functools.cached_property
+    @property
     def max_levels(self) -> int:
         """The most levels one vessel's stack can hold (at least 1)."""
-        avoid = min(self.max_obstacles, self.n_obstacles) + min(self.max_neighbours, self.n_vessels)
-        return max(1, sum(avoid if isinstance(t, CollisionAvoidance) else 1 for t in self.tasks[0]))
+        return self.stack.max_levels
+
+    @functools.cached_property
+    def moving_obstacles(self) -> bool:
+        """Whether any fleet's obstacle moves (then :meth:`obstacles_at` packs them anew)."""
+        return any(o.moving for obs in self.obstacles for o in obs)
+
+    @functools.cached_property
+    def _still_obstacles(self) -> tuple[np.ndarray, ...]:
+        return self._pack_obstacles(0.0)
 
     def obstacles_at(self, t: float | FloatArray) -> tuple[np.ndarray, ...]:
         """``(shapes, circles, velocities, poly, index)`` of every fleet at time ``t`` (see
-        :func:`musv.obstacles.pack_obstacles`), stacked over the batch."""
+        :func:`musv.obstacles.pack_obstacles`), stacked over the batch: the world's obstacles
+        (:class:`musv.engine.groups.World`). Fixed obstacles are packed once."""
+        if not self.moving_obstacles:
+            return self._still_obstacles
+        return self._pack_obstacles(t)
+
+    def _pack_obstacles(self, t: float | FloatArray) -> tuple[np.ndarray, ...]:
         times = np.broadcast_to(np.asarray(t, dtype=float), (self.n_batch,))
         packed = [pack_obstacles(obs, float(tb)) for obs, tb in zip(self.obstacles, times, strict=True)]
         shapes, index = packed[0][0], packed[0][4]
         return (shapes, np.stack([p[1] for p in packed]), np.stack([p[2] for p in packed]),
                 np.stack([p[3] for p in packed]), index)
 
-
-@dataclass(frozen=True)
-class Memory:
-    """What the engine carries between steps, for B fleets of N vessels.
-
-    Attributes:
-        instance: (B, N, K) the avoidance instances acting on each vessel, in
-            stack order: obstacle ``k`` as ``k``, vessel ``j`` as ``M + j``.
-        onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
-        count: (B, N) how many slots are in use; the slots beyond hold nothing
-            meaningful (the engine does not clear them, to keep the step cheap).
-        heading: (B, N) [rad] last heading command.
-    """
-
-    instance: np.ndarray
-    onset: FloatArray
-    count: np.ndarray
-    heading: FloatArray
-
-    @classmethod
-    def initial(cls, batch: Batch, headings: FloatArray) -> Memory:
+    def initial_memory(self, headings: FloatArray) -> Memory:
         """Nothing active yet; headings as the fleets' own (B, N)."""
-        b, n, k = batch.n_batch, batch.n_vessels, batch.slots
-        return cls(instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
-                   count=np.zeros((b, n), dtype=np.int64),
-                   heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float))
-
-    def tidy(self) -> Memory:
-        """A copy with the unused slots cleared (-1, NaN): for reading and comparing."""
-        used = np.arange(self.instance.shape[-1]) < self.count[..., None]
-        return Memory(instance=np.where(used, self.instance, -1), onset=np.where(used, self.onset, np.nan),
-                      count=self.count.copy(), heading=self.heading.copy())
+        return Memory.initial(self, headings)
 
 
 @dataclass(frozen=True)
@@ -253,7 +207,7 @@ class Plan:
         heading: (B, N) [rad] expected heading, eq. 7.
         speed: (B, N) [m/s] ``|velocity|``.
         unbounded_velocity: (B, N, 2) [m/s] before the speed bound.
-        left_out: (B, N) vessel-avoidance instances left out for want of slots.
+        left_out: (B, N) avoidance instances left out for want of slots.
         task_velocity, contribution: (B, N, L, 2) [m/s] each level's own
             velocity and what it adds (None without diagnostics).
         active, scale: (B, N, L) which levels act and their bound factor.
@@ -283,106 +237,107 @@ class Workspace:
     def __init__(self, batch: Batch) -> None:
         b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
-        self.start = np.zeros((b, size + 1), dtype=np.uint32)
-        self.order = np.zeros((b, n if size > 1 else 0), dtype=np.uint32)
-        self.frame = np.zeros((b, FRAME_SIZE))
-        self.cand = np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32)
-        self.n_cand = np.zeros((b, n), dtype=np.int32)
-        self.centre = np.zeros((b, 2))
-        self.velocity, self.unbounded = np.zeros((b, n, 2)), np.zeros((b, n, 2))
-        self.speed, self.left_out = np.zeros((b, n)), np.zeros((b, n), dtype=np.int64)
+        self.grid = Grid(start=np.zeros((b, size + 1), dtype=np.uint32),
+                         order=np.zeros((b, n if size > 1 else 0), dtype=np.uint32),
+                         frame=np.zeros((b, FRAME_SIZE)),
+                         cand=np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32),
+                         n_cand=np.zeros((b, n), dtype=np.int32))
+        self.output = Output(velocity=np.zeros((b, n, 2)), heading=np.zeros((b, n)), speed=np.zeros((b, n)),
+                             unbounded=np.zeros((b, n, 2)), left_out=np.zeros((b, n), dtype=np.int64))
         # Zero-level diagnostics: what the planner gets when none are asked for.
-        self.no_diagnostics = (np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
-                               np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
+        self.no_diagnostics = Diagnostics(np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
+                                          np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
         self.memories = tuple(Memory.initial(batch, np.zeros((b, n))) for _ in range(2))
         self.shapes = ((b, n, 2), (b, n))
-        self._kept: list[_Kept | None] = [None, None]
-        self._not_by_address: Batch | None = None  # a batch whose arrays (or memories') were refused
+        # The compiled entry of each planner function once Numba's dispatcher has
+        # typed a call (see entry()).
+        self._entries: dict[Any, Any] = {}
+
+    def entry(self, function: Any, memory: Memory, *args: Any) -> Any:
+        """``function`` (a compiled planner function), or its compiled entry once the
+        dispatcher has typed a call with ``args``: for a call that reads one of this
+        workspace's :attr:`memories`, without diagnostics.
+
+        A call through the dispatcher types every argument anew, and typing the
+        named groups (a stack's tuple of behaviours above all) costs tens of
+        microseconds, a large part of a small fleet's step. The arguments of a
+        workspace's calls have one type from call to call: the state is made
+        contiguous float64, the obstacles are packed by the batch, the memories
+        are this workspace's.
+        """
+        if memory.instance is not self.memories[0].instance and memory.instance is not self.memories[1].instance:
+            return function
+        entry = self._entries.get(function)
+        if entry is None:
+            signature = tuple(function.typeof_pyval(a) for a in args)
+            if signature not in function.overloads:
+                function(*args)  # compiles, or loads from the cache
+            entry = self._entries[function] = function.get_overload(signature)
+        return entry
+
+    def __getstate__(self) -> dict:
+        """What a copy or a pickle keeps: all but the compiled entries (found again on use)."""
+        state = dict(self.__dict__)
+        state["_entries"] = {}
+        return state
 
     def next_memory(self, memory: Memory) -> Memory:
         """The buffer to write the next memory to: the one ``memory`` is not."""
         first = self.memories[0]
         return self.memories[1] if memory.instance is first.instance else first
 
-    def arguments(self, batch: Batch, memory: Memory, new: Memory,
-                  diagnostics: tuple[np.ndarray, ...] | None = None) -> list:
-        """The planner's arguments, as a list whose first :data:`N_VARYING` entries
-        (the fleets' state and the obstacles) the caller fills in: then the
-        batch's constants, the memories in and out, these buffers, the
-        diagnostics' and the levels; the thread count last, also the caller's."""
-        return [None] * N_VARYING + [
-            batch.v_max, batch.goals, batch.offsets, batch.stack, batch.gains, batch.vessel_safe,
-            batch.options, batch.hold_speed, memory.heading, memory.instance, memory.onset, memory.count,
-            new.instance, new.onset, new.count, self.start, self.order, self.frame, self.cand,
-            self.n_cand, self.centre, self.velocity, new.heading, self.speed, self.unbounded,
-            self.left_out, *(diagnostics or self.no_diagnostics), batch.max_levels, 1]
-
-    def kept(self, batch: Batch, memory: Memory) -> _Kept | None:
-        """What :func:`plan` keeps for a one-thread call of ``batch`` without diagnostics
-        that reads ``memory``, one of :attr:`memories` (None for any other memory, or if
-        an array of the batch or of the memories cannot be passed by address: then
-        every call of ``batch`` goes through Numba's dispatcher).
-
-        A small fleet's step costs a few microseconds, and gathering 30
-        attributes or building a dataclass a measurable part of one.
-        """
-        if memory.instance is self.memories[0].instance:
-            i = 0
-        elif memory.instance is self.memories[1].instance:
-            i = 1
-        else:
-            return None
-        kept = self._kept[i]
-        if kept is not None and kept.batch is batch:
-            return kept
-        if batch is self._not_by_address:
-            return None
-        new = self.memories[1 - i]
-        full = self.arguments(batch, memory, new)
-        try:
-            table = address_table([full[k] for k in _BY_ADDRESS_AT], BY_ADDRESS)
-        except TypeError:  # a batch or memory built by hand with other dtypes
-            table = None
-        if table is None:
-            self._not_by_address = batch
-            return None
-        kept = self._kept[i] = _Kept(
-            batch, new, full, [*(full[k] for k in _PASSED_AT), table],
-            Plan(self.velocity, new.heading, self.speed, self.unbounded, self.left_out))
-        return kept
-
-    def __getstate__(self) -> dict:
-        """What a copy or a pickle keeps: everything but the calls' records, whose
-        tables hold this workspace's own addresses (a copy would write here)."""
-        state = dict(self.__dict__)
-        state["_kept"], state["_not_by_address"] = [None, None], None
-        return state
+    def diagnostics(self, batch: Batch) -> Diagnostics:
+        """Fresh arrays for one step's dense record (every level of every vessel)."""
+        b, n = self.shapes[1]
+        levels = len(batch.labels)
+        return Diagnostics(np.empty((b, n, levels, 2)), np.empty((b, n, levels, 2)),
+                           np.empty((b, n, levels), dtype=np.bool_), np.empty((b, n, levels)))
 
 
-class _Kept:
-    """A :class:`Workspace`'s record of the calls that read one of its memories.
+class FleetPlanner:
+    """One fleet's step, its outputs the caller's to keep: the path of :class:`musv.guidance.Guidance`.
 
-    ``args`` are the arguments of the planner's by-address entry
-    (:func:`musv.engine.plan.plan_batch_by_address`): of the ~30 arrays that
-    stay put from call to call, its table holds the addresses, so that Numba
-    converts one array for them instead of each (:mod:`musv.engine.addresses`);
-    ``arrays`` are the planner's whole argument list, kept to keep those arrays
-    alive as long as the table. ``entry`` is that entry's compiled code once
-    Numba's dispatcher has checked the arguments' types, and ``obstacles``
-    the caller's obstacles tuple at that check (None: packed by the batch).
-    The dispatcher works out every argument's type on every call, a
-    measurable part of a small fleet's step; of ``args`` only the state and
-    the obstacles change, :func:`plan` gives the state one type, and the batch
-    packs its obstacles with one type, so later calls go straight to
-    ``entry`` unless the obstacles come from elsewhere than at the check.
+    A small fleet's step costs a few microseconds, so the Python around the
+    compiled call counts: the planner keeps the fleet's grid, the packed
+    obstacles while they stand still and, once Numba's dispatcher has typed
+    the first call, the compiled entry itself, which later calls take
+    directly (the dispatcher would type every argument again on every call).
+    Every argument it passes has one type from call to call: the state is
+    made contiguous float64 (:func:`_contiguous`), the memory int64/float64.
     """
 
-    __slots__ = ("batch", "new", "arrays", "args", "plan", "entry", "obstacles")
+    def __init__(self, batch: Batch) -> None:
+        if batch.n_batch != 1:
+            raise ValueError(f"a FleetPlanner plans one fleet, the batch has {batch.n_batch}")
+        self.batch = batch
+        self.workspace = Workspace(batch)
+        self._entry: Any = None
 
-    def __init__(self, batch: Batch, new: Memory, arrays: list, args: list, plan: Plan) -> None:
-        self.batch, self.new, self.arrays, self.args, self.plan = batch, new, arrays, args, plan
-        self.entry: Callable[..., None] | None = None
-        self.obstacles: tuple[np.ndarray, ...] | None = None
+    def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
+                 memory: Memory, diagnostics: bool = False) -> tuple[Output, Memory, Diagnostics | None]:
+        """Plan the fleet (positions (1, N, 2) [m], headings and speeds (1, N)) with ``memory``
+        ((1, N) and (1, N, K) arrays); returns the plan, the new memory and, if asked, the
+        dense record."""
+        batch, ws = self.batch, self.workspace
+        w = world(batch, positions, headings, speeds, batch.obstacles_at(time))
+        diag = ws.diagnostics(batch) if diagnostics else ws.no_diagnostics
+        args = (w, batch.stack, ws.grid, memory, diag)
+        entry = self._entry
+        if entry is None or diagnostics:
+            arrays = plan_fleet(*args)
+            if entry is None and not diagnostics:
+                self._entry = plan_fleet.get_overload(tuple(plan_fleet.typeof_pyval(a) for a in args))
+        else:
+            arrays = entry(*args)
+        return Output(*arrays[:5]), Memory(*arrays[5:]), (diag if diagnostics else None)
+
+
+def world(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
+          obstacles: tuple[np.ndarray, ...]) -> World:
+    """The :class:`~musv.engine.groups.World` of ``batch``'s fleets (broadcast to its shapes)."""
+    vector_shape, scalar_shape = (batch.n_batch, batch.n_vessels, 2), (batch.n_batch, batch.n_vessels)
+    return World(_contiguous(positions, vector_shape), _contiguous(headings, scalar_shape),
+                 _contiguous(speeds, scalar_shape), *obstacles)
 
 
 def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
@@ -396,7 +351,7 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
         positions: (B, N, 2) [m]; headings, speeds: (B, N) [rad, m/s] (the
             speeds and headings feed the moving-vessel compensation).
         time: [s], one for all or (B,) (moving obstacles).
-        memory: from :meth:`Memory.initial` or the previous step.
+        memory: from :meth:`Batch.initial_memory` or the previous step.
         diagnostics: also return every dense level's velocity, contribution,
             activity and bound factor (memory O(N L); for logs of small fleets).
         obstacles: the fleets' obstacles already packed for ``time``
@@ -407,64 +362,64 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
         The plan and the memory for the next step.
     """
     ws = workspace or Workspace(batch)
-    vector_shape, scalar_shape = ws.shapes
-    b, n = scalar_shape
-    serial = b * n <= PARALLEL_ABOVE
-    kept = ws.kept(batch, memory) if serial and not diagnostics else None
-    if kept is not None:
-        new, args = kept.new, kept.args
+    new = ws.next_memory(memory)
+    diag = ws.diagnostics(batch) if diagnostics else ws.no_diagnostics
+    w = world(batch, positions, headings, speeds, obstacles or batch.obstacles_at(time))
+    out = ws.output
+    threads = threads_for(batch.n_batch * batch.n_vessels)
+    fast = workspace is not None and not diagnostics
+    if threads == 1:
+        args: tuple = (w, batch.stack, ws.grid, memory, new, out, diag)
+        (ws.entry(plan_batch_serial, memory, *args) if fast else plan_batch_serial)(*args)
     else:
-        new = ws.next_memory(memory)
-        if diagnostics:
-            n_dense = len(batch.labels)
-            d_task, d_contrib = np.empty((b, n, n_dense, 2)), np.empty((b, n, n_dense, 2))
-            d_active, d_scale = np.empty((b, n, n_dense), dtype=np.bool_), np.empty((b, n, n_dense))
-            args = ws.arguments(batch, memory, new, (d_task, d_contrib, d_active, d_scale))
-        else:
-            args = ws.arguments(batch, memory, new)
-    args[0], args[1], args[2] = _state(positions, headings, speeds, vector_shape, scalar_shape)
-    args[3], args[4], args[5], args[6], args[7] = obstacles or batch.obstacles_at(time)
-    if kept is not None:
-        if kept.entry is not None and obstacles is kept.obstacles:
-            kept.entry(*args)
-        else:
-            plan_batch_by_address(*args)  # checks the types; compiles, or loads from the cache, once
-            signature = tuple(plan_batch_by_address.typeof_pyval(a) for a in args)
-            kept.entry, kept.obstacles = plan_batch_by_address.get_overload(signature), obstacles
-        return kept.plan, new
-    if serial:
-        plan_batch_serial(*args)
-    else:
-        args[-1] = 8 * numba.get_num_threads()
-        plan_batch(*args)
+        args = (0, threads, w, batch.stack, ws.grid)
+        in_threads(threads, ws.entry(prepare_share, memory, *args) if fast else prepare_share, *args[2:])
+        args = (0, threads, 8 * threads, w, batch.stack, ws.grid, memory, new, out, diag)
+        in_threads(threads, ws.entry(plan_share, memory, *args) if fast else plan_share, *args[2:])
     if diagnostics:
-        return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib,
-                    d_active, d_scale), new
-    return Plan(ws.velocity, new.heading, ws.speed, ws.unbounded, ws.left_out), new
+        return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out, diag.task,
+                    diag.contrib, diag.active, diag.scale), new
+    return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out), new
 
 
-def _state(positions: FloatArray, headings: FloatArray, speeds: FloatArray, vector_shape: tuple[int, ...],
-           scalar_shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The state as aligned, writeable, C-contiguous float arrays of the batch's shapes
-    (broadcast), each copied only if it must be: the compiled planner's one type for them
-    (see :class:`_Kept`). One function for the three, the checks written out: a small
-    fleet's step costs a few microseconds, and a Python call a measurable part of one."""
-    if not (type(positions) is np.ndarray and positions.dtype is _FLOAT
-            and positions.shape == vector_shape and positions.flags.carray):
-        positions = _contiguous(positions, vector_shape)
-    if not (type(headings) is np.ndarray and headings.dtype is _FLOAT
-            and headings.shape == scalar_shape and headings.flags.carray):
-        headings = _contiguous(headings, scalar_shape)
-    if not (type(speeds) is np.ndarray and speeds.dtype is _FLOAT
-            and speeds.shape == scalar_shape and speeds.flags.carray):
-        speeds = _contiguous(speeds, scalar_shape)
-    return positions, headings, speeds
+def threads_for(n_vessels: int) -> int:
+    """Threads to plan ``n_vessels`` (fleets x vessels) with: one for a small batch, else
+    Numba's thread count (``NUMBA_NUM_THREADS``, every core by default)."""
+    return 1 if n_vessels <= PARALLEL_ABOVE else max(1, int(numba.config.NUMBA_NUM_THREADS))
+
+
+def in_threads(threads: int, share: Any, *args: Any) -> None:
+    """``share(t, threads, *args)`` for ``t`` in ``0 .. threads - 1``, each in a thread of its
+    own (the compiled shares release the GIL); the calling thread runs the first."""
+    if threads == 1:
+        share(0, 1, *args)
+        return
+    errors: list[BaseException] = []
+
+    def run(t: int) -> None:
+        try:
+            share(t, threads, *args)
+        except BaseException as error:  # re-raised in the caller
+            errors.append(error)
+
+    others = [threading.Thread(target=run, args=(t,)) for t in range(1, threads)]
+    for thread in others:
+        thread.start()
+    run(0)
+    for thread in others:
+        thread.join()
+    if errors:
+        raise errors[0]
 
 
 def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
-    """``values`` as an aligned, writeable, C-contiguous float array of ``shape`` (a copy)."""
+    """``values`` as an aligned, writeable, C-contiguous float array of ``shape``, copied only
+    if it must be: the compiled planner's one type for it."""
+    if (type(values) is np.ndarray and (values.dtype is _FLOAT or values.dtype == _FLOAT)
+            and values.shape == shape and values.flags.carray):
+        return values
     return np.array(np.broadcast_to(np.asarray(values, dtype=float), shape), dtype=float, order="C")
 
 
-#: The planner's float dtype, compared by identity in :func:`_state` (cheaper than ``==``).
+#: The planner's float dtype, compared by identity in :func:`_contiguous` (cheaper than ``==``).
 _FLOAT = np.dtype(np.float64)

@@ -4,7 +4,7 @@ The loop of :func:`musv.simulate.simulate` for the kinematic vessel of the
 paper's section IV.A-C (``p <- p + v dt``, the plan's heading and speed as
 the command), with every fleet of a :class:`~musv.engine.batch.Batch` run to
 arrival (or ``max_time``) in parallel over the fleets. The guidance is the
-engine's own :func:`~musv.engine.plan.plan_vessels`, the same function
+engine's own :func:`~musv.engine.plan.plan_range`, the same function
 :class:`musv.guidance.Guidance` calls; only the stepping and the metrics
 are here, and nothing is logged but each run's summary:
 
@@ -27,13 +27,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from numba import prange
+import numba
 
 from musv.compiled import kernel
-from musv.engine.batch import Batch, Workspace
-from musv.engine.plan import MAX_NEIGHBOURS, plan_vessels, prepare_fleet, scratch
+from musv.engine.batch import Batch, Workspace, in_threads
+from musv.engine.groups import World
+from musv.engine.plan import plan_range, prepare_fleet, scratch
 from musv.geometry import FloatArray
 from musv.guidance import Guidance
 from musv.metrics import SPEED_TOL
@@ -89,6 +91,33 @@ STEPS, EXCEEDED, VIOLATIONS, LEFT_OUT = range(4)
 N_INTS = 4
 
 
+class Course(NamedTuple):
+    """How the runs are stepped and judged (B runs of N vessels, M obstacles).
+
+    Attributes:
+        dt: [s] the step; max_steps: steps at most; guidance_every: steps per plan.
+        tolerance: [m] a vessel has arrived within this of its goal.
+        goals: (B, N, 2) [m] each vessel's goal; slots: (B, N, 2) [m] its formation slot offset.
+        circles0: (B, M, 4) the obstacles at ``t = 0`` (they move at constant velocity).
+    """
+
+    dt: float
+    max_steps: int
+    guidance_every: int
+    tolerance: float
+    goals: np.ndarray
+    slots: np.ndarray
+    circles0: np.ndarray
+
+
+class Results(NamedTuple):
+    """Each run's summary: arrival (B, N) times, floats (B, N_FLOATS), ints (B, N_INTS)."""
+
+    arrival: np.ndarray
+    floats: np.ndarray
+    ints: np.ndarray
+
+
 @kernel(inline="always")
 def _segment_min(sx: float, sy: float, ex: float, ey: float) -> tuple[float, float]:
     """Closest approach to the origin of a point moving straight from ``s`` to ``e``, and
@@ -101,40 +130,35 @@ def _segment_min(sx: float, sy: float, ex: float, ey: float) -> tuple[float, flo
 
 
 @kernel
-def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
-               stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
-               start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
-               heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-               out_arrival, out_float, out_int):
+def _run_fleet(b, world, stack, grid, memories, out, diag, course, results):
+    pos, head, spd = world.pos, world.head, world.spd
+    shapes, circles, obs_vel, poly, poly_index = (world.shapes, world.circles, world.obs_vel, world.poly,
+                                                  world.poly_index)
+    goals, slots, circles0, dt = course.goals, course.slots, course.circles0, course.dt
+    memory_a, memory_b = memories
+    heading, speed, left_out = memory_a.heading, out.speed, out.left_out
+    v_max = stack.v_max
+    out_arrival, out_float, out_int = results
     n, m = pos.shape[1], shapes.shape[0]
-    work = scratch(max_levels, options[MAX_NEIGHBOURS])
+    work = scratch(stack.max_levels, stack.max_neighbours)
     prev = np.empty((n, 2))
     arrived = np.zeros(n, dtype=np.bool_)
     out_arrival[b] = math.nan
     out_float[b, SAILING] = math.nan
     peak, exceeded, pair, clear, ferr2, samples, dropped = 0.0, False, math.inf, math.inf, 0.0, 0, 0
     pair_time, worst2, violations = math.nan, 0.0, 0
-    for k in range(max_steps + 1):
+    for k in range(course.max_steps + 1):
         t = k * dt
         for q in range(m):  # obstacles where they are now (constant velocity)
             circles[b, q, 0] = circles0[b, q, 0] + t * obs_vel[b, q, 0]
             circles[b, q, 1] = circles0[b, q, 1] + t * obs_vel[b, q, 1]
-        if k % guidance_every == 0:
-            prepare_fleet(b, pos, vessel_safe, centre, start, order, frame, shapes, circles, poly,
-                          poly_index, cand, n_cand)
+        if k % course.guidance_every == 0:
+            prepare_fleet(b, world, stack, grid)
             # The memory alternates between two buffers: read one, write the other.
-            if (k // guidance_every) % 2 == 0:
-                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre, shapes,
-                             circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
-                             hold_speed, heading, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, start, order, frame,
-                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
-                             d_active, d_scale, work)
+            if (k // course.guidance_every) % 2 == 0:
+                plan_range(b * n, (b + 1) * n, world, stack, grid, memory_a, memory_b, out, diag, work)
             else:
-                plan_vessels(b * n, (b + 1) * n, pos, head, spd, v_max, goals, offsets, centre, shapes,
-                             circles, obs_vel, poly, poly_index, stack, gains, vessel_safe, options,
-                             hold_speed, heading, id_b, nbo_b, ct_b, id_a, nbo_a, ct_a, start, order, frame,
-                             cand, n_cand, vel, heading, speed, unbounded, left_out, d_task, d_contrib,
-                             d_active, d_scale, work)
+                plan_range(b * n, (b + 1) * n, world, stack, grid, memory_b, memory_a, out, diag, work)
             for i in range(n):
                 dropped += left_out[b, i]
         # The sample at time t: arrivals, speeds, formation error, clearances.
@@ -148,7 +172,7 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
         for i in range(n):
             px, py = pos[b, i, 0], pos[b, i, 1]
             gx, gy = goals[b, i, 0] - px, goals[b, i, 1] - py
-            if not arrived[i] and math.sqrt(gx * gx + gy * gy) <= tolerance:
+            if not arrived[i] and math.sqrt(gx * gx + gy * gy) <= course.tolerance:
                 arrived[i] = True
                 out_arrival[b, i] = t
             all_in = all_in and arrived[i]
@@ -182,7 +206,7 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
         if all_in:
             out_float[b, SAILING] = t
             break
-        if k == max_steps:
+        if k == course.max_steps:
             break
         # The kinematic vessel sails the plan (musv.dynamics.kinematic): the
         # command is the heading (wrapped to (-pi, pi]) and the speed (>= 0).
@@ -206,35 +230,12 @@ def _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0
     out_int[b, LEFT_OUT] = dropped
 
 
-@kernel(parallel=True)
-def _run_parallel(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
-                  stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
-                  start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b,
-                  vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-                  out_arrival, out_float, out_int):
-    for b in prange(pos.shape[0]):
-        _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
-                   tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
-                   nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_arrival, out_float, out_int)
-
-
-# Two drivers, one loop apart: a process that asks for one thread must never
-# start Numba's thread pool (it may fork later), so the serial driver is a
-# function of its own, not the parallel one run with one thread.
-@kernel
-def _run_serial(pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly, poly_index,
-                stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every, tolerance,
-                start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b, nbo_b, ct_b, vel,
-                heading, speed, unbounded, left_out, d_task, d_contrib, d_active, d_scale, max_levels,
-                out_arrival, out_float, out_int):
-    for b in range(pos.shape[0]):
-        _run_fleet(b, pos, head, spd, v_max, goals, offsets, slots, shapes, circles0, obs_vel, poly,
-                   poly_index, stack, gains, vessel_safe, options, hold_speed, dt, max_steps, guidance_every,
-                   tolerance, start, order, frame, cand, n_cand, centre, circles, id_a, nbo_a, ct_a, id_b,
-                   nbo_b, ct_b, vel, heading, speed, unbounded, left_out, d_task, d_contrib, d_active,
-                   d_scale, max_levels, out_arrival, out_float, out_int)
+@kernel(nogil=True)
+def _run_share(first, stride, world, stack, grid, memories, out, diag, course, results):
+    """One thread's share of the runs: fleets ``first, first + stride, ...`` (interleaved, so
+    that long and short runs spread over the threads)."""
+    for b in range(first, world.pos.shape[0], stride):
+        _run_fleet(b, world, stack, grid, memories, out, diag, course, results)
 
 
 def kinematic_problems(scenario: Scenario) -> list[str]:
@@ -322,28 +323,27 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
                        hold_speed=spec.heading_hold_speed)
     sim = first.simulation
     b, n = batch.n_batch, batch.n_vessels
-    pos = np.ascontiguousarray(np.stack([s.initial_positions() for s in scenarios]), dtype=float)
-    head = np.ascontiguousarray(np.stack([s.initial_headings() for s in scenarios]), dtype=float)
-    spd = np.zeros((b, n))
-    slots = np.ascontiguousarray(np.stack([s.slot_offsets() for s in scenarios]), dtype=float)
     shapes, circles0, obs_vel, poly, index = batch.obstacles_at(0.0)
-    # The planner's grid, memories (two, alternating) and outputs, as plan() has them.
+    w = World(pos=np.ascontiguousarray(np.stack([s.initial_positions() for s in scenarios]), dtype=float),
+              head=np.ascontiguousarray(np.stack([s.initial_headings() for s in scenarios]), dtype=float),
+              spd=np.zeros((b, n)), shapes=shapes, circles=circles0.copy(), obs_vel=obs_vel, poly=poly,
+              poly_index=index)
+    course = Course(dt=float(sim.dt), max_steps=int(np.floor(sim.max_time / sim.dt + 1e-9)),
+                    guidance_every=int(sim.guidance_every), tolerance=float(sim.arrival_tolerance),
+                    goals=np.ascontiguousarray(np.stack([s.goals() for s in scenarios]), dtype=float),
+                    slots=np.ascontiguousarray(np.stack([s.slot_offsets() for s in scenarios]), dtype=float),
+                    circles0=circles0)
+    # The planner's grid, memories (two, alternating) and outputs, as plan() has them;
+    # one heading buffer: each vessel reads its own, then writes it.
     ws = Workspace(batch)
     first_memory, second_memory = ws.memories
-    heading = first_memory.heading  # one heading buffer: each vessel reads its own, then writes it
-    heading[:] = head
-    d_task, d_contrib, d_active, d_scale = ws.no_diagnostics
-    arrival = np.full((b, n), np.nan)
-    floats, ints = np.empty((b, N_FLOATS)), np.zeros((b, N_INTS), dtype=np.int64)
-    run = _run_parallel if parallel and b > 1 else _run_serial
-    run(pos, head, spd, batch.v_max, batch.goals, batch.offsets, slots, shapes, circles0, obs_vel,
-        poly, index, batch.stack, batch.gains, batch.vessel_safe, batch.options, batch.hold_speed,
-        sim.dt, int(np.floor(sim.max_time / sim.dt + 1e-9)), sim.guidance_every,
-        sim.arrival_tolerance, ws.start, ws.order, ws.frame, ws.cand, ws.n_cand, ws.centre,
-        circles0.copy(), first_memory.instance, first_memory.onset, first_memory.count,
-        second_memory.instance, second_memory.onset, second_memory.count, ws.velocity, heading,
-        ws.speed, ws.unbounded, ws.left_out, d_task, d_contrib, d_active, d_scale, batch.max_levels,
-        arrival, floats, ints)
+    first_memory.heading[:] = w.head
+    memories = (first_memory, second_memory._replace(heading=first_memory.heading))
+    results = Results(np.full((b, n), np.nan), np.empty((b, N_FLOATS)), np.zeros((b, N_INTS), dtype=np.int64))
+    threads = max(1, min(b, int(numba.config.NUMBA_NUM_THREADS))) if parallel else 1
+    in_threads(threads, _run_share, w, batch.stack, ws.grid, memories, ws.output, ws.no_diagnostics, course,
+               results)
+    arrival, floats, ints = results
     return RunSummary(sailing_time_s=floats[:, SAILING], arrival_time_s=arrival, steps=ints[:, STEPS],
                       max_planned_speed_mps=floats[:, PEAK_SPEED], bound_exceeded=ints[:, EXCEEDED] != 0,
                       speed_bound_violations=ints[:, VIOLATIONS],

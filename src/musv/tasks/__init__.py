@@ -2,8 +2,9 @@
 
 Every module of this package is imported here so that each :class:`Task`
 subclass registers itself; adding a behaviour means adding a module with one
-class and its compiled geometry, and its branch in the engine
-(:func:`musv.engine.plan.single_level` or :func:`musv.engine.plan.plan_vessels`).
+class, its ``Data`` and its compiled ``level`` (:mod:`musv.tasks.base`); the
+engine (:mod:`musv.engine`) needs no change. A behaviour defined elsewhere
+registers itself the same way, when its module is imported.
 """
 
 from __future__ import annotations

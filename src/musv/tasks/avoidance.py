@@ -51,14 +51,19 @@ Gains: NSB, a constant ``lambda_a`` (IV.A: 0.025 1/s); ANSB, eq. 13,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, NamedTuple
+
+import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import TINY
-from musv.obstacles import Obstacle
-from musv.tasks.base import Task
-from musv.tasks.gains import GainLaw, OnsetGain, method_gain
+from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket
+from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_one
+from musv.obstacles import CIRCLE, Obstacle, circle_boundary, polygon_boundary_point
+from musv.tasks.base import STACKED, Limits, Task, task_velocity
+from musv.tasks.gains import CONSTANT, GainLaw, OnsetGain, gain_value, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
@@ -66,8 +71,6 @@ if TYPE_CHECKING:
 INTER_VESSEL_RULES = ("logical", "symmetric")
 #: Engine codes of :data:`INTER_VESSEL_RULES`, in that order.
 LOGICAL, SYMMETRIC = 0, 1
-#: Engine code of collision avoidance.
-CODE = 1
 
 
 @kernel(inline="always")
@@ -108,6 +111,236 @@ def closing_speed(ux: float, uy: float, vx: float, vy: float) -> float:
     return max(ux * vx + uy * vy, 0.0)
 
 
+class AvoidanceData(NamedTuple):
+    """What the compiled collision avoidance reads, for B fleets (the obstacles themselves
+    are the world's, :class:`musv.engine.groups.World`).
+
+    Attributes:
+        gains: (B, 2) the gain law ``(code, parameter)`` (:func:`musv.tasks.gains.gain_value`).
+        vessel_safe: (B,) [m] the inter-vessel safe distance ``d``.
+        rule: the inter-vessel rule's code (:data:`INTER_VESSEL_RULES`).
+        compensate: add the closing speed of moving vessels and obstacles.
+        max_obstacles: obstacle instances a vessel carries at once.
+    """
+
+    gains: np.ndarray
+    vessel_safe: np.ndarray
+    rule: int
+    compensate: bool
+    max_obstacles: int
+
+
+@kernel
+def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
+    """The other vessels within the safe distance of each of the first ``w`` vessels of a
+    block (eq. 14), by ascending number, at most K of them (the lowest numbers).
+
+    A dense loop for a small fleet, the grid (:mod:`musv.neighbours`) for a
+    large one. Writes the block's neighbour lists ``near``: (BLOCK, K) their
+    numbers, their distances, (BLOCK, K, 2) the Jacobian rows and (BLOCK,)
+    how many; adds those left out to the block's LEFT_OUT row. Its own pass
+    over the block, ahead of the stack: it depends only on the positions.
+    """
+    near_j, near_d, near_u, near_n = near
+    start, order, frame = grid.start, grid.order, grid.frame
+    n = pos.shape[1]
+    cap_near = near_j.shape[1]
+    mask = start.shape[1] - 2
+    for k in range(w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        px, py = state[PX + k], state[PY + k]
+        built = frame[fb, BUILT] != 0.0
+        safe = safe_distances[fb]
+        n_near, left_out = 0, 0
+        if safe > 0.0:
+            # Cells of side at least 2d (the largest reach of the stack's
+            # behaviours): the disc of radius d around the vessel overlaps at
+            # most 2 x 2 of them, from (gx0, gy0).
+            per_side = 1.0 / frame[fb, SIDE] if built else 0.0
+            ox, oy = frame[fb, X0], frame[fb, Y0]
+            gx0 = int(math.floor((px - safe - ox) * per_side)) if built else 0
+            gy0 = int(math.floor((py - safe - oy) * per_side)) if built else 0
+            fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
+            for q in range(4 if built else 1):
+                if not built:
+                    slot0, slot1 = 0, n
+                elif fx > 0:
+                    # A compact frame: row by row, the two cells of a row are
+                    # consecutive buckets, so one run of slots.
+                    if q >= 2:
+                        break
+                    gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
+                    if gy < 0 or gy >= fy or xa > xb:
+                        continue
+                    slot0, slot1 = start[fb, gy * fx + xa], start[fb, gy * fx + xb + 1]
+                else:
+                    # Hashed: cell by cell, each bucket once.
+                    gx1 = int(math.floor((px + safe - ox) * per_side))
+                    gy1 = int(math.floor((py + safe - oy) * per_side))
+                    gx, gy = gx0 + q // 2, gy0 + q % 2
+                    if gx > gx1 or gy > gy1:
+                        continue
+                    h = bucket(gx, gy, fx, fy, mask)
+                    repeat = False
+                    for r in range(q):  # two cells may share a bucket
+                        rx, ry = gx0 + r // 2, gy0 + r % 2
+                        repeat = repeat or (rx <= gx1 and ry <= gy1
+                                            and bucket(rx, ry, fx, fy, mask) == h)
+                    if repeat:
+                        continue
+                    slot0, slot1 = start[fb, h], start[fb, h + 1]
+                for slot in range(slot0, slot1):
+                    j = order[fb, slot] if built else slot
+                    if not avoids(i, j, rule):
+                        continue
+                    qx, qy = px - pos[fb, j, 0], py - pos[fb, j, 1]
+                    if qx * qx + qy * qy >= safe * safe:
+                        continue  # outside the safe distance (the cheap test first)
+                    dist, ux, uy = vessel_distance(px, py, pos[fb, j, 0], pos[fb, j, 1], i, j)
+                    if not dist < safe:
+                        continue
+                    # sorted by number, at most K long (the lowest numbers)
+                    if n_near == cap_near:
+                        left_out += 1
+                        if j > near_j[k, cap_near - 1]:
+                            continue
+                        n_near -= 1
+                    r = n_near
+                    while r > 0 and near_j[k, r - 1] > j:
+                        near_j[k, r], near_d[k, r] = near_j[k, r - 1], near_d[k, r - 1]
+                        near_u[k, r, 0], near_u[k, r, 1] = near_u[k, r - 1, 0], near_u[k, r - 1, 1]
+                        r -= 1
+                    near_j[k, r], near_d[k, r], near_u[k, r, 0], near_u[k, r, 1] = j, dist, ux, uy
+                    n_near += 1
+        near_n[k] = n_near
+        index[LEFT_OUT + k] += left_out
+
+
+@kernel
+def avoidance_level(data, dense, slot, block):
+    """Eqs. 12-14 (``sigma = D_a``, ``sigma_d = d``) for the vessels of a block, vessel by vessel.
+
+    The obstacles in scenario order first, then the other vessels within the
+    safe distance by ascending number; each acting instance is a level of the
+    vessel's stack of its own (:func:`musv.nsb.stack.stack_one`), and keeps
+    its onset error ``d - D_a0`` (eq. 13) in the vessel's memory slots from
+    ``slot`` on, under its dense column (obstacle ``q`` as ``dense + q``,
+    vessel ``j`` as ``dense + M + j``). The two kinds of instance are written
+    out, not one inlined helper: with the helper the N = 10 000 step measured
+    about 50 % slower.
+    """
+    # One name a field, each its own assignment (Numba's inliner, which puts
+    # this body into the engine's, is safest with plain ones).
+    state = block.state
+    index = block.index
+    w = block.w
+    pos = block.world.pos
+    head = block.world.head
+    spd = block.world.spd
+    shapes = block.world.shapes
+    circles = block.world.circles
+    obs_vel = block.world.obs_vel
+    poly = block.world.poly
+    poly_index = block.world.poly_index
+    cand = block.grid.cand
+    n_cand = block.grid.n_cand
+    id_in = block.memory_in.instance
+    onset_in = block.memory_in.onset
+    id_out = block.memory_out.instance
+    onset_out = block.memory_out.onset
+    projection = block.projection
+    keep_records = block.record
+    records = block.rec
+    near_j = block.near[0]
+    near_d = block.near[1]
+    near_u = block.near[2]
+    near_n = block.near[3]
+    m = shapes.shape[0]
+    n = pos.shape[1]
+    n_slots_max = data.max_obstacles + near_j.shape[1]
+    neighbours_block(w, state, index, block.near, data.vessel_safe, data.rule, pos, block.grid)
+    for k in range(w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        px, py, vm = state[PX + k], state[PY + k], state[VM + k]
+        law, parameter = int(data.gains[fb, 0]), data.gains[fb, 1]
+        cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
+        # The instances acting at the last step, for their onset errors: the
+        # slots in use run up to the first empty one (-1).
+        n_prev = 0
+        while n_prev < n_slots_max and id_in[fb, i, slot + n_prev] >= 0:
+            n_prev += 1
+        n_slots, left_out = 0, 0
+        n_check = n_cand[fb, i] if n_cand[fb, i] >= 0 else m
+        for c in range(n_check):
+            q = cand[fb, i, c] if n_cand[fb, i] >= 0 else c
+            cx, cy = circles[fb, q, 0], circles[fb, q, 1]
+            radius, safe = circles[fb, q, 2], circles[fb, q, 3]
+            if shapes[q] == CIRCLE:
+                rx, ry = px - cx, py - cy
+                if rx * rx + ry * ry >= safe * safe:
+                    continue  # outside the safe distance: inactive (cheap test first)
+                db, ux, uy = circle_boundary(px, py, cx, cy, radius)
+            else:
+                db, ux, uy = polygon_boundary_point(px, py, poly[fb], poly_index[q], poly_index[q + 1])
+            dist = db + radius
+            if not dist < safe:
+                continue
+            if n_slots == data.max_obstacles:
+                left_out += 1
+                continue
+            e = safe - dist
+            e0 = math.nan
+            for r in range(n_prev):  # the onset follows the obstacle
+                if id_in[fb, i, slot + r] == dense + q:
+                    e0 = onset_in[fb, i, slot + r]
+                    break
+            e0 = e if math.isnan(e0) else e0  # taken when it becomes active
+            id_out[fb, i, slot + n_slots] = dense + q
+            onset_out[fb, i, slot + n_slots] = e0
+            n_slots += 1
+            lam = gain_value(law, parameter, e, e0, vm)
+            ff = 0.0
+            if data.compensate:
+                ff = closing_speed(ux, uy, obs_vel[fb, q, 0], obs_vel[fb, q, 1])
+            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            if keep_records:
+                record_level(k, index, records, dense + q, vx, vy, gx, gy, s)
+        safe = data.vessel_safe[fb]
+        for q in range(near_n[k]):
+            j = near_j[k, q]
+            dist, ux, uy = near_d[k, q], near_u[k, q, 0], near_u[k, q, 1]
+            e = safe - dist
+            e0 = math.nan
+            for r in range(n_prev):  # the onset follows the vessel, not the slot
+                if id_in[fb, i, slot + r] == dense + m + j:
+                    e0 = onset_in[fb, i, slot + r]
+                    break
+            e0 = e if math.isnan(e0) else e0
+            id_out[fb, i, slot + n_slots] = dense + m + j
+            onset_out[fb, i, slot + n_slots] = e0
+            n_slots += 1
+            lam = gain_value(law, parameter, e, e0, vm)
+            ff = 0.0
+            if data.compensate:
+                sj = spd[fb, j]
+                ff = closing_speed(ux, uy, sj * math.cos(head[fb, j]), sj * math.sin(head[fb, j]))
+            vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
+            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            if keep_records:
+                record_level(k, index, records, dense + m + j, vx, vy, gx, gy, s)
+        if n_slots < n_slots_max:
+            id_out[fb, i, slot + n_slots] = -1  # the end of the slots in use
+        index[LEFT_OUT + k] += left_out
+    return STACKED
+
+
+@kernel
+def avoidance_reach(data, b):
+    """Vessels need the others within the inter-vessel safe distance."""
+    return data.vessel_safe[b]
+
+
 @dataclass(frozen=True)
 class CollisionAvoidance(Task):
     """Keep each vessel outside the safe distance of obstacles and other vessels (eqs. 12-14).
@@ -123,7 +356,9 @@ class CollisionAvoidance(Task):
     """
 
     kind = "collision_avoidance"
-    code = CODE
+    Data = AvoidanceData
+    level = avoidance_level
+    reach = avoidance_reach
 
     @dataclass(frozen=True)
     class Params:
@@ -174,6 +409,35 @@ class CollisionAvoidance(Task):
     @property
     def n_instances(self) -> int:
         return self.n_obstacles + self.n_vessels
+
+    def max_levels(self, limits: Limits) -> int:
+        return min(limits.max_obstacles, self.n_obstacles) + min(limits.max_neighbours, self.n_vessels)
+
+    def n_slots(self, limits: Limits) -> int:
+        return limits.max_obstacles + limits.max_neighbours
+
+    @classmethod
+    def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> AvoidanceData:
+        """The ``Data`` of B fleets' avoidance; every fleet must have the same inter-vessel
+        rule and motion compensation, and ``n_vessels`` vessels."""
+        gains = np.zeros((len(tasks), 2))
+        safe = np.zeros(len(tasks))
+        rules = set()
+        for b, task in enumerate(tasks):
+            if not isinstance(task, CollisionAvoidance):
+                raise TypeError(f"fleet {b}: expected a CollisionAvoidance, got {type(task).__name__}")
+            if task.n_vessels != n_vessels:
+                raise ValueError(f"fleet {b}: avoidance is set for {task.n_vessels} vessels, the fleet "
+                                 f"has {n_vessels}")
+            gains[b] = (task.gain_law.code, task.gain_law.parameter)
+            safe[b] = task.vessel_safe_distance
+            rules.add((task.rule, task.compensate_vessel_motion))
+        if len(rules) > 1:
+            raise ValueError("every fleet of a batch must have the same inter-vessel rule and motion "
+                             f"compensation, got {sorted(rules)}")
+        rule, compensate = rules.pop()
+        return AvoidanceData(gains=gains, vessel_safe=safe, rule=INTER_VESSEL_RULES.index(rule),
+                             compensate=bool(compensate), max_obstacles=int(limits.max_obstacles))
 
     def labels(self) -> tuple[str, ...]:
         obstacles = tuple(f"avoid_obstacle_{k + 1}" for k in range(self.n_obstacles))

@@ -1,4 +1,4 @@
-"""The task abstraction shared by every behaviour (section III, eq. 8).
+"""The behaviour interface (section III, eq. 8): what one module declares to add a behaviour.
 
 A behaviour is a *task*: a function ``sigma(p)`` of the vessel's position with
 Jacobian ``J = d sigma / d p``, a desired value ``sigma_d`` and a gain law.
@@ -8,27 +8,57 @@ Its velocity is eq. 8,
 
 and, because ``sigma_dot = J v``, following ``v`` drives the task error to zero
 at rate ``lambda``. :func:`task_velocity` is eq. 8 for one vessel and one task
-instance, compiled: the guidance engine (:mod:`musv.engine`) calls it for
-every level of every vessel's stack.
+instance, compiled.
 
 A task may have several *instances* per vessel (collision avoidance has one
-per obstacle and one per other vessel); each instance is a level of the
-priority stack of its own.
+per obstacle and one per other vessel); each acting instance is a level of the
+vessel's priority stack of its own.
 
-A behaviour is one subclass of :class:`Task` in a module of this package: it
-declares ``kind`` (the name used in a scenario's ``guidance.priority``) and
-``code`` (its branch in the engine's stack, :func:`musv.engine.plan.single_level`
-or :func:`musv.engine.plan.plan_vessels`), a frozen ``Params`` dataclass for its
-``[guidance.<kind>]`` table and :meth:`Task.from_scenario`; its geometry (the
-task value and Jacobian of one vessel) is a compiled function beside it in the
-same module.
+A behaviour is one subclass of :class:`Task` in one module, which declares:
+
+* ``kind``: its name in a scenario's ``guidance.priority`` and in logs; the
+  class registers itself under it when it is defined (:data:`TASK_TYPES`);
+* ``Params``: a frozen dataclass, its ``[guidance.<kind>]`` table;
+* :meth:`Task.from_scenario`: the task for a scenario, with the gain law of
+  the scenario's method (NSB constant, ANSB adaptive: :mod:`musv.tasks.gains`);
+* ``Data``: a :class:`typing.NamedTuple` of the arrays its compiled code reads
+  for a batch of B fleets, and :meth:`Task.pack`, which builds it;
+* its compiled code (functions made with :func:`musv.compiled.kernel`, each
+  taking the behaviour's ``Data`` first), as class attributes:
+
+  ``level(data, dense, slot, block) -> int``
+      evaluates the behaviour for the vessels of one block
+      (:mod:`musv.nsb.stack`). A behaviour with one instance per vessel
+      writes each vessel's ``J`` and ``v`` (eq. 8) into the block's rows and
+      returns :data:`ROWS`: the engine adds them to the stacks. One whose
+      instances vary from vessel to vessel adds each acting one itself and
+      returns :data:`STACKED`. ``dense`` is the behaviour's first column in
+      the dense diagnostics, ``slot`` its first slot in the memory carried
+      between steps (:attr:`Task.n_slots`);
+  ``prepare(data, b, world)``
+      per-fleet work before fleet ``b``'s vessels are planned (optional;
+      :func:`no_prepare` by default);
+  ``reach(data, b) -> float``
+      the distance [m] within which a vessel of fleet ``b`` needs the other
+      vessels (optional, 0 by default); the engine's neighbour grid is sized
+      by the largest.
+
+The engine (:mod:`musv.engine`) is generic over the registered behaviours: it
+calls these through :func:`behaviour_level`, :func:`behaviour_prepare` and
+:func:`behaviour_reach`, which Numba resolves by the type of ``Data``.
+``musv.testing.check_task`` checks a behaviour against an independent
+computation.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
+
+from numba.core.extending import overload
 
 from musv.compiled import kernel
 from musv.nsb.pinv import RANK_TOL, pinv_apply_2x2
@@ -39,6 +69,12 @@ if TYPE_CHECKING:
 
 #: kind -> Task subclass, filled by ``Task.__init_subclass__``.
 TASK_TYPES: dict[str, type[Task]] = {}
+#: A behaviour's ``Data`` class -> the behaviour, for the engine's compiled dispatch.
+DATA_TYPES: dict[type, type[Task]] = {}
+
+#: What a ``level`` kernel returns: its instance is in the block's J and V rows
+#: (one per vessel, for the engine to stack), or it stacked its instances itself.
+ROWS, STACKED = 1, 0
 
 
 @kernel(inline="always")
@@ -66,15 +102,46 @@ def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1:
     return pinv_apply_2x2(j00, j01, j10, j11, r0, r1, RANK_TOL)
 
 
+@kernel
+def no_prepare(data, b, world):  # noqa: ARG001 - the interface's signature
+    """The default ``prepare``: nothing to do per fleet."""
+
+
+@kernel
+def no_reach(data, b):  # noqa: ARG001 - the interface's signature
+    """The default ``reach``: the behaviour needs no other vessels."""
+    return 0.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """How many instances of the behaviours that have many a vessel carries at once.
+
+    Attributes:
+        max_obstacles: obstacle-avoidance instances; also how many candidate
+            obstacles the neighbour grid lists per vessel before it checks them all.
+        max_neighbours: vessel-avoidance instances (the lowest-numbered vessels).
+    """
+
+    max_obstacles: int = 16
+    max_neighbours: int = 16
+
+
 class Task(ABC):
     """A behaviour of the NSB stack (eq. 8). See the module docstring."""
 
     #: Name in scenario files (``guidance.priority``) and logs.
     kind: ClassVar[str]
-    #: Its branch in the engine's per-vessel stack (:mod:`musv.engine.plan`).
-    code: ClassVar[int]
     #: Frozen dataclass of the parameters read from ``[guidance.<kind>]``.
     Params: ClassVar[type]
+    #: NamedTuple of the arrays the compiled code reads, for a batch of fleets (:meth:`pack`).
+    Data: ClassVar[type]
+    #: Compiled ``level(data, dense, slot, block) -> int`` (see the module docstring).
+    level: ClassVar[Any]
+    #: Compiled ``prepare(data, b, world)``.
+    prepare: ClassVar[Any] = no_prepare
+    #: Compiled ``reach(data, b) -> float`` [m].
+    reach: ClassVar[Any] = no_reach
     #: Gain law in use (constant for NSB, adaptive for ANSB).
     gain_law: GainLaw
 
@@ -82,20 +149,88 @@ class Task(ABC):
         super().__init_subclass__(**kwargs)
         kind = cls.__dict__.get("kind")
         if kind is not None:
-            if kind in TASK_TYPES and TASK_TYPES[kind] is not cls:
+            old = TASK_TYPES.get(kind)
+            if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
                 raise TypeError(f"task kind {kind!r} is defined twice")
             TASK_TYPES[kind] = cls
+            DATA_TYPES[cls.Data] = cls
 
     @classmethod
     @abstractmethod
     def from_scenario(cls, scenario: Scenario, params: Any) -> Task:
         """Build the task for ``scenario`` (method, mission, fleet) from its params."""
 
+    @classmethod
+    @abstractmethod
+    def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> Any:
+        """The ``Data`` of B fleets of ``n_vessels`` vessels, one task of this behaviour per fleet."""
+
     @property
     def n_instances(self) -> int:
-        """K, the number of instances (stack levels) per vessel."""
+        """The number of instances (dense diagnostic columns) per vessel."""
         return 1
+
+    def max_levels(self, limits: Limits) -> int:
+        """The most instances that can act on one vessel at once (levels of its stack)."""
+        return 1
+
+    def n_slots(self, limits: Limits) -> int:
+        """Memory slots per vessel this behaviour keeps between steps (0: none)."""
+        return 0
 
     def labels(self) -> tuple[str, ...]:
         """A readable name for each instance, used in logs."""
         return (self.kind,)
+
+
+def behaviour_of(data: Any) -> type[Task]:
+    """The behaviour whose ``Data`` has the Numba type ``data``."""
+    task = DATA_TYPES.get(getattr(data, "instance_class", None))
+    if task is None:
+        raise TypeError(f"{data} is not the Data of a registered behaviour")
+    return task
+
+
+# The three calls the engine makes. In compiled code Numba resolves each by the
+# type of ``data`` (the overloads below); run as Python (NUMBA_DISABLE_JIT=1,
+# for debugging) they look the behaviour up by the class of ``data``.
+def behaviour_level(data, dense, slot, block):
+    """``level`` of the behaviour whose ``Data`` is ``data``."""
+    return DATA_TYPES[type(data)].level(data, dense, slot, block)
+
+
+def behaviour_prepare(data, b, world):
+    """``prepare`` of the behaviour whose ``Data`` is ``data``."""
+    DATA_TYPES[type(data)].prepare(data, b, world)
+
+
+def behaviour_reach(data, b):
+    """``reach`` of the behaviour whose ``Data`` is ``data``."""
+    return DATA_TYPES[type(data)].reach(data, b)
+
+
+@overload(behaviour_level)
+def _level(data, dense, slot, block):
+    level = behaviour_of(data).level
+
+    def impl(data, dense, slot, block):
+        return level(data, dense, slot, block)
+    return impl
+
+
+@overload(behaviour_prepare)
+def _prepare(data, b, world):
+    prepare = behaviour_of(data).prepare
+
+    def impl(data, b, world):
+        prepare(data, b, world)
+    return impl
+
+
+@overload(behaviour_reach)
+def _reach(data, b):
+    reach = behaviour_of(data).reach
+
+    def impl(data, b):
+        return reach(data, b)
+    return impl

@@ -18,21 +18,21 @@ Gains: NSB, a constant ``lambda_f`` (IV.A: 0.020 1/s); ANSB, eq. 16,
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import FloatArray
-from musv.tasks.base import Task
-from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
+from musv.nsb.stack import AX, AY, BLOCK, BX, BY, FLEET, J00, J01, J10, J11, LAW, PARAMETER, PX, PY, VESSEL, VM, VX, VY
+from musv.tasks.base import ROWS, Limits, Task, task_velocity
+from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
-
-#: Engine code of the cooperative formation.
-CODE = 2
 
 
 def formation_centre(positions: FloatArray) -> FloatArray:
@@ -51,6 +51,56 @@ def formation_error(px: float, py: float, cx: float, cy: float, ox: float,
     return ox - (px - cx), oy - (py - cy)
 
 
+class FormationData(NamedTuple):
+    """What the compiled formation reads, for B fleets of N vessels.
+
+    Attributes:
+        offsets: (B, N, 2) [m] slot offsets ``delta_f,d``.
+        gains: (B, 2) the gain law ``(code, parameter)`` (:func:`musv.tasks.gains.gain_value`).
+        centre: (B, 2) [m] each fleet's centre ``c``, written by :func:`formation_prepare`.
+    """
+
+    offsets: np.ndarray
+    gains: np.ndarray
+    centre: np.ndarray
+
+
+@kernel
+def formation_prepare(data, b, world):
+    """The centre ``c`` of fleet ``b``, the mean of its positions, read once for the step."""
+    pos = world.pos
+    n = pos.shape[1]
+    sx, sy = 0.0, 0.0
+    for i in range(n):
+        sx += pos[b, i, 0]
+        sy += pos[b, i, 1]
+    data.centre[b, 0], data.centre[b, 1] = sx / n, sy / n
+
+
+@kernel
+def formation_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
+    """Eqs. 15-17 for the vessels of a block: ``sigma = p_i - c``, ``sigma_d = delta_f,d``,
+    ``J = I``; ``(J, v)`` into the block's rows (one instance per vessel)."""
+    state = block.state
+    index = block.index
+    w = block.w
+    for k in range(w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        state[LAW + k], state[PARAMETER + k] = data.gains[fb, 0], data.gains[fb, 1]
+        state[AX + k], state[AY + k] = data.centre[fb, 0], data.centre[fb, 1]
+        state[BX + k], state[BY + k] = data.offsets[fb, i, 0], data.offsets[fb, i, 1]
+    for k in range(min(w, BLOCK)):
+        vm, law, parameter = state[VM + k], int(state[LAW + k]), state[PARAMETER + k]
+        ex, ey = formation_error(state[PX + k], state[PY + k], state[AX + k], state[AY + k], state[BX + k],
+                                 state[BY + k])
+        e = math.sqrt(ex * ex + ey * ey)
+        lam = gain_value(law, parameter, e, math.nan, vm)
+        vx, vy = task_velocity(1.0, 0.0, 0.0, 1.0, ex, ey, lam, 0.0, law != CONSTANT, vm)
+        state[J00 + k], state[J01 + k], state[J10 + k], state[J11 + k] = 1.0, 0.0, 0.0, 1.0
+        state[VX + k], state[VY + k] = vx, vy
+    return ROWS
+
+
 @dataclass(frozen=True)
 class CooperativeFormation(Task):
     """Keep each vessel at its slot relative to the formation centre (eqs. 15-17).
@@ -62,7 +112,9 @@ class CooperativeFormation(Task):
     """
 
     kind = "formation"
-    code = CODE
+    Data = FormationData
+    level = formation_level
+    prepare = formation_prepare
 
     @dataclass(frozen=True)
     class Params:
@@ -83,3 +135,14 @@ class CooperativeFormation(Task):
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.threshold_m))
         return cls(offsets=scenario.slot_offsets(), gain_law=law)
+
+    @classmethod
+    def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> FormationData:
+        offsets = np.zeros((len(tasks), n_vessels, 2))
+        gains = np.zeros((len(tasks), 2))
+        for b, task in enumerate(tasks):
+            if not isinstance(task, CooperativeFormation):
+                raise TypeError(f"fleet {b}: expected a CooperativeFormation, got {type(task).__name__}")
+            offsets[b] = task.offsets
+            gains[b] = (task.gain_law.code, task.gain_law.parameter)
+        return FormationData(offsets=offsets, gains=gains, centre=np.zeros((len(tasks), 2)))

@@ -21,19 +21,20 @@ Gains: NSB, a constant ``lambda_c`` (IV.A: 0.001 1/s); ANSB, eq. 10,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
-from musv.tasks.base import Task
-from musv.tasks.gains import GainLaw, SoftSaturationGain, method_gain
+from musv.nsb.stack import AX, AY, BLOCK, FLEET, J00, J01, J10, J11, LAW, PARAMETER, PX, PY, VESSEL, VM, VX, VY
+from musv.tasks.base import ROWS, Limits, Task, task_velocity
+from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
 if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
-
-#: Engine code of target reaching.
-CODE = 0
 
 
 @kernel(inline="always")
@@ -53,6 +54,43 @@ def target_distance(px: float, py: float, gx: float, gy: float) -> tuple[float, 
     return d, 0.0, 0.0
 
 
+class TargetData(NamedTuple):
+    """What the compiled target reaching reads, for B fleets of N vessels.
+
+    Attributes:
+        goals: (B, N, 2) [m] each vessel's goal.
+        gains: (B, 2) the gain law ``(code, parameter)`` (:func:`musv.tasks.gains.gain_value`).
+    """
+
+    goals: np.ndarray
+    gains: np.ndarray
+
+
+@kernel
+def target_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
+    """Eqs. 9-11 for the vessels of a block: ``sigma = D_c``, ``sigma_d = 0``, ``J`` the unit
+    row away from the goal; ``(J, v)`` into the block's rows (one instance per vessel).
+
+    The inputs are gathered into the block's rows first, so that the loop that
+    does the maths reads and writes rows only and compiles to SIMD code.
+    """
+    state = block.state
+    index = block.index
+    w = block.w
+    for k in range(w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        state[LAW + k], state[PARAMETER + k] = data.gains[fb, 0], data.gains[fb, 1]
+        state[AX + k], state[AY + k] = data.goals[fb, i, 0], data.goals[fb, i, 1]
+    for k in range(min(w, BLOCK)):
+        vm, law, parameter = state[VM + k], int(state[LAW + k]), state[PARAMETER + k]
+        d, j00, j01 = target_distance(state[PX + k], state[PY + k], state[AX + k], state[AY + k])
+        lam = gain_value(law, parameter, d, math.nan, vm)
+        vx, vy = task_velocity(j00, j01, 0.0, 0.0, -d, 0.0, lam, 0.0, law != CONSTANT, vm)
+        state[J00 + k], state[J01 + k], state[J10 + k], state[J11 + k] = j00, j01, 0.0, 0.0
+        state[VX + k], state[VY + k] = vx, vy
+    return ROWS
+
+
 @dataclass(frozen=True)
 class TargetReaching(Task):
     """Drive each vessel to its goal (eqs. 9-11).
@@ -63,7 +101,8 @@ class TargetReaching(Task):
     """
 
     kind = "target_reaching"
-    code = CODE
+    Data = TargetData
+    level = target_level
 
     @dataclass(frozen=True)
     class Params:
@@ -82,3 +121,14 @@ class TargetReaching(Task):
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.regulation_radius_m))
         return cls(goals=scenario.goals(), gain_law=law)
+
+    @classmethod
+    def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> TargetData:
+        goals = np.zeros((len(tasks), n_vessels, 2))
+        gains = np.zeros((len(tasks), 2))
+        for b, task in enumerate(tasks):
+            if not isinstance(task, TargetReaching):
+                raise TypeError(f"fleet {b}: expected a TargetReaching, got {type(task).__name__}")
+            goals[b] = task.goals
+            gains[b] = (task.gain_law.code, task.gain_law.parameter)
+        return TargetData(goals=goals, gains=gains)

@@ -51,9 +51,9 @@ def bucket_of(cx: int, cy: int, mask: int) -> int:
     return ((cx * 73856093) ^ (cy * 19349663)) & mask
 
 
-#: Entries of a fleet's grid frame: origin, cells along x and y, whether it was built.
-X0, Y0, NX, NY, BUILT = 0, 1, 2, 3, 4
-FRAME_SIZE = 5
+#: Entries of a fleet's grid frame: origin, cells along x and y, whether it was built, cell side.
+X0, Y0, NX, NY, BUILT, SIDE = 0, 1, 2, 3, 4, 5
+FRAME_SIZE = 6
 
 
 @kernel(inline="always")
@@ -94,6 +94,7 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
     else:
         frame[X0], frame[Y0], frame[NX], frame[NY] = 0.0, 0.0, 0.0, 0.0
     frame[BUILT] = 1.0
+    frame[SIDE] = cell
     ox, oy, fx, fy = frame[X0], frame[Y0], int(frame[NX]), int(frame[NY])
     # A compact frame uses only its nx ny first buckets (bucket() never
     # returns one beyond): the clearing and the running sums stop there.

@@ -1,0 +1,182 @@
+"""The engine's data, in named groups: what travels together is one argument.
+
+Each group is a :class:`typing.NamedTuple` of arrays, which Numba passes to
+compiled code as one value and whose fields compiled code reads by name, so
+that no two arrays of one type can be swapped by position. Shapes are for a
+batch of B fleets of N vessels with M obstacles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+class World(NamedTuple):
+    """The fleets and the obstacles at this instant (what changes from step to step).
+
+    Attributes:
+        pos: (B, N, 2) [m] positions, NED-like frame (x forward, y starboard).
+        head: (B, N) [rad] headings; spd: (B, N) [m/s] speeds (they feed the
+            moving-vessel compensation of collision avoidance).
+        shapes: (M,) obstacle shape codes (:mod:`musv.obstacles`).
+        circles: (B, M, 4) [m] ``(cx, cy, radius, safe distance)`` now.
+        obs_vel: (B, M, 2) [m/s] obstacle velocities now.
+        poly: (B, V, 2) [m] polygon outlines; poly_index: (M + 1,) obstacle
+            ``k``'s vertices are ``poly[:, poly_index[k]:poly_index[k + 1]]``.
+    """
+
+    pos: np.ndarray
+    head: np.ndarray
+    spd: np.ndarray
+    shapes: np.ndarray
+    circles: np.ndarray
+    obs_vel: np.ndarray
+    poly: np.ndarray
+    poly_index: np.ndarray
+
+
+class Grid(NamedTuple):
+    """Each fleet's neighbour grid (:mod:`musv.neighbours`) and its vessels' candidate obstacles.
+
+    Attributes:
+        start: (B, T + 1) where each bucket's vessels begin in ``order``.
+        order: (B, N) the vessels bucket by bucket (empty for small fleets).
+        frame: (B, FRAME_SIZE) the grid's frame; ``frame[b, BUILT]`` 0 without a grid.
+        cand: (B, N, C) each vessel's candidate obstacles; n_cand: (B, N) how
+            many (-1: check every obstacle).
+    """
+
+    start: np.ndarray
+    order: np.ndarray
+    frame: np.ndarray
+    cand: np.ndarray
+    n_cand: np.ndarray
+
+
+class Memory(NamedTuple):
+    """What the engine carries between steps, for B fleets of N vessels (K memory slots).
+
+    Attributes:
+        heading: (B, N) [rad] the last heading command (held when the plan is too slow).
+        instance: (B, N, K) the instances acting on each vessel, behaviour by
+            behaviour in its own slots (:meth:`musv.tasks.base.Task.n_slots`),
+            by dense column; a behaviour's slots in use end at the first -1.
+        onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
+    """
+
+    heading: np.ndarray
+    instance: np.ndarray
+    onset: np.ndarray
+
+    @classmethod
+    def initial(cls, batch: Any, headings: np.ndarray) -> Memory:
+        """Nothing active yet; headings as the fleets' own (B, N) for ``batch``
+        (a :class:`musv.engine.batch.Batch`)."""
+        b, n, k = batch.n_batch, batch.n_vessels, batch.slots
+        return cls(heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float),
+                   instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan))
+
+    def tidy(self, ranges: Sequence[tuple[int, int]] | None = None) -> Memory:
+        """A copy with the unused slots cleared (-1, NaN): for reading and comparing.
+
+        Args:
+            ranges: each behaviour's slots ``(first, end)``
+                (:attr:`musv.engine.batch.Batch.slot_ranges`); by default all
+                K slots are one behaviour's.
+        """
+        used = np.zeros(self.instance.shape, dtype=bool)
+        for first, end in ranges or ((0, self.instance.shape[-1]),):
+            used[..., first:end] = np.cumprod(self.instance[..., first:end] >= 0, axis=-1) > 0
+        return Memory(heading=self.heading.copy(), instance=np.where(used, self.instance, -1),
+                      onset=np.where(used, self.onset, np.nan))
+
+
+class Output(NamedTuple):
+    """One step's plan (B fleets, N vessels).
+
+    Attributes:
+        velocity: (B, N, 2) [m/s] planned (fused, bounded) velocity.
+        heading: (B, N) [rad] expected heading, eq. 7.
+        speed: (B, N) [m/s] ``|velocity|``.
+        unbounded: (B, N, 2) [m/s] the fused velocity before the speed bound.
+        left_out: (B, N) instances left out for want of slots.
+    """
+
+    velocity: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    unbounded: np.ndarray
+    left_out: np.ndarray
+
+
+class Diagnostics(NamedTuple):
+    """Every dense level of every vessel (L levels; L = 0: none asked for).
+
+    Attributes:
+        task: (B, N, L, 2) [m/s] each level's own velocity (eq. 8).
+        contrib: (B, N, L, 2) [m/s] what it adds to the plan.
+        active: (B, N, L) whether it acts.
+        scale: (B, N, L) its speed-bound factor.
+    """
+
+    task: np.ndarray
+    contrib: np.ndarray
+    active: np.ndarray
+    scale: np.ndarray
+
+
+class Stack(NamedTuple):
+    """The priority stack of a batch: its behaviours and how they are fused.
+
+    Attributes:
+        behaviours: each behaviour's ``Data`` (:mod:`musv.tasks.base`), in registry order.
+        order: (T,) which of ``behaviours`` each level is, highest priority first.
+        dense: (T,) each level's first dense column; slot: (T,) its first memory slot.
+        projection: the projection's code (:data:`musv.nsb.fusion.PROJECTIONS`).
+        bounded: enforce the ANSB speed bound.
+        hold_speed: [m/s] plans slower than this hold the last heading (eq. 7).
+        max_levels: the most levels one vessel's stack can hold.
+        max_neighbours: vessel instances a vessel carries at once.
+        v_max: (B, N) [m/s] each vessel's speed limit.
+    """
+
+    behaviours: tuple
+    order: np.ndarray
+    dense: np.ndarray
+    slot: np.ndarray
+    projection: int
+    bounded: bool
+    hold_speed: float
+    max_levels: int
+    max_neighbours: int
+    v_max: np.ndarray
+
+
+class Block(NamedTuple):
+    """What a behaviour's ``level`` sees of the block of vessels being planned
+    (:mod:`musv.nsb.stack`): built by the engine for each block.
+
+    Attributes:
+        w: the block's vessels (at most BLOCK).
+        state, index: the block's float and integer rows.
+        world, grid: as above.
+        memory_in, memory_out: the slots of the last step and of this one.
+        projection: the projection's code; record: whether diagnostics are kept.
+        rec: the block's level records ``(columns, velocities, contributions, factors)``.
+        near: the block's neighbour lists ``(numbers, distances, Jacobian rows, counts)``.
+    """
+
+    w: int
+    state: np.ndarray
+    index: np.ndarray
+    world: World
+    grid: Grid
+    memory_in: Memory
+    memory_out: Memory
+    projection: int
+    record: bool
+    rec: tuple
+    near: tuple
