@@ -107,7 +107,8 @@ def time_grid(n: int, repeat: int) -> float:
     g = Guidance.from_scenario(scenario)
     batch = Batch.pack([g.tasks], g.v_max)
     ws = Workspace(batch)
-    args = (0, 1, world(batch, pos[None], head[None], spd[None], batch.obstacles_at(0.0)), batch.stack, ws.grid)
+    fleet = world(batch, pos[None], head[None], spd[None], batch.obstacles_at(0.0))
+    args = (0, 1, fleet, batch.stack, ws.grid)
     prepare_share(*args)
     return best_of(lambda: prepare_share(*args), repeat)
 

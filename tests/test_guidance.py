@@ -47,7 +47,7 @@ def test_ansb_every_task_and_the_fused_plan_within_vmax(case, steps):
     vmax = g.v_max
     memory = g.initial_memory(fleet)
     for _ in range(steps):
-        out, memory = g.step(fleet, memory)
+        out, memory = g.step(fleet, memory, levels=True)
         assert np.all(np.isfinite(out.velocity))
         by_kind = {}
         start = 0
@@ -69,7 +69,7 @@ def test_ansb_every_task_and_the_fused_plan_within_vmax(case, steps):
 def test_vessel1_never_reacts_to_other_vessels_under_logical_rule(case):
     case = (*case[:6], "logical", *case[7:])
     g, fleet = _setup(case)
-    out, _ = g.step(fleet, g.initial_memory(fleet))
+    out, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     vessel_levels = [k for k, lab in enumerate(out.labels) if lab.startswith("avoid_usv")]
     assert not out.active[0, vessel_levels].any()
     # and vessel i only ever avoids vessels numbered below it
@@ -84,7 +84,7 @@ def test_vessel1_plan_ignores_a_vessel_on_top_of_it():
     s = make_scenario(positions, target=(100, 0), safe=5.0)
     g = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(np.array(positions))
-    out, _ = g.step(fleet, g.initial_memory(fleet))
+    out, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     assert out.active[1, out.labels.index("avoid_usv_1")]
     assert not out.active[0].tolist()[out.labels.index("avoid_usv_2")]
 
@@ -93,7 +93,7 @@ def test_symmetric_rule_both_vessels_avoid():
     positions = [[0.0, 0.0], [2.0, 0.0]]
     g = Guidance.from_scenario(make_scenario(positions, rule="symmetric", safe=5.0))
     fleet = FleetState.at_rest(np.array(positions))
-    out, _ = g.step(fleet, g.initial_memory(fleet))
+    out, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     assert out.active[0, out.labels.index("avoid_usv_2")]
     assert out.active[1, out.labels.index("avoid_usv_1")]
 
@@ -103,14 +103,14 @@ def test_onset_distance_taken_at_start_and_released_at_end():
     g = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(np.array([[0.0, 22.0]]))
     mem = g.initial_memory(fleet)
-    out, mem = g.step(fleet, mem)
+    out, mem = g.step(fleet, mem, levels=True)
     assert mem.instance[0, 0] == 0  # obstacle 1
     assert np.isclose(mem.onset[0, 0], 2.0)  # d - D_a0 = 24 - 22
     assert np.isclose(out.task_velocity[0, 0, 1], 1.5)  # v_max at onset
-    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 23.0]])), mem)
+    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 23.0]])), mem, levels=True)
     assert np.isclose(mem.onset[0, 0], 2.0)  # kept while active
     assert np.isclose(out.task_velocity[0, 0, 1], 0.75)
-    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 25.0]])), mem)
+    out, mem = g.step(FleetState.at_rest(np.array([[0.0, 25.0]])), mem, levels=True)
     assert mem.instance[0, 0] == -1 and np.isnan(mem.onset[0, 0])  # released
 
 
@@ -121,11 +121,11 @@ def test_vessel_onset_follows_the_other_vessel_not_its_slot():
     g = Guidance.from_scenario(s)
     p = np.array([[50.0, 0.0], [0.0, 4.0], [0.0, 0.0]])
     mem = g.initial_memory(FleetState.at_rest(p))
-    _, mem = g.step(FleetState.at_rest(p), mem)
+    _, mem = g.step(FleetState.at_rest(p), mem, levels=True)
     assert list(mem.instance[2, :2]) == [1, -1]  # no obstacle: vessel j is j
     assert np.isclose(mem.onset[2, 0], 1.0)  # d - D_a0 = 5 - 4
     p[0] = [0.0, -2.0]
-    _, mem = g.step(FleetState.at_rest(p), mem)
+    _, mem = g.step(FleetState.at_rest(p), mem, levels=True)
     assert list(mem.instance[2, :2]) == [0, 1]
     assert np.isclose(mem.onset[2, 0], 3.0)  # USV1's own onset, 5 - 2
     assert np.isclose(mem.onset[2, 1], 1.0)  # USV2's kept
@@ -137,7 +137,7 @@ def test_several_avoidances_at_once_are_all_in_the_stack():
     s = make_scenario(positions, target=(100, 0), obstacles=[((-3.0, 0.0), 1.0, 3.0)], safe=5.0)
     g = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(np.array(positions))
-    out, _ = g.step(fleet, g.initial_memory(fleet))
+    out, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     for label in ("avoid_obstacle_1", "avoid_usv_1", "avoid_usv_2"):
         assert out.active[2, out.labels.index(label)]
     # the obstacle, first in the documented order, acts whole
@@ -155,7 +155,7 @@ def test_degenerate_geometry_is_finite():
         fleet = FleetState.at_rest(s2.initial_positions())
         mem = g.initial_memory(fleet)
         for _ in range(3):
-            out, mem = g.step(fleet, mem)
+            out, mem = g.step(fleet, mem, levels=True)
             for arr in (out.velocity, out.heading, out.task_velocity, out.contribution):
                 assert np.all(np.isfinite(arr))
             fleet = FleetState(fleet.positions + out.velocity, out.heading, out.speed)
@@ -168,7 +168,7 @@ def test_heading_held_when_plan_vanishes():
     s = make_scenario([[5.0, 5.0]], target=(5, 5), size=1e-9)
     g = Guidance.from_scenario(s)
     fleet = FleetState(np.array([[5.0, 5.0]]), np.array([1.0]), np.array([0.0]))
-    out, mem = g.step(fleet, g.initial_memory(fleet))
+    out, mem = g.step(fleet, g.initial_memory(fleet), levels=True)
     assert out.speed[0] == 0.0 and out.heading[0] == 1.0
 
 
@@ -181,7 +181,7 @@ def test_weighted_sum_baseline_is_bounded_as_a_whole():
     s = replace(s, guidance=replace(s.guidance, projection="weighted"))
     g = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(s.initial_positions())
-    out, _ = g.step(fleet, g.initial_memory(fleet))
+    out, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     raw = out.unbounded_velocity
     assert np.all(out.speed <= 1.5 + 1e-12)
     big = np.linalg.norm(raw, axis=1) > 1.5

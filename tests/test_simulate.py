@@ -73,7 +73,7 @@ def test_a_large_fleet_logs_its_plans_but_not_every_stack_level():
     # The plans are those of the guidance with every level kept.
     g = Guidance.from_scenario(s)
     fleet = FleetState(log.positions[0], log.actual_heading[0], log.actual_speed[0], time=0.0)
-    full, _ = g.step(fleet, g.initial_memory(fleet))
+    full, _ = g.step(fleet, g.initial_memory(fleet), levels=True)
     assert np.array_equal(log.velocity[0], full.velocity)
     assert full.task_velocity.shape == (150, len(g.labels), 2)
 

@@ -38,9 +38,8 @@ class GuidanceMemory:
 
     Attributes:
         instance: (N, K) the instances acting on each vessel that a behaviour
-            remembers (collision avoidance's), by dense level column: with
-            avoidance first in the stack, obstacle ``k`` as ``k`` and vessel
-            ``j`` as ``M + j`` (-1: an empty slot).
+            remembers, in its own slots (collision avoidance's: obstacle ``k``
+            as ``k``, vessel ``j`` as ``M + j``; -1: an empty slot).
         onset: (N, K) their onset errors ``d - D_a0`` (eq. 13), taken when
             each became active.
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
@@ -207,6 +206,7 @@ _FLOAT, _INT = np.dtype(np.float64), np.dtype(np.int64)
 def _as(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
     """``values`` as a C-contiguous array of ``dtype``, copied only if it must be (the
     engine's compiled entry takes one type for each)."""
-    if type(values) is np.ndarray and (values.dtype is dtype or values.dtype == dtype) and values.flags.carray:
+    if (type(values) is np.ndarray and (values.dtype is dtype or values.dtype == dtype)
+            and values.flags.carray):
         return values
     return np.ascontiguousarray(values, dtype=dtype)

@@ -16,9 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from musv.nsb.stack import stack_level
 from musv.nsb import bound_speed, fuse
 from musv.nsb.fusion import AUGMENTED, PROJECTIONS, SUCCESSIVE, WEIGHTED
+from musv.nsb.stack import stack_level
 
 
 def fold(jacobians, velocities, v_max, projection):

@@ -265,13 +265,13 @@ class Workspace:
         contiguous float64, the obstacles are packed by the batch, the memories
         are this workspace's.
         """
-        if memory.instance is not self.memories[0].instance and memory.instance is not self.memories[1].instance:
+        mine = (self.memories[0].instance, self.memories[1].instance)
+        if memory.instance is not mine[0] and memory.instance is not mine[1]:
             return function
         entry = self._entries.get(function)
         if entry is None:
             signature = tuple(function.typeof_pyval(a) for a in args)
-            if signature not in function.overloads:
-                function(*args)  # compiles, or loads from the cache
+            function.compile(signature)  # compiles, or loads from the cache, once
             entry = self._entries[function] = function.get_overload(signature)
         return entry
 
@@ -385,7 +385,13 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
 def threads_for(n_vessels: int) -> int:
     """Threads to plan ``n_vessels`` (fleets x vessels) with: one for a small batch, else
     Numba's thread count (``NUMBA_NUM_THREADS``, every core by default)."""
-    return 1 if n_vessels <= PARALLEL_ABOVE else max(1, int(numba.config.NUMBA_NUM_THREADS))
+    return 1 if n_vessels <= PARALLEL_ABOVE else thread_count()
+
+
+def thread_count() -> int:
+    """Numba's thread count (``NUMBA_NUM_THREADS``, every core by default), read without
+    starting Numba's own thread pool (which ``numba.get_num_threads`` would)."""
+    return max(1, int(vars(numba.config)["NUMBA_NUM_THREADS"]))
 
 
 def in_threads(threads: int, share: Any, *args: Any) -> None:

@@ -63,7 +63,8 @@ class Memory(NamedTuple):
         heading: (B, N) [rad] the last heading command (held when the plan is too slow).
         instance: (B, N, K) the instances acting on each vessel, behaviour by
             behaviour in its own slots (:meth:`musv.tasks.base.Task.n_slots`),
-            by dense column; a behaviour's slots in use end at the first -1.
+            each under the behaviour's own numbering; a behaviour's slots in
+            use end at the first -1.
         onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
     """
 
@@ -161,7 +162,7 @@ class Block(NamedTuple):
 
     Attributes:
         w: the block's vessels (at most BLOCK).
-        state, index: the block's float and integer rows.
+        state, index_rows: the block's float and integer rows (:mod:`musv.nsb.stack`).
         world, grid: as above.
         memory_in, memory_out: the slots of the last step and of this one.
         projection: the projection's code; record: whether diagnostics are kept.
@@ -171,7 +172,7 @@ class Block(NamedTuple):
 
     w: int
     state: np.ndarray
-    index: np.ndarray
+    index_rows: np.ndarray
     world: World
     grid: Grid
     memory_in: Memory

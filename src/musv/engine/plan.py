@@ -155,7 +155,8 @@ def _unrolled(name: str, arguments: str, first: str, body: str, last: str, behav
     lines = [f"def {name}(behaviours, {arguments}):", f"    {first}"]
     lines += [f"    {body.format(k=k)}" for k in range(len(behaviours))]
     lines.append(f"    {last}")
-    namespace: dict[str, Any] = {f"f{k}": getattr(behaviour_of(data), name) for k, data in enumerate(behaviours)}
+    namespace: dict[str, Any] = {f"f{k}": getattr(behaviour_of(data), name)
+                                 for k, data in enumerate(behaviours)}
     exec("\n".join(lines), namespace)  # noqa: S102 - the source is the lines above
     return namespace[name]
 

@@ -30,10 +30,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import numba
 
 from musv.compiled import kernel
-from musv.engine.batch import Batch, Workspace, in_threads
+from musv.engine.batch import Batch, Workspace, in_threads, thread_count
 from musv.engine.groups import World
 from musv.engine.plan import plan_range, prepare_fleet, scratch
 from musv.geometry import FloatArray
@@ -340,7 +339,7 @@ def run_kinematic(scenarios: Sequence[Scenario], *, parallel: bool = True) -> Ru
     first_memory.heading[:] = w.head
     memories = (first_memory, second_memory._replace(heading=first_memory.heading))
     results = Results(np.full((b, n), np.nan), np.empty((b, N_FLOATS)), np.zeros((b, N_INTS), dtype=np.int64))
-    threads = max(1, min(b, int(numba.config.NUMBA_NUM_THREADS))) if parallel else 1
+    threads = min(b, thread_count()) if parallel else 1
     in_threads(threads, _run_share, w, batch.stack, ws.grid, memories, ws.output, ws.no_diagnostics, course,
                results)
     arrival, floats, ints = results

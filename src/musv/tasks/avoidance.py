@@ -224,15 +224,15 @@ def avoidance_level(data, dense, slot, block):
     safe distance by ascending number; each acting instance is a level of the
     vessel's stack of its own (:func:`musv.nsb.stack.stack_one`), and keeps
     its onset error ``d - D_a0`` (eq. 13) in the vessel's memory slots from
-    ``slot`` on, under its dense column (obstacle ``q`` as ``dense + q``,
-    vessel ``j`` as ``dense + M + j``). The two kinds of instance are written
+    ``slot`` on (obstacle ``q`` as ``q``, vessel ``j`` as ``M + j``, whatever
+    the behaviour's place in the stack). The two kinds of instance are written
     out, not one inlined helper: with the helper the N = 10 000 step measured
     about 50 % slower.
     """
     # One name a field, each its own assignment (Numba's inliner, which puts
     # this body into the engine's, is safest with plain ones).
     state = block.state
-    index = block.index
+    index = block.index_rows
     w = block.w
     pos = block.world.pos
     head = block.world.head
@@ -256,7 +256,6 @@ def avoidance_level(data, dense, slot, block):
     near_u = block.near[2]
     near_n = block.near[3]
     m = shapes.shape[0]
-    n = pos.shape[1]
     n_slots_max = data.max_obstacles + near_j.shape[1]
     neighbours_block(w, state, index, block.near, data.vessel_safe, data.rule, pos, block.grid)
     for k in range(w):
@@ -291,11 +290,11 @@ def avoidance_level(data, dense, slot, block):
             e = safe - dist
             e0 = math.nan
             for r in range(n_prev):  # the onset follows the obstacle
-                if id_in[fb, i, slot + r] == dense + q:
+                if id_in[fb, i, slot + r] == q:
                     e0 = onset_in[fb, i, slot + r]
                     break
             e0 = e if math.isnan(e0) else e0  # taken when it becomes active
-            id_out[fb, i, slot + n_slots] = dense + q
+            id_out[fb, i, slot + n_slots] = q
             onset_out[fb, i, slot + n_slots] = e0
             n_slots += 1
             lam = gain_value(law, parameter, e, e0, vm)
@@ -313,11 +312,11 @@ def avoidance_level(data, dense, slot, block):
             e = safe - dist
             e0 = math.nan
             for r in range(n_prev):  # the onset follows the vessel, not the slot
-                if id_in[fb, i, slot + r] == dense + m + j:
+                if id_in[fb, i, slot + r] == m + j:
                     e0 = onset_in[fb, i, slot + r]
                     break
             e0 = e if math.isnan(e0) else e0
-            id_out[fb, i, slot + n_slots] = dense + m + j
+            id_out[fb, i, slot + n_slots] = m + j
             onset_out[fb, i, slot + n_slots] = e0
             n_slots += 1
             lam = gain_value(law, parameter, e, e0, vm)

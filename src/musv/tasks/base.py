@@ -185,7 +185,7 @@ class Task(ABC):
 
 def behaviour_of(data: Any) -> type[Task]:
     """The behaviour whose ``Data`` has the Numba type ``data``."""
-    task = DATA_TYPES.get(getattr(data, "instance_class", None))
+    task = DATA_TYPES.get(getattr(data, "instance_class", type(None)))
     if task is None:
         raise TypeError(f"{data} is not the Data of a registered behaviour")
     return task

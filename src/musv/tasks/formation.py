@@ -27,7 +27,26 @@ import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import FloatArray
-from musv.nsb.stack import AX, AY, BLOCK, BX, BY, FLEET, J00, J01, J10, J11, LAW, PARAMETER, PX, PY, VESSEL, VM, VX, VY
+from musv.nsb.stack import (
+    AX,
+    AY,
+    BLOCK,
+    BX,
+    BY,
+    FLEET,
+    J00,
+    J01,
+    J10,
+    J11,
+    LAW,
+    PARAMETER,
+    PX,
+    PY,
+    VESSEL,
+    VM,
+    VX,
+    VY,
+)
 from musv.tasks.base import ROWS, Limits, Task, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
@@ -82,7 +101,7 @@ def formation_level(data, dense, slot, block):  # noqa: ARG001 - the interface's
     """Eqs. 15-17 for the vessels of a block: ``sigma = p_i - c``, ``sigma_d = delta_f,d``,
     ``J = I``; ``(J, v)`` into the block's rows (one instance per vessel)."""
     state = block.state
-    index = block.index
+    index = block.index_rows
     w = block.w
     for k in range(w):
         fb, i = index[FLEET + k], index[VESSEL + k]

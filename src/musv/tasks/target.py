@@ -29,7 +29,24 @@ import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
-from musv.nsb.stack import AX, AY, BLOCK, FLEET, J00, J01, J10, J11, LAW, PARAMETER, PX, PY, VESSEL, VM, VX, VY
+from musv.nsb.stack import (
+    AX,
+    AY,
+    BLOCK,
+    FLEET,
+    J00,
+    J01,
+    J10,
+    J11,
+    LAW,
+    PARAMETER,
+    PX,
+    PY,
+    VESSEL,
+    VM,
+    VX,
+    VY,
+)
 from musv.tasks.base import ROWS, Limits, Task, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
@@ -75,7 +92,7 @@ def target_level(data, dense, slot, block):  # noqa: ARG001 - the interface's si
     does the maths reads and writes rows only and compiles to SIMD code.
     """
     state = block.state
-    index = block.index
+    index = block.index_rows
     w = block.w
     for k in range(w):
         fb, i = index[FLEET + k], index[VESSEL + k]

@@ -727,7 +727,7 @@ class Bridge:
                 memory = replace(plan.guidance.initial_memory(fleet), leg=self._memory.leg)
             else:
                 memory = self._memory
-            out, memory = plan.guidance.step(fleet, memory)
+            out, memory = plan.guidance.step(fleet, memory, levels=True)
             self._memory = memory
             leg = out.leg
             self._heading[rows] = out.heading

@@ -240,7 +240,7 @@ def fuse_at(scenario: Scenario, candidate: Candidate, fleet: FleetState, memory:
                                            projection=candidate.projection))
     guidance = Guidance.from_scenario(s)
     out: GuidanceOutput
-    out, _ = guidance.step(fleet, order_memory(memory, ref_kinds, candidate.order))
+    out, _ = guidance.step(fleet, order_memory(memory, ref_kinds, candidate.order), levels=True)
     levels = level_kinds(guidance)
     kinds = candidate.order
     # On a multi-leg mission the formation and the goals are those of the leg being sailed.
