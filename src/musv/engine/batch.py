@@ -103,10 +103,13 @@ class Batch:
         vm = np.array(np.broadcast_to(vm, (n_batch, n)), dtype=float)
         # The behaviours' Data in one canonical order (by kind), so that every
         # order of one set of behaviours is one compiled planner; each level
-        # says which of them it is.
-        canonical = sorted(kinds)
+        # says which of them it is. Behaviours that give an empty Data (the
+        # package's own) are always in the set, so that every stack of them
+        # shares one compiled planner.
+        empties = {kind: task.empty(n_batch, n, limits) for kind, task in TASK_TYPES.items()}
+        canonical = sorted(set(kinds) | {kind for kind, data in empties.items() if data is not None})
         behaviours = tuple(TASK_TYPES[kind].pack([fleet[kinds.index(kind)] for fleet in tasks], n, limits)
-                           for kind in canonical)
+                           if kind in kinds else empties[kind] for kind in canonical)
         first = tasks[0]
         widths = [t.n_instances for t in first]
         slots = [t.n_slots(limits) for t in first]

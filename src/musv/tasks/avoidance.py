@@ -416,6 +416,11 @@ class CollisionAvoidance(Task):
         return limits.max_obstacles + limits.max_neighbours
 
     @classmethod
+    def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> AvoidanceData:
+        return AvoidanceData(gains=np.zeros((n_batch, 2)), vessel_safe=np.zeros(n_batch), rule=LOGICAL,
+                             compensate=False, max_obstacles=int(limits.max_obstacles))
+
+    @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> AvoidanceData:
         """The ``Data`` of B fleets' avoidance; every fleet must have the same inter-vessel
         rule and motion compensation, and ``n_vessels`` vessels."""

@@ -165,6 +165,18 @@ class Task(ABC):
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> Any:
         """The ``Data`` of B fleets of ``n_vessels`` vessels, one task of this behaviour per fleet."""
 
+    @classmethod
+    def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> Any:
+        """A ``Data`` for B fleets without this behaviour, or None (the default).
+
+        The engine compiles one planner per set of behaviours in a batch's
+        tuple; the package's own behaviours give an empty ``Data`` (never
+        dispatched to, its ``prepare`` and ``reach`` harmless), so that every
+        stack of them, whatever its subset and order, shares one compiled
+        planner.
+        """
+        return None
+
     @property
     def n_instances(self) -> int:
         """The number of instances (dense diagnostic columns) per vessel."""

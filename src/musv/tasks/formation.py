@@ -156,6 +156,11 @@ class CooperativeFormation(Task):
         return cls(offsets=scenario.slot_offsets(), gain_law=law)
 
     @classmethod
+    def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> FormationData:
+        return FormationData(offsets=np.zeros((n_batch, n_vessels, 2)), gains=np.zeros((n_batch, 2)),
+                             centre=np.zeros((n_batch, 2)))
+
+    @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> FormationData:
         offsets = np.zeros((len(tasks), n_vessels, 2))
         gains = np.zeros((len(tasks), 2))

@@ -140,6 +140,10 @@ class TargetReaching(Task):
         return cls(goals=scenario.goals(), gain_law=law)
 
     @classmethod
+    def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> TargetData:
+        return TargetData(goals=np.zeros((n_batch, n_vessels, 2)), gains=np.zeros((n_batch, 2)))
+
+    @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> TargetData:
         goals = np.zeros((len(tasks), n_vessels, 2))
         gains = np.zeros((len(tasks), 2))
