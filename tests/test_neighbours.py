@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from musv.neighbours import GRID_ABOVE, NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
+from musv.neighbours import FRAME_SIZE, GRID_ABOVE, NX, NY, X0, Y0, bucket, build_grid, cell_of, table_size
 
 
 @settings(max_examples=60, deadline=None)
@@ -20,7 +20,7 @@ def test_the_grid_lists_every_vessel_once_in_its_bucket_by_number(n, spread, see
     size = table_size(n)
     start = np.full(size + 1, 7, dtype=np.uint32)  # stale entries from a previous step
     order = np.zeros(n, dtype=np.uint32)
-    frame = np.zeros(5)
+    frame = np.zeros(FRAME_SIZE)
     build_grid(pos, cell, start, order, frame)
     fx, fy = int(frame[NX]), int(frame[NY])
     used = fx * fy if fx > 0 else size
