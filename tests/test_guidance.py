@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 from helpers import make_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -188,3 +191,17 @@ def test_weighted_sum_baseline_is_bounded_as_a_whole():
     assert big.any()
     cross = raw[:, 0] * out.velocity[:, 1] - raw[:, 1] * out.velocity[:, 0]
     assert np.allclose(cross[big], 0.0)
+
+
+def test_a_memory_or_fleet_of_another_guidance_is_refused():
+    s = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0]])
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(s.initial_positions())
+    memory = g.initial_memory(fleet)
+    four = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0], [0.0, 30.0]])
+    with pytest.raises(ValueError, match="3 vessels"):
+        g.step(FleetState.at_rest(four.initial_positions()), memory)
+    with pytest.raises(ValueError, match="memory slots"):
+        g.step(fleet, replace(memory, instance=memory.instance[:, :3], onset=memory.onset[:, :3]))
+    out, _ = g.step(fleet, memory)  # its own memory is taken
+    assert out.velocity.shape == (3, 2)

@@ -11,6 +11,9 @@ and sets its ``[guidance.lane_keeping]`` table, and the fleet sails with it.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -101,3 +104,20 @@ def test_without_it_the_fleet_does_not_go_to_the_lane():
     data = {**SCENARIO, "guidance": guidance}
     log = simulate(parse_scenario(data, source="lane.toml"))
     assert np.all(np.abs(log.positions[-1, :, 1] - 40.0) > 5.0)
+
+
+def test_a_later_process_without_it_still_loads_the_engine():
+    # Numba reads every signature of a compiled function's disk cache back at
+    # once: had the lane-keeping runs above been cached, a process that cannot
+    # import this file (musv run, a Dask worker) would fail to load the engine.
+    parse_scenario(SCENARIO, source="lane.toml")  # the behaviour in use in this process
+    code = ("from musv.scenario import load_scenario; from musv.guidance import Guidance; "
+            "from musv.fleet import FleetState; s = load_scenario('scenarios/paper/condition1.toml'); "
+            "g = Guidance.from_scenario(s); f = FleetState.at_rest(s.initial_positions()); "
+            "print(g.step(f, g.initial_memory(f))[0].speed.max())")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # tests/ is not importable there
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert float(done.stdout) > 0.0

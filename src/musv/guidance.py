@@ -173,9 +173,14 @@ class Guidance:
         """
         n = len(self.v_max)
         positions = fleet.positions
-        if positions.shape != (n, 2) or memory.instance.shape[0] != n:
-            raise ValueError(f"this guidance is for {n} vessels; got a fleet of positions "
-                             f"{positions.shape} and a memory for {memory.instance.shape[0]}")
+        slots = (n, self._batches[0].slots)
+        if (positions.shape != (n, 2) or memory.instance.shape != slots or memory.onset.shape != slots
+                or memory.heading.shape != (n,)):
+            # The compiled code reads the memory's slots unchecked: refuse a memory not of this guidance.
+            raise ValueError(f"this guidance is for {n} vessels with {slots[1]} memory slots each; got a "
+                             f"fleet of positions {positions.shape} and a memory of instances "
+                             f"{memory.instance.shape}, onsets {memory.onset.shape} and headings "
+                             f"{memory.heading.shape} (start from initial_memory)")
         leg = memory.leg
         engine_memory = Memory(heading=_as(memory.heading[None], _FLOAT),
                                instance=_as(memory.instance[None], _INT),

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
-from musv.engine.plan import plan_batch_serial, plan_fleet, plan_share, prepare_share
+from musv.engine.plan import keep_out_of_cache, plan_batch_serial, plan_fleet, plan_share, prepare_share
 from musv.geometry import FloatArray
 from musv.neighbours import FRAME_SIZE, table_size
 from musv.nsb.fusion import PROJECTIONS
@@ -95,6 +95,8 @@ class Batch:
             raise ValueError(f"max_neighbours and max_obstacles must be at least 1, got "
                              f"{max_neighbours} and {max_obstacles}")
         limits = Limits(max_obstacles=max_obstacles, max_neighbours=max_neighbours)
+        if any(not type(task).__module__.startswith("musv.") for task in tasks[0]):
+            keep_out_of_cache()  # a behaviour from outside the package
         n_batch = len(tasks)
         vm = np.asarray(v_max, dtype=float)
         n = vm.shape[-1]

@@ -43,6 +43,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numba.core.caching import NullCache
 from numba.core.extending import overload
 
 from musv.compiled import kernel
@@ -83,7 +84,15 @@ from musv.nsb.stack import (
     record_level,
     stack_rows,
 )
-from musv.tasks.base import ROWS, behaviour_level, behaviour_of, behaviour_prepare, behaviour_reach
+from musv.tasks.base import (
+    ROWS,
+    behaviour_level,
+    behaviour_of,
+    behaviour_prepare,
+    behaviour_reach,
+    no_prepare,
+    no_reach,
+)
 
 
 @kernel(inline="always")
@@ -344,3 +353,25 @@ def plan_fleet(world, stack, grid, memory_in, diag):
     plan_batch_serial(world, stack, grid, memory_in, new, out, diag)
     return (out.velocity, out.heading, out.speed, out.unbounded, out.left_out, new.heading, new.instance,
             new.onset)
+
+
+#: The package's compiled functions whose argument types may hold a behaviour's Data
+#: or a stack's tuple of them (the behaviours' default ``prepare`` and ``reach`` take
+#: any Data); :mod:`musv.engine.runs` adds its own.
+STACK_TYPED: list = [plan_range, plan_share, prepare_share, plan_batch_serial, plan_fleet, no_prepare,
+                     no_reach]
+
+
+def keep_out_of_cache() -> None:
+    """Save no more compiled engine code to Numba's disk cache in this process.
+
+    For a batch that holds a behaviour from outside the package. Numba keeps
+    every compiled signature of a function in one index on disk, and reading
+    it back unpickles every type in it: a signature holding the ``Data`` of a
+    behaviour defined in a user's script would make every later process that
+    cannot import that script fail to load the engine at all. Code already
+    compiled stays in use; what is compiled from now on is compiled afresh in
+    each process.
+    """
+    for function in STACK_TYPED:
+        function._cache = NullCache()

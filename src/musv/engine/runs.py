@@ -34,7 +34,7 @@ import numpy as np
 from musv.compiled import kernel
 from musv.engine.batch import Batch, Workspace, in_threads, thread_count
 from musv.engine.groups import World
-from musv.engine.plan import plan_range, prepare_fleet, scratch
+from musv.engine.plan import STACK_TYPED, plan_range, prepare_fleet, scratch
 from musv.geometry import FloatArray
 from musv.guidance import Guidance
 from musv.metrics import SPEED_TOL
@@ -235,6 +235,9 @@ def _run_share(first, stride, world, stack, grid, memories, out, diag, course, r
     that long and short runs spread over the threads)."""
     for b in range(first, world.pos.shape[0], stride):
         _run_fleet(b, world, stack, grid, memories, out, diag, course, results)
+
+
+STACK_TYPED.extend([_run_fleet, _run_share])
 
 
 def kinematic_problems(scenario: Scenario) -> list[str]:
