@@ -33,6 +33,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -148,6 +149,32 @@ def engine_step(fleet: Fleet, part: str = "all") -> Callable[[], None]:
     return step
 
 
+def orca_simulator(pyrvo: Any, scenario: Scenario, positions: np.ndarray, obstacles: bool,  # noqa: ANN401
+                   sides: int = ORCA_SIDES, dt: float = 1.0) -> Any:
+    """pyrvo's ORCA simulator with an agent at each of ``positions`` (N, 2) [m], each
+    sailing toward ``scenario``'s target at 1.5 m/s; with ``obstacles``, each of its
+    circles as the regular polygon of ``sides`` sides whose sides touch it (RVO2 takes
+    polygons, counter-clockwise)."""
+    # time step, neighbour distance, max neighbours, time horizons (vessels,
+    # obstacles), radius (two vessels touch at the 5 m safe distance), max speed
+    sim = pyrvo.RVOSimulator(dt, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
+    goal = np.asarray(scenario.target, dtype=float)
+    for p in positions:
+        sim.add_agent((float(p[0]), float(p[1])))
+    for k, p in enumerate(positions):
+        d = goal - p
+        v = 1.5 * d / np.linalg.norm(d)
+        sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
+    if obstacles:
+        angles = 2.0 * np.pi * np.arange(sides) / sides  # counter-clockwise, as RVO2 wants
+        for o in scenario.obstacles:
+            r = o.radius / np.cos(np.pi / sides)  # the polygon's sides touch the circle
+            sim.add_obstacle([(float(o.centre[0] + r * np.cos(a)), float(o.centre[1] + r * np.sin(a)))
+                              for a in angles])
+        sim.process_obstacles()
+    return sim
+
+
 def orca_step(fleet: Fleet, obstacles: bool, sides: int = ORCA_SIDES) -> Callable[[], None] | None:
     """One ORCA step (pyrvo) for ``fleet`` (:func:`random_fleet`), ready to time, or
     None without pyrvo.
@@ -160,23 +187,7 @@ def orca_step(fleet: Fleet, obstacles: bool, sides: int = ORCA_SIDES) -> Callabl
     except ImportError:
         return None
     scenario, pos, _, _ = fleet
-    # time step, neighbour distance, max neighbours, time horizons (vessels,
-    # obstacles), radius (two vessels touch at the 5 m safe distance), max speed
-    sim = pyrvo.RVOSimulator(1.0, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
-    goal = np.asarray(scenario.target)
-    for p in pos:
-        sim.add_agent((float(p[0]), float(p[1])))
-    for k, p in enumerate(pos):
-        d = goal - p
-        v = 1.5 * d / np.linalg.norm(d)
-        sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
-    if obstacles:
-        angles = 2.0 * np.pi * np.arange(sides) / sides  # counter-clockwise, as RVO2 wants
-        for o in scenario.obstacles:
-            r = o.radius / np.cos(np.pi / sides)  # the polygon's sides touch the circle
-            sim.add_obstacle([(float(o.centre[0] + r * np.cos(a)), float(o.centre[1] + r * np.sin(a)))
-                              for a in angles])
-        sim.process_obstacles()
+    sim = orca_simulator(pyrvo, scenario, pos, obstacles, sides)
     sim.do_step()  # warm-up
     return sim.do_step
 

@@ -273,24 +273,12 @@ def step_round(mission: Mission, cycles: int, **kwargs: object) -> Round:
 
 def orca_simulator(scenario: Scenario, obstacles: bool, sides: int = 16):  # noqa: ANN201 - pyrvo's
     """pyrvo's ORCA on the scenario's vessels at their start, sailing toward its target
-    (the settings of ``benchmarks/guidance_step.py``)."""
+    (``benchmarks/guidance_step.py``'s simulator and settings)."""
+    import guidance_step
     import pyrvo
 
-    sim = pyrvo.RVOSimulator(scenario.simulation.dt, 15.0, 10, 5.0, 5.0, 2.5, 1.5)
-    goal = np.asarray(scenario.target, dtype=float)
-    for k, p in enumerate(scenario.initial_positions()):
-        sim.add_agent((float(p[0]), float(p[1])))
-        d = goal - p
-        v = 1.5 * d / np.linalg.norm(d)
-        sim.set_agent_pref_velocity(k, (float(v[0]), float(v[1])))
-    if obstacles:
-        angles = 2.0 * np.pi * np.arange(sides) / sides  # counter-clockwise, as RVO2 wants
-        for o in scenario.obstacles:
-            r = o.radius / np.cos(np.pi / sides)  # the polygon's sides touch the circle
-            sim.add_obstacle([(float(o.centre[0] + r * np.cos(a)), float(o.centre[1] + r * np.sin(a)))
-                              for a in angles])
-        sim.process_obstacles()
-    return sim
+    return guidance_step.orca_simulator(pyrvo, scenario, scenario.initial_positions(), obstacles, sides,
+                                        dt=scenario.simulation.dt)
 
 
 def orca_round(scenario: Scenario, steps: int, cycles: int, obstacles: bool) -> Round:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from numba.np.ufunc import parallel as numba_parallel
 
 from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
 from musv.engine.plan import keep_out_of_cache, plan_batch_serial, plan_fleet, plan_share, prepare_share
@@ -198,6 +199,11 @@ class Batch:
         return (shapes, np.stack([p[1] for p in packed]), np.stack([p[2] for p in packed]),
                 np.stack([p[3] for p in packed]), index)
 
+    @functools.cached_property
+    def obstacle_kinds(self) -> tuple:
+        """The kinds (dtype, dimensions, layout, writeability) of :meth:`obstacles_at`'s arrays."""
+        return _kinds(self._pack_obstacles(0.0))
+
     def initial_memory(self, headings: FloatArray) -> Memory:
         """Nothing active yet; headings as the fleets' own (B, N)."""
         return Memory.initial(self, headings)
@@ -372,7 +378,10 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     w = world(batch, positions, headings, speeds, obstacles or batch.obstacles_at(time))
     out = ws.output
     threads = threads_for(batch.n_batch * batch.n_vessels)
-    fast = workspace is not None and not diagnostics
+    # The compiled entry takes one type for each argument: the caller's obstacles
+    # must be of the kinds the batch packs (Numba's entry does not check them).
+    fast = workspace is not None and not diagnostics and (obstacles is None
+                                                          or _kinds(obstacles) == batch.obstacle_kinds)
     if threads == 1:
         args: tuple = (w, batch.stack, ws.grid, memory, new, out, diag)
         (ws.entry(plan_batch_serial, memory, *args) if fast else plan_batch_serial)(*args)
@@ -394,8 +403,12 @@ def threads_for(n_vessels: int) -> int:
 
 
 def thread_count() -> int:
-    """Numba's thread count (``NUMBA_NUM_THREADS``, every core by default), read without
-    starting Numba's own thread pool (which ``numba.get_num_threads`` would)."""
+    """Threads for a large batch: ``numba.set_num_threads``'s setting once Numba's threading
+    layer is running (setting it starts the layer), else ``NUMBA_NUM_THREADS`` (every core
+    by default), read without starting the layer (which ``numba.get_num_threads`` would:
+    a process that never plans a large batch stays free to fork)."""
+    if getattr(numba_parallel, "_is_initialized", False):
+        return max(1, numba.get_num_threads())
     return max(1, int(vars(numba.config)["NUMBA_NUM_THREADS"]))
 
 
@@ -421,6 +434,12 @@ def in_threads(threads: int, share: Any, *args: Any) -> None:
         thread.join()
     if errors:
         raise errors[0]
+
+
+def _kinds(arrays: tuple[np.ndarray, ...]) -> tuple:
+    """What Numba's type of each array depends on: dtype, dimensions, layout, writeability."""
+    return tuple((a.dtype, a.ndim, a.flags.c_contiguous, a.flags.writeable) if type(a) is np.ndarray
+                 else None for a in arrays)
 
 
 def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
