@@ -41,9 +41,9 @@ import numpy as np
 from musv.engine import Batch, Memory, Workspace, plan
 from musv.engine.batch import world
 from musv.engine.plan import prepare_share
-from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
 from musv.scenario import FormationSpec, GuidanceSpec, ObstacleSpec, Scenario, VesselSpec, load_scenario
+from musv.sim.runs import run_batch
 from musv.tasks import TASK_TYPES
 
 #: Each step timing is the best of this many rounds (the machine's other load only slows a round).
@@ -256,9 +256,9 @@ def main() -> None:
 
     single = time_engine(5, 20_000)
     base = load_scenario(CONDITION1)
-    run_kinematic([base])  # warm-up
+    run_batch([base])  # warm-up
     t0 = time.perf_counter()
-    alone = run_kinematic([base] * 50, parallel=False)
+    alone = run_batch([base] * 50, parallel=False)
     in_loop = (time.perf_counter() - t0) / alone.steps.sum()
     print(f"one 5-vessel fleet: {single * 1e6:.1f} us per guidance step called from Python, "
           f"{in_loop * 1e6:.2f} us per step in the compiled run loop (condition 1, ANSB)", flush=True)
@@ -301,11 +301,11 @@ def main() -> None:
               f"{t / (5 * n_fleets) * 1e9:.1f} ns per vessel-step", flush=True)
 
     if args.runs:
-        run_kinematic(randomised_condition1(4))  # warm-up: the parallel driver compiles or loads
+        run_batch(randomised_condition1(4))  # warm-up: the parallel driver compiles or loads
         t0 = time.perf_counter()
         runs = randomised_condition1(args.runs)
         t1 = time.perf_counter()
-        summary = run_kinematic(runs)
+        summary = run_batch(runs)
         t2 = time.perf_counter()
         ok = summary.arrived
         print(f"{args.runs} randomised runs of condition 1 (ANSB, kinematic, to arrival): "

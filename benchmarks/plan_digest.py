@@ -5,7 +5,7 @@ Prints one SHA-256 per case, of the exact bytes of what the engine returns:
 * one guidance step, then two more with the fleet moved, for random fleets of
   5 and 40 vessels (with the dense diagnostics) and 3000 vessels (on the
   grid), with target reaching, formation and collision avoidance;
-* 50 randomised runs of paper condition 1 to arrival (``run_kinematic``):
+* 50 randomised runs of paper condition 1 to arrival (``run_batch``):
   sailing times, closest approaches and formation errors.
 
 Run it at two commits: equal digests mean bit-identical plans. Not a test
@@ -22,8 +22,8 @@ import numpy as np
 from guidance_step import random_fleet, randomised_condition1
 
 from musv.engine import Batch, Memory, plan
-from musv.engine.runs import run_kinematic
 from musv.guidance import Guidance
+from musv.sim.runs import run_batch
 
 
 def digest(*arrays: np.ndarray) -> str:
@@ -48,7 +48,7 @@ def main() -> None:
             if n < 100:
                 arrays += [p.scale, p.contribution]
         print(f"fleet of {n:5d}, 3 steps: {digest(*arrays)}")
-    s = run_kinematic(randomised_condition1(50, seed=5))
+    s = run_batch(randomised_condition1(50, seed=5))
     print(f"50 randomised runs of condition 1: "
           f"{digest(s.sailing_time_s, s.min_inter_vessel_distance_m, s.formation_rms_error_m)}")
 

@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 
 import musv.engine.batch as engine_batch
 from musv.engine import Batch, Memory, Workspace, plan
-from musv.engine.runs import kinematic_batches, run_kinematic
 from musv.guidance import Guidance
 from musv.metrics import compute_metrics
 from musv.scenario import ObstacleSpec, load_scenario
+from musv.sim.runs import group_batches, run_batch
 from musv.simulate import simulate
 from musv.tasks.avoidance import CollisionAvoidance
 
@@ -86,10 +86,10 @@ def test_a_workspace_plans_as_fresh_calls_whatever_the_obstacles_source():
 
 def test_batched_runs_equal_runs_one_at_a_time():
     runs = perturbed(load_scenario(CONDITION1), 3, 8)
-    together = run_kinematic(runs)
-    serial = run_kinematic(runs, parallel=False)
+    together = run_batch(runs)
+    serial = run_batch(runs, parallel=False)
     for b, s in enumerate(runs):
-        alone = run_kinematic([s])
+        alone = run_batch([s])
         for field in ("sailing_time_s", "max_planned_speed_mps", "min_inter_vessel_distance_m",
                       "min_obstacle_clearance_m", "formation_rms_error_m"):
             for other in (together, serial):
@@ -104,17 +104,17 @@ def test_compiled_runs_reproduce_the_simulator(path, method):
     s = load_scenario(path)
     s = replace(s, guidance=replace(s.guidance, method=method))
     m = compute_metrics(simulate(s))
-    r = run_kinematic([s])
+    r = run_batch([s])
     assert r.sailing_time_s[0] == m.sailing_time_s
     assert r.steps[0] == m.steps
     assert np.isclose(r.max_planned_speed_mps[0], m.max_expected_speed_mps, atol=1e-9)
-    # The two loops add the same terms in a different order; over a run the
-    # positions drift apart by round-off only.
-    assert np.isclose(r.min_inter_vessel_distance_m[0], m.min_inter_vessel_distance_m, atol=1e-5)
-    assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-5)
-    assert np.isclose(r.formation_rms_error_m[0], m.formation_rms_error_m, atol=1e-5)
-    assert np.isclose(r.final_formation_error_m[0], m.final_formation_error_m, atol=1e-5)
-    assert np.isclose(r.min_inter_vessel_time_s[0], m.min_inter_vessel_time_s, atol=1e-3)
+    # One loop: the same trajectory; the metrics are summed in the loop on one
+    # side and computed from the log by musv.metrics on the other.
+    assert np.isclose(r.min_inter_vessel_distance_m[0], m.min_inter_vessel_distance_m, atol=1e-9)
+    assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-9)
+    assert np.isclose(r.formation_rms_error_m[0], m.formation_rms_error_m, atol=1e-9)
+    assert np.isclose(r.final_formation_error_m[0], m.final_formation_error_m, atol=1e-9)
+    assert np.isclose(r.min_inter_vessel_time_s[0], m.min_inter_vessel_time_s, atol=1e-9)
     assert r.speed_bound_violations[0] == m.speed_bound_violations
     assert bool(r.bound_exceeded[0]) == (m.speed_bound_violations > 0)
 
@@ -201,22 +201,27 @@ def test_a_batch_refuses_fleets_with_different_inter_vessel_rules():
         Batch.pack([Guidance.from_scenario(a).tasks, Guidance.from_scenario(b).tasks], np.ones((2, 2)))
 
 
-def test_runs_refuse_what_the_kinematic_batch_cannot_step():
-    s = load_scenario("scenarios/paper/nominal/ansb-2m.toml")
-    with pytest.raises(ValueError, match="kinematic"):
-        run_kinematic([s])
+def test_runs_refuse_what_a_batch_cannot_step():
+    s = load_scenario("scenarios/examples/reconfigure-gap.toml")
+    assert s.n_legs > 1
+    with pytest.raises(ValueError, match="waypoints"):
+        run_batch([s])
 
 
 def test_runs_group_scenarios_by_what_a_batch_must_share():
     base = load_scenario(CONDITION1)
     nsb = replace(base, guidance=replace(base.guidance, method="nsb"))
     nomoto = load_scenario("scenarios/paper/nominal/ansb-2m.toml")
+    legs = load_scenario("scenarios/examples/reconfigure-gap.toml")
     # One speed bound per batch: NSB (unbounded) and ANSB cannot share one.
     with pytest.raises(ValueError, match="method"):
-        run_kinematic([base, nsb])
+        run_batch([base, nsb])
+    # nor one vessel model another
+    with pytest.raises(ValueError, match="simulation"):
+        run_batch([base, replace(base, simulation=replace(base.simulation, model="nomoto"))])
     moved = perturbed(base, 7, 1)[0]
-    groups, refused = kinematic_batches([base, nsb, nomoto, moved])
-    assert groups == [[0, 3], [1]] and refused == [2]
+    groups, refused = group_batches([base, nsb, nomoto, moved, legs])
+    assert groups == [[0, 3], [1], [2]] and refused == [4]
 
 
 @settings(max_examples=40, deadline=None)
@@ -239,7 +244,7 @@ def test_a_moving_obstacle_is_compensated_in_the_runs_as_in_the_simulator():
     s = replace(s, obstacles=(ObstacleSpec((120.0, -40.0), 5.0, 5.0, velocity=(0.0, 0.5)),))
     s = replace(s, simulation=replace(s.simulation, dt=1.0, max_time=1000.0))
     m = compute_metrics(simulate(s))
-    r = run_kinematic([s])
+    r = run_batch([s])
     assert r.sailing_time_s[0] == m.sailing_time_s
     assert np.isclose(r.min_obstacle_clearance_m[0], m.min_obstacle_clearance_m, atol=1e-6)
 

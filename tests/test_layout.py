@@ -51,6 +51,7 @@ STAGES: dict[str, int] = {
     "musv.commands": 5,
     # 6 the closed loop, its log and its metrics.
     "musv.simulate": 6,
+    "musv.sim": 6,
     "musv.log": 6,
     "musv.metrics": 6,
     # 7 what a run leaves behind: figures, animation, report, the run folder.
@@ -69,10 +70,6 @@ STAGES: dict[str, int] = {
 #: pending the issue-14 rework of the module that makes it: delete a line once
 #: its import is gone (``test_the_allowlist_has_no_stale_entries`` says when).
 ALLOWED_UPWARD: set[tuple[str, str]] = {
-    # The batch runner builds each run's Guidance (5) to pack it: pending the issue-14 rework.
-    ("musv.engine.runs", "musv.guidance"),
-    # The batch runner takes SPEED_TOL from the metrics (6): pending the issue-14 rework.
-    ("musv.engine.runs", "musv.metrics"),
     # The loader checks [live] addresses with the MAVLink bridge's checker (9), through the
     # old path's alias musv.mavlink.address: pending the issue-14 rework.
     ("musv.scenario.load", "musv.mavlink.address"),

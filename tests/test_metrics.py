@@ -48,21 +48,24 @@ def test_saturated_time_counts_steps_above_vmax_before_the_bound():
 
 
 def test_interrupted_run_keeps_a_readable_partial_record(tmp_path, paper_dir, monkeypatch):
-    calls = {"n": 0}
+    # simulate() calls progress after each chunk of steps (the first of 64): Ctrl-C
+    # there, as it would come, after the third.
+    reached = []
     real = simulate
 
-    def interrupt_after_50(scenario, *, progress=None):
+    def interrupt_after_three(scenario, *, progress=None):
         def progress_then_stop(t, t_max):
-            calls["n"] += 1
-            if calls["n"] == 50:
+            reached.append(t)
+            if len(reached) == 3:
                 raise KeyboardInterrupt  # what Ctrl-C raises in the loop
         return real(scenario, progress=progress_then_stop)
 
-    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_50)
+    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_three)
     out = tmp_path / "partial"
     assert main(["run", str(paper_dir / "condition2.toml"), "--out", str(out)]) == 130
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["interrupted"] and not metrics["completed"]
-    assert metrics["steps"] == 50
+    steps = round(reached[-1] / 1.0)  # condition 2 steps at dt = 1 s: every step done is kept
+    assert steps >= 3 * 64 and metrics["steps"] == steps
     rows = (out / "log.csv").read_text().splitlines()
-    assert len(rows) == 1 + 50 * 5  # header + 50 steps x 5 vessels
+    assert len(rows) == 1 + steps * 5  # header + the steps x 5 vessels

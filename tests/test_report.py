@@ -201,23 +201,22 @@ def test_parquet_has_the_csv_columns(tmp_path):
 
 def test_interrupted_run_report_says_so(tmp_path, monkeypatch):
     real = simulate
+    reached = []
 
-    def interrupt_after_20(scenario, *, progress=None):
-        calls = {"n": 0}
-
+    def interrupt_after_the_first_chunk(scenario, *, progress=None):
         def progress_then_stop(t, t_max):
-            calls["n"] += 1
-            if calls["n"] == 20:
-                raise KeyboardInterrupt  # what Ctrl-C raises in the loop
+            reached.append(t)
+            raise KeyboardInterrupt  # what Ctrl-C raises in the loop
         return real(scenario, progress=progress_then_stop)
 
-    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_20)
+    monkeypatch.setattr("musv.simulate.simulate", interrupt_after_the_first_chunk)
     out = tmp_path / "partial"
     assert main(["run", str(write_toy_scenario(tmp_path)), "--out", str(out)]) == 130
     text = (out / "report.html").read_text(encoding="utf-8")
     assert "Interrupted" in text and "only the part of the run that was sailed" in text
     assert (out / "animation.gif").exists() and (out / "paths.png").exists()
-    assert json.loads((out / "metrics.json").read_text())["steps"] == 20
+    # the toy steps at 1 s: the steps of the first chunk, every one of them kept
+    assert json.loads((out / "metrics.json").read_text())["steps"] == round(reached[0]) > 0
 
 
 @given(st.integers(1, 5000), st.integers(1, 300))

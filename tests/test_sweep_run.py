@@ -94,11 +94,11 @@ def test_interrupted_sweep_keeps_finished_rows_and_resumes(reference, tmp_path, 
     real = sweep_run.execute_runs
     calls = []
 
-    def interrupt_on_the_fourth(spec, batch):  # a sweep of 8 runs in this process: batches of one
+    def interrupt_on_the_fourth(spec, batch, **options):  # a sweep of 8 runs in this process: batches of one
         calls.append([settings.run_id for settings in batch])
         if len(calls) == 4:
             raise KeyboardInterrupt
-        return real(spec, batch)
+        return real(spec, batch, **options)
 
     monkeypatch.setattr(sweep_run, "execute_runs", interrupt_on_the_fourth)
     with pytest.raises(KeyboardInterrupt):
@@ -193,8 +193,10 @@ def test_kinematic_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_pa
 
 
 def test_runs_the_compiled_runner_cannot_step_are_simulated(tmp_path):
-    nomoto = TOY_BASE.replace("[simulation]\n", "[simulation]\nmodel = \"nomoto\"\n")
-    (tmp_path / "toy.toml").write_text(nomoto, encoding="utf-8")
+    # A mission of two legs: a batch holds one stack, and each leg is a stack of its own.
+    legs = TOY_BASE.replace("target_m = [80.0, 0.0]\n", "target_m = [80.0, 0.0]\n\n[[mission.leg]]\n"
+                            "waypoint_m = [40.0, -20.0]\narrival_radius_m = 8.0\n")
+    (tmp_path / "toy.toml").write_text(legs, encoding="utf-8")
     one_each = TOY_SWEEP.replace("samples = 2", "samples = 1")
     (tmp_path / "toy-sweep.toml").write_text(one_each, encoding="utf-8")
     spec = load_sweep(tmp_path / "toy-sweep.toml")

@@ -13,9 +13,11 @@ value applies).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 
 
@@ -64,3 +66,73 @@ class Disturbance:
                 out[inside] = region.velocity
                 claimed |= inside
         return out + np.asarray(self.wind_drift, dtype=float)
+
+
+class PackedDrift(NamedTuple):
+    """Disturbances of B fleets as compiled loops read them (:func:`drift_at`).
+
+    Attributes:
+        current: (B, 2) [m/s] uniform current; wind: (B, 2) [m/s] wind drift.
+        outlines: (B, V, 2) [m] every region's outline, region ``k`` at
+            ``outlines[b, starts[k]:starts[k + 1]]``; velocity: (B, R, 2) [m/s] its current.
+        starts: (R + 1,) where each region's outline starts.
+    """
+
+    current: np.ndarray
+    wind: np.ndarray
+    outlines: np.ndarray
+    velocity: np.ndarray
+    starts: np.ndarray
+
+
+def pack_drift(disturbances: list[Disturbance]) -> PackedDrift:
+    """B fleets' disturbances, packed; their regions must have the same numbers of vertices."""
+    first = disturbances[0]
+    counts = [len(r.vertices) for r in first.regions]
+    for d in disturbances:
+        if [len(r.vertices) for r in d.regions] != counts:
+            raise ValueError("every fleet of a batch must have current regions of the same numbers of "
+                             "vertices")
+    b = len(disturbances)
+    index = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    outlines = np.zeros((b, int(index[-1]), 2))
+    velocity = np.zeros((b, len(counts), 2))
+    for q, d in enumerate(disturbances):
+        for k, region in enumerate(d.regions):
+            outlines[q, index[k]:index[k + 1]] = np.asarray(region.vertices, dtype=float)
+            velocity[q, k] = region.velocity
+    return PackedDrift(current=np.array([d.current for d in disturbances], dtype=float).reshape(b, 2),
+                       wind=np.array([d.wind_drift for d in disturbances], dtype=float).reshape(b, 2),
+                       outlines=outlines, velocity=velocity, starts=index)
+
+
+@kernel(inline="always")
+def _inside(px: float, py: float, outline: np.ndarray, start: int, stop: int) -> bool:
+    """Whether ``(px, py)`` is inside the outline ``outline[start:stop]``.
+
+    The even-odd rule; a point on the outline may count either way, where
+    shapely counts it outside.
+    """
+    inside = False
+    n = stop - start
+    for k in range(n):
+        ax, ay = outline[start + k, 0], outline[start + k, 1]
+        bx, by = outline[start + (k + 1) % n, 0], outline[start + (k + 1) % n, 1]
+        if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return inside
+
+
+@kernel(inline="always")
+def drift_at(drift: PackedDrift, b: int, px: float, py: float) -> tuple[float, float]:
+    """:meth:`Disturbance.drift` at one point ``(px, py)`` of fleet ``b`` [m/s].
+
+    The current of the first region containing it (else the uniform
+    current), plus the wind drift.
+    """
+    cx, cy = drift.current[b, 0], drift.current[b, 1]
+    for k in range(drift.velocity.shape[1]):
+        if _inside(px, py, drift.outlines[b], drift.starts[k], drift.starts[k + 1]):
+            cx, cy = drift.velocity[b, k, 0], drift.velocity[b, k, 1]
+            break
+    return cx + drift.wind[b, 0], cy + drift.wind[b, 1]

@@ -40,6 +40,19 @@ def wrap_angle(angle: ArrayLike) -> FloatArray:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
+@kernel(inline="always")
+def wrap_one(angle: float) -> float:
+    """:func:`wrap_angle` of one angle, for compiled loops.
+
+    The same arithmetic, ``mod(a + pi, 2 pi) - pi`` with NumPy's floor modulo
+    and ``-pi`` sent to ``pi``, so both give one result.
+    """
+    # Python's float modulo, which Numba follows: C's fmod moved onto the divisor's sign,
+    # NumPy's np.mod for floats.
+    wrapped = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return math.pi if wrapped == -math.pi else wrapped
+
+
 def rotation(angle: float) -> FloatArray:
     """2x2 rotation turning a body-frame vector by heading ``angle`` [rad] into the inertial frame."""
     c, s = np.cos(angle), np.sin(angle)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -212,6 +213,66 @@ def pack_obstacles(obstacles: tuple[Obstacle, ...], t: float) -> tuple[np.ndarra
         circles[k, 3] = o.safe_distance
     poly = np.concatenate(outlines) if outlines else np.zeros((0, 2))
     return shapes, circles, velocities, poly, index
+
+
+class Motion(NamedTuple):
+    """How B fleets' M obstacles move, as compiled loops read it (:func:`circle_at`).
+
+    Attributes:
+        start: (B, M, 2) [m] each circle's centre at ``t = 0``; velocity: (B, M, 2) [m/s]
+            its constant velocity.
+        track: (B, T, 3) ``(t, x, y)`` [s, m] every timed track, obstacle ``q``'s at
+            ``track[b, starts[q]:starts[q + 1]]`` (none: a constant velocity, or a polygon).
+        starts: (M + 1,) where each obstacle's track starts.
+    """
+
+    start: np.ndarray
+    velocity: np.ndarray
+    track: np.ndarray
+    starts: np.ndarray
+
+
+def pack_motion(obstacles: list[tuple[Obstacle, ...]]) -> Motion:
+    """B fleets' obstacles' motion; their tracks must have the same numbers of waypoints."""
+    counts = [len(o.track) for o in obstacles[0]]
+    for fleet in obstacles:
+        if [len(o.track) for o in fleet] != counts:
+            raise ValueError("every fleet of a batch must have obstacle tracks of the same lengths")
+    b, m = len(obstacles), len(counts)
+    index = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    start, velocity = np.zeros((b, m, 2)), np.zeros((b, m, 2))
+    track = np.zeros((b, int(index[-1]), 3))
+    for q, fleet in enumerate(obstacles):
+        for k, o in enumerate(fleet):
+            start[q, k], velocity[q, k] = o.centre, o.velocity
+            if o.track:
+                track[q, index[k]:index[k + 1]] = np.asarray(o.track, dtype=float)
+    return Motion(start=start, velocity=velocity, track=track, starts=index)
+
+
+@kernel(inline="always")
+def circle_at(motion: Motion, b: int, q: int, t: float) -> tuple[float, float, float, float]:
+    """Centre and velocity ``(cx, cy, vx, vy)`` of fleet ``b``'s circle ``q`` at time ``t``.
+
+    :meth:`Obstacle.centre_at` (``np.interp``'s arithmetic on a track) and
+    :meth:`Obstacle.velocity_at`.
+    """
+    first, end = motion.starts[q], motion.starts[q + 1]
+    if first == end:
+        vx, vy = motion.velocity[b, q, 0], motion.velocity[b, q, 1]
+        return motion.start[b, q, 0] + t * vx, motion.start[b, q, 1] + t * vy, vx, vy
+    tr = motion.track[b]
+    if t < tr[first, 0]:
+        return tr[first, 1], tr[first, 2], 0.0, 0.0
+    if t >= tr[end - 1, 0]:
+        return tr[end - 1, 1], tr[end - 1, 2], 0.0, 0.0
+    j = first
+    while tr[j + 1, 0] <= t:
+        j += 1
+    span = tr[j + 1, 0] - tr[j, 0]
+    sx, sy = (tr[j + 1, 1] - tr[j, 1]) / span, (tr[j + 1, 2] - tr[j, 2]) / span
+    cx, cy = sx * (t - tr[j, 0]) + tr[j, 1], sy * (t - tr[j, 0]) + tr[j, 2]
+    return cx, cy, sx, sy
 
 
 def polygon_boundary(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:

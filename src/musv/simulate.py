@@ -13,32 +13,37 @@ Two vessel models sit behind one loop (:mod:`musv.dynamics`):
 A current and a wind drift (``[environment]``) act on the vessels' motion,
 never on the guidance (:mod:`musv.disturbances`).
 
-Every step: the vessels' measured outputs form the :class:`FleetState`; the
+Every step: the vessels' measured outputs are what the guidance reads; the
 guidance plans (every ``guidance_every`` steps, holding the plan between);
 the command is formed and saturated; the model is integrated over ``dt``. The
 run ends when every vessel has reached its goal or at ``max_time``.
+
+The steps run in compiled code, :func:`musv.sim.loop.run_fleet`, the loop the
+batch runner (:func:`musv.sim.runs.run_batch`) runs too; this module sets the
+run up, runs it in chunks (for the progress callback, and so that Ctrl-C
+keeps every step done), and gathers the log.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 import warnings
 from collections.abc import Callable
 
 import numpy as np
 
-from musv.commands import heading_speed_command
-from musv.control import AutopilotConfig, AutopilotState, autopilot_step
-from musv.dynamics import KinematicModel, NomotoModel, euler_step, rk4_step, stack_params
-from musv.dynamics.base import VesselModel
 from musv.exceptions import MusvWarning
-from musv.fleet import FleetState
 from musv.guidance import Guidance
 from musv.log import SimLog
-from musv.obstacles import boundary
 from musv.scenario.schema import Scenario
+from musv.sim.loop import FIRST_LEFT_OUT, LEFT_OUT, Record, Status, run_fleet
+from musv.sim.setup import prepare, vessel_model
 
-#: ``progress(time_s, max_time_s)``, called every step when given.
+__all__ = ["LEVELS_LOGGED_UP_TO", "ProgressFn", "simulate", "vessel_model"]
+
+#: ``progress(time_s, max_time_s)``, called after every chunk of steps when given
+#: (about four times a second; see :data:`CHUNK_SECONDS`).
 ProgressFn = Callable[[float, float], None]
 
 #: Largest fleet x stack levels (L = 2 + M + N) per step whose every level the log keeps
@@ -46,39 +51,21 @@ ProgressFn = Callable[[float, float], None]
 #: larger fleet's log has no level columns (see :func:`simulate`).
 LEVELS_LOGGED_UP_TO = 20_000
 
-_RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
-             "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
-             "command", "obstacle_distance", "obstacle_centres", "leg")
+#: The compiled loop runs in chunks of steps, between which ``progress`` is called
+#: and Ctrl-C is taken: the first of FIRST_CHUNK steps, each next one twice as long
+#: while a chunk takes less than CHUNK_SECONDS of wall time, none holding more
+#: than CHUNK_ENTRIES log entries (floats; about 64 MB).
+FIRST_CHUNK = 64
+CHUNK_SECONDS = 0.25
+CHUNK_ENTRIES = 8_000_000
 
-
-def vessel_model(scenario: Scenario) -> VesselModel:
-    """The fleet's vessel model, with each vessel's own parameters."""
-    if scenario.simulation.model == "nomoto":
-        return NomotoModel(stack_params([v.nomoto for v in scenario.vessels]))
-    if scenario.simulation.model == "kinematic":
-        return KinematicModel()
-    raise ValueError(f"unknown vessel model {scenario.simulation.model!r}")
-
-
-def drift_estimate(estimate: np.ndarray, over_ground: np.ndarray, through_water: np.ndarray,
-                   dt: float, tau: float) -> np.ndarray:
-    """Update each vessel's estimate of the drift (current plus wind) from its own track.
-
-    The drift is what the position did beyond the vessel's own motion through
-    the water, as dead reckoning from its log and compass gives it:
-    ``(displacement over ground - displacement through water) / dt``, smoothed
-    by a first-order filter of time constant ``tau`` [s] (``tau <= dt``: none).
-
-    Args:
-        estimate: (N, 2) [m/s] the estimate so far.
-        over_ground: (N, 2) [m] displacement over the last step.
-        through_water: (N, 2) [m] the vessel's own displacement through the water.
-        dt: step [s].
-        tau: filter time constant [s].
-    """
-    sample = (over_ground - through_water) / dt
-    gain = min(1.0, dt / tau) if tau > 0 else 1.0
-    return estimate + gain * (sample - estimate)
+#: The log's columns, each from the loop's record of the same meaning.
+_RECORDED = {"time": "time", "positions": "positions", "velocity": "velocity",
+             "unbounded_velocity": "unbounded", "heading": "heading", "task_velocity": "task",
+             "contribution": "contrib", "active": "active", "arrived": "arrived",
+             "actual_heading": "actual_heading", "actual_speed": "actual_speed", "yaw_rate": "yaw_rate",
+             "command": "command", "obstacle_distance": "obstacle_distance",
+             "obstacle_centres": "obstacle_centres", "leg": "leg"}
 
 
 def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLog:
@@ -103,100 +90,56 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                       "has no per-level columns (task velocities, contributions, active levels)",
                       MusvWarning, stacklevel=2)
     model = vessel_model(scenario)
-    kinematic = isinstance(model, KinematicModel)
-    integrate = euler_step if kinematic else rk4_step
-    env = scenario.environment
-    if env.active:
-        def derivative(t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-            # The current and wind drift move the hull over ground (musv.disturbances).
-            dx = model.derivative(t, x, u)
-            dx[:, :2] += env.drift(x[:, :2])
-            return dx
-    else:
-        derivative = model.derivative
-    autopilot = None if kinematic else AutopilotConfig.for_vessel(
-        model.params, heading_gains=sim.heading_pid, speed_gains=sim.speed_pid)
-    ap_state = AutopilotState()
+    loop = prepare([scenario], [guidance], levels=levels)
     dt = sim.dt
-    n_max = int(np.floor(sim.max_time / dt + 1e-9))
     goals = scenario.goals()
-    x, u = model.initial_state(scenario.initial_positions(), scenario.initial_headings(),
-                               np.zeros(scenario.n_vessels))
-    memory = None
-    plan = None
-    warned = False  # about avoidance instances left out
-    drift = np.zeros((scenario.n_vessels, 2))  # the vessels' own estimate of the current
-    compensate = sim.drift_compensation and env.active
-    arrived = np.zeros(scenario.n_vessels, dtype=bool)
-    rec: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
+    n_steps = loop.course.max_steps + 1
+    n, m = scenario.n_vessels, len(scenario.obstacles)
+    # Chunks of steps: from FIRST_CHUNK steps, doubled while a chunk takes less than
+    # CHUNK_SECONDS, up to CHUNK_ENTRIES log entries.
+    largest = max(1, CHUNK_ENTRIES // (n * (16 + m + 5 * loop.levels) + 2 * m + 4))
+    chunk = min(FIRST_CHUNK, largest)
+    chunks: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
+    sailing = loop.sailing
+    leg = 0
     interrupted = False
+    record = loop.record(chunk, leg)
+    kept = True  # the record's rows are in ``chunks``
     try:
-        for k in range(n_max + 1):
-            t = k * dt
-            meas = model.outputs(x, u)
-            fleet = FleetState(meas.position, meas.heading, meas.speed, time=t)
-            if memory is None:
-                memory = guidance.initial_memory(fleet)
-            if plan is None or k % sim.guidance_every == 0:
-                plan, memory = guidance.step(fleet, memory, levels=levels)
-                if plan.left_out is not None and plan.left_out.any() and not warned:
-                    warned = True
-                    warnings.warn(
-                        f"{scenario.name}: at t = {t:.1f} s vessel(s) "
-                        f"{', '.join(str(i + 1) for i in np.flatnonzero(plan.left_out))} had more "
-                        "obstacles or vessels inside their safe distances than the guidance keeps at "
-                        "once (16 each); the rest were left out", MusvWarning, stacklevel=2)
-            on_final_leg = plan.leg == scenario.n_legs - 1
-            arrived = arrived | (on_final_leg & (np.linalg.norm(meas.position - goals, axis=1)
-                                                 <= sim.arrival_tolerance))
-            heading_ref, speed_ref = plan.heading, plan.speed
-            if compensate:
-                # Steer the water-relative velocity so that the velocity over
-                # ground is the plan's: w = v - c_hat.
-                heading_ref, speed_ref = heading_speed_command(
-                    plan.velocity - drift, plan.heading, scenario.guidance.heading_hold_speed)
-            if kinematic:
-                command = np.column_stack([heading_ref, speed_ref])
-            else:
-                if sim.speed_reference == "projected":
-                    # Sail the part of the plan the hull points along: a boat
-                    # cannot move sideways, and slowing while it turns toward
-                    # a plan behind it keeps it from looping off at full speed.
-                    speed_ref = np.maximum(0.0, speed_ref * np.cos(heading_ref - meas.heading))
-                rudder, voltage, ap_state = autopilot_step(
-                    autopilot, heading_ref, speed_ref, meas, ap_state, dt)
-                command = np.column_stack([rudder, voltage])
-
-            command = model.saturate(command, u, dt)
-            obstacle_distance, _, _ = boundary(scenario.obstacles, meas.position, t)
-            centres = np.array([o.centre_at(t) if o.shape == "circle" else o.vertices[0]
-                                for o in scenario.obstacles]).reshape(-1, 2)
-            for key, value in (
-                ("time", np.asarray(t)), ("positions", meas.position),
-                ("velocity", plan.velocity), ("unbounded_velocity", plan.unbounded_velocity),
-                ("heading", plan.heading), ("task_velocity", plan.task_velocity),
-                ("contribution", plan.contribution), ("active", plan.active),
-                ("arrived", arrived), ("actual_heading", meas.heading),
-                ("actual_speed", meas.speed), ("yaw_rate", meas.yaw_rate),
-                ("command", command), ("obstacle_distance", obstacle_distance),
-                ("obstacle_centres", centres), ("leg", np.asarray(plan.leg)),
-            ):
-                rec[key].append(value)
-            if arrived.all() or k == n_max:
-                break
-            u = command
-            x_next = integrate(derivative, t, x, u, dt)
-            if compensate:
-                own = integrate(model.derivative, t, x, u, dt)[:, :2] - x[:, :2]
-                drift = drift_estimate(drift, x_next[:, :2] - x[:, :2], own, dt,
-                                       sim.drift_time_constant)
-            x = x_next
+        while True:
+            record.rows[0] = 0
+            kept = False
+            start = time.perf_counter()
+            run_fleet(0, min(int(sailing.step[0]) + chunk, n_steps), loop.planner, loop.vessels, loop.course,
+                      sailing, loop.summary, record)
+            _keep(record, chunks)
+            kept = True
+            status = int(sailing.status[0])
             if progress is not None:
-                progress(t + dt, sim.max_time)
+                progress(min(float(sailing.step[0]) * dt, sim.max_time), sim.max_time)
+            if status == Status.LEG_DONE:
+                leg += 1
+                loop.leg(leg)
+                record = record._replace(leg_number=leg)
+            elif status != Status.RUNNING:
+                break
+            if time.perf_counter() - start < CHUNK_SECONDS / 2 and chunk < largest:
+                chunk = min(2 * chunk, largest)
+                record = loop.record(chunk, leg)
     except KeyboardInterrupt:
         interrupted = True
-    n = min(len(v) for v in rec.values())
-    arrays = {key: np.stack(v[:n]) for key, v in rec.items()}
+        if not kept:
+            _keep(record, chunks)
+    if loop.summary.ints[0, LEFT_OUT] > 0:
+        flagged = np.flatnonzero(sailing.flagged[0])
+        warnings.warn(
+            f"{scenario.name}: at t = {loop.summary.floats[0, FIRST_LEFT_OUT]:.1f} s vessel(s) "
+            f"{', '.join(str(i + 1) for i in flagged)} had more obstacles or vessels inside their safe "
+            "distances than the guidance keeps at once (16 each); the rest were left out", MusvWarning,
+            stacklevel=2)
+    arrays = {key: np.concatenate(parts) if parts else _empty(loop.record(0, 0), _RECORDED[key])
+              for key, parts in chunks.items()}
+    n = len(arrays["time"])
     return SimLog(
         scenario=scenario.name,
         method=scenario.guidance.method,
@@ -217,3 +160,16 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         interrupted=interrupted,
         **arrays,
     )
+
+
+def _keep(record: Record, chunks: dict[str, list[np.ndarray]]) -> None:
+    """Copy the rows the loop wrote into ``chunks`` (the record is reused for the next chunk)."""
+    rows = int(record.rows[0])
+    if rows:
+        for key, name in _RECORDED.items():
+            chunks[key].append(getattr(record, name)[:rows].copy())
+
+
+def _empty(record: Record, name: str) -> np.ndarray:
+    return getattr(record, name)[:0].copy()
+

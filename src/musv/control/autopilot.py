@@ -30,15 +30,17 @@ cycle; the validation table reports it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from musv.control.pid import PIDGains, PIDState, pid_step
+from musv.compiled import kernel
+from musv.control.pid import PIDGains, PIDState, pid_one, pid_step
 from musv.dynamics.base import VesselOutputs
-from musv.dynamics.nomoto import NomotoParams, voltage_for_speed
-from musv.geometry import FloatArray, wrap_angle
+from musv.dynamics.nomoto import RUDDER_LIMIT, V_MAX, V_MIN, NomotoParams, voltage_for_speed, voltage_of_speed
+from musv.geometry import FloatArray, wrap_angle, wrap_one
 
 #: Heading PID (Kp, Ki, Kd) of IV.D: rudder [rad] per heading error [rad].
 PAPER_HEADING_GAINS = (1.0, 0.001, 1.0)
@@ -130,3 +132,39 @@ def autopilot_step(
         feedforward=voltage_for_speed(config.params, speed_ref),
     )
     return rudder, voltage, AutopilotState(heading=heading_state, speed=speed_state)
+
+
+# Columns of the compiled autopilot's memory (:func:`autopilot_one`), one row per vessel.
+HEADING_INTEGRAL, SPEED_INTEGRAL, LAST_SPEED = range(3)
+
+
+@kernel(inline="always")
+def autopilot_one(p: np.ndarray, heading_gains: np.ndarray, speed_gains: np.ndarray, memory: np.ndarray,
+                  heading_ref: float, speed_ref: float, heading: float, speed: float, yaw_rate: float,
+                  dt: float) -> tuple[float, float]:
+    """:func:`autopilot_step` of one vessel, for compiled loops; returns ``(rudder, voltage)``.
+
+    Args:
+        p: the vessel's row of :func:`musv.dynamics.nomoto.params_table` (limits, speed map).
+        heading_gains: (3,) (Kp, Ki, Kd) of the heading loop.
+        speed_gains: (3,) (Kp, Ki, Kd) of the speed loop.
+        memory: (3,) the integrals and the last measured speed (NaN before the first
+            cycle), updated in place.
+        heading_ref: the heading reference [rad].
+        speed_ref: the speed reference [m/s].
+        heading: the measured heading [rad].
+        speed: the measured speed [m/s].
+        yaw_rate: the measured yaw rate [rad/s].
+        dt: control step [s].
+    """
+    error = wrap_one(heading_ref - heading)
+    rudder, memory[HEADING_INTEGRAL] = pid_one(
+        heading_gains[0], heading_gains[1], heading_gains[2], -p[RUDDER_LIMIT], p[RUDDER_LIMIT],
+        memory[HEADING_INTEGRAL], error, yaw_rate, 0.0, dt)
+    last = memory[LAST_SPEED]
+    rate = 0.0 if math.isnan(last) else (speed - last) / dt
+    voltage, memory[SPEED_INTEGRAL] = pid_one(
+        speed_gains[0], speed_gains[1], speed_gains[2], p[V_MIN], p[V_MAX], memory[SPEED_INTEGRAL],
+        speed_ref - speed, rate, voltage_of_speed(p, speed_ref), dt)
+    memory[LAST_SPEED] = speed
+    return rudder, voltage

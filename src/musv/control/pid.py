@@ -31,6 +31,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike
 
+from musv.compiled import kernel
 from musv.dynamics.base import as_parameter, check_step
 from musv.exceptions import ModelParameterError
 from musv.geometry import FloatArray
@@ -133,3 +134,31 @@ def pid_step(
     integral = np.where(winding_up, state.integral, candidate)
     output = np.clip(base + integral, gains.output_min, gains.output_max)
     return output, PIDState(integral=integral, previous_measurement=m)
+
+
+@kernel(inline="always")
+def pid_one(kp: float, ki: float, kd: float, output_min: float, output_max: float, integral: float,
+            error: float, rate: float, feedforward: float, dt: float) -> tuple[float, float]:
+    """:func:`pid_step` of one loop, for compiled loops: the same arithmetic in the same order.
+
+    Args:
+        kp: proportional gain.
+        ki: integral gain.
+        kd: derivative gain.
+        output_min: lower output limit.
+        output_max: upper output limit.
+        integral: the integral term so far [output units].
+        error: reference minus measurement.
+        rate: the measurement's time derivative (zero where there is none yet).
+        feedforward: added before saturation [output units].
+        dt: control step [s].
+
+    Returns:
+        ``(output, integral)``: the saturated output and the integral term for the next call.
+    """
+    base = feedforward + kp * error - kd * rate
+    candidate = integral + ki * error * dt
+    unsaturated = base + candidate
+    winding_up = (unsaturated > output_max and error > 0.0) or (unsaturated < output_min and error < 0.0)
+    kept = integral if winding_up else candidate
+    return min(max(base + kept, output_min), output_max), kept

@@ -34,6 +34,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
+from musv.compiled import kernel
 from musv.dynamics.base import VesselOutputs, as_parameter, check_step, fleet_arrays
 from musv.exceptions import ModelParameterError
 from musv.geometry import FloatArray, wrap_angle
@@ -321,6 +322,73 @@ class NomotoModel:
         p = self.params
         rudder = np.clip(c[:, 0], -p.rudder_limit, p.rudder_limit)
         return rudder, np.clip(c[:, 1], p.voltage_min, p.voltage_max)
+
+
+# ---------------------------------------------------------------- compiled, one vessel
+#
+# The closed loop (:mod:`musv.sim.loop`) steps eq. 6 vessel by vessel in compiled
+# code, from a table of each vessel's parameters, one row per vessel. The
+# functions below are the NumPy ones above written for one vessel, with the same
+# arithmetic in the same order (tests/test_sim_loop.py compares them).
+
+#: Columns of :func:`params_table`, in order.
+TABLE_COLUMNS = ("K", "T", "alpha_rad", "k1", "k2", "k3", "rudder_limit", "rudder_rate_limit",
+                 "voltage_min", "voltage_max")
+K_, T_, ALPHA, K1, K2, K3, RUDDER_LIMIT, RUDDER_RATE, V_MIN, V_MAX = range(len(TABLE_COLUMNS))
+
+
+def params_table(params: NomotoParams, n_vessels: int) -> FloatArray:
+    """(N, len(TABLE_COLUMNS)) each vessel's parameters, for the compiled loop."""
+    return np.ascontiguousarray(np.column_stack(
+        [np.broadcast_to(np.asarray(getattr(params, name), dtype=float), (n_vessels,))
+         for name in TABLE_COLUMNS]))
+
+
+@kernel(inline="always")
+def speed_of_voltage(p: np.ndarray, voltage: float) -> float:
+    """:func:`speed_map` of one vessel (``p``: its row of :func:`params_table`).
+
+    The voltage is clipped to its range first, as :meth:`NomotoModel.outputs`
+    and ``derivative`` do.
+    """
+    n = min(max(voltage, p[V_MIN]), p[V_MAX])
+    return (p[K1] * n + p[K2]) * n + p[K3]
+
+
+@kernel(inline="always")
+def voltage_of_speed(p: np.ndarray, speed: float) -> float:
+    """:func:`voltage_for_speed` of one vessel."""
+    lo = (p[K1] * p[V_MIN] + p[K2]) * p[V_MIN] + p[K3]
+    hi = (p[K1] * p[V_MAX] + p[K2]) * p[V_MAX] + p[K3]
+    u = min(max(speed, lo), hi)
+    c = u - p[K3]
+    disc = max(p[K2] * p[K2] + 4.0 * p[K1] * c, 0.0)
+    n = 2.0 * c / (p[K2] + math.sqrt(disc))
+    return min(max(n, p[V_MIN]), p[V_MAX])
+
+
+@kernel(inline="always")
+def yaw_acceleration(p: np.ndarray, r: float, rudder: float) -> float:
+    """``r'`` of eq. 6 [rad/s^2] at yaw rate ``r`` [rad/s], as :meth:`NomotoModel.derivative`.
+
+    The rudder angle [rad] is clipped to the rudder stop first.
+    """
+    delta = min(max(rudder, -p[RUDDER_LIMIT]), p[RUDDER_LIMIT])
+    return (p[K_] * delta - r - p[ALPHA] * math.pow(r, 3.0)) / p[T_]
+
+
+@kernel(inline="always")
+def saturate_one(p: np.ndarray, rudder: float, voltage: float, previous_rudder: float,
+                 dt: float) -> tuple[float, float]:
+    """:meth:`NomotoModel.saturate` of one vessel.
+
+    The rudder rate limit against the rudder applied last, then the rudder
+    stop and the voltage range.
+    """
+    change = p[RUDDER_RATE] * dt
+    delta = min(max(rudder, previous_rudder - change), previous_rudder + change)
+    delta = min(max(delta, -p[RUDDER_LIMIT]), p[RUDDER_LIMIT])
+    return delta, min(max(voltage, p[V_MIN]), p[V_MAX])
 
 
 def _show(value: ArrayLike) -> str:

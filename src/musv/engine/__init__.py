@@ -7,8 +7,9 @@
   behaviour, fusion (eq. 4) and the speed bound (:mod:`musv.nsb.stack`), eq. 7.
 * :mod:`musv.engine.batch`: fleets packed into arrays (:class:`Batch`),
   :func:`plan`, and a :class:`Workspace` to reuse arrays from step to step.
-* :mod:`musv.engine.runs`: many kinematic runs to arrival, stepped in compiled
-  code (Monte-Carlo studies).
+
+The closed loop that steps fleets with it (vessel models, autopilot, drift) is
+:mod:`musv.sim`.
 """
 
 from musv.engine.batch import Batch, Plan, Workspace, plan

@@ -357,7 +357,7 @@ def plan_fleet(world, stack, grid, memory_in, diag):
 
 #: The package's compiled functions whose argument types may hold a behaviour's Data
 #: or a stack's tuple of them (the behaviours' default ``prepare`` and ``reach`` take
-#: any Data); :mod:`musv.engine.runs` adds its own.
+#: any Data); :mod:`musv.sim.loop` adds its own.
 STACK_TYPED: list = [plan_range, plan_share, prepare_share, plan_batch_serial, plan_fleet, no_prepare,
                      no_reach]
 

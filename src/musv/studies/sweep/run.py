@@ -29,9 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from musv import __version__
-from musv.engine.runs import RunSummary, kinematic_batches, kinematic_problems, run_kinematic
 from musv.exceptions import MusvWarning
 from musv.metrics import Metrics, compute_metrics, json_safe
+from musv.sim import runs as batch_runs
+from musv.sim.runs import RunSummary, batch_problems, group_batches
 from musv.simulate import simulate
 from musv.studies.sweep.design import RunSettings, parameter_row, plan_run, plan_runs, scenario_for
 from musv.studies.sweep.spec import SweepError, SweepSpec
@@ -44,9 +45,9 @@ MANIFEST_FILE = "sweep.json"
 SUMMARY_FILE = "summary.md"
 PLOTS_DIR = "plots"
 #: Largest number of runs per Dask task (see :func:`auto_batch`): simulated one by
-#: one, and stepped together by the compiled kinematic runner (see :func:`execute_runs`).
+#: one, and stepped together by the compiled batch runner (see :func:`execute_runs`).
 MAX_BATCH = 10
-MAX_KINEMATIC_BATCH = 500
+MAX_STEPPED_BATCH = 500
 #: Seconds to wait for an existing scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
 
@@ -80,15 +81,17 @@ def execute_run(spec: SweepSpec, settings: RunSettings) -> RunResult:
     return RunResult(_row(spec, settings, metrics, time.perf_counter() - start), interrupted)
 
 
-def execute_runs(spec: SweepSpec, batch: Sequence[RunSettings]) -> list[RunResult]:
+def execute_runs(spec: SweepSpec, batch: Sequence[RunSettings], *, parallel: bool = False
+                 ) -> list[RunResult]:
     """The rows of ``batch``'s runs, in its order.
 
-    Runs that the compiled kinematic runner can step (the kinematic vessel,
-    one leg, no drift: :func:`musv.engine.runs.kinematic_batches`) run
-    together through :func:`musv.engine.runs.run_kinematic`, some hundred
-    times faster than one :func:`musv.simulate.simulate` each, with the same
-    metrics to round-off (tests/test_engine.py); the others are simulated one
-    by one. Each batched run's wall time is its share of the batch's.
+    Runs of one leg are grouped by what a batch must share
+    (:func:`musv.sim.runs.group_batches`) and each group runs together
+    through :func:`musv.sim.runs.run_batch`: the loop of
+    :func:`musv.simulate.simulate`, without its log, so with the same
+    trajectories and the metrics of :mod:`musv.metrics` to round-off
+    (tests/test_sim_runs.py); runs with waypoints are simulated one by one.
+    Each batched run's wall time is its share of the batch's.
     """
     results: list[RunResult | None] = [None] * len(batch)
     scenarios, ready = [], []
@@ -98,13 +101,13 @@ def execute_runs(spec: SweepSpec, batch: Sequence[RunSettings]) -> list[RunResul
             ready.append(k)
         except Exception:  # noqa: BLE001 - execute_run records the error
             results[k] = execute_run(spec, settings)
-    groups, refused = kinematic_batches(scenarios)
+    groups, refused = group_batches(scenarios)
     for q in refused:
         results[ready[q]] = execute_run(spec, batch[ready[q]])
     for group in groups:
         start = time.perf_counter()
         try:
-            summary = run_kinematic([scenarios[q] for q in group], parallel=False)
+            summary = batch_runs.run_batch([scenarios[q] for q in group], parallel=parallel)
         except Exception:  # noqa: BLE001 - one by one, each run records its own error
             for q in group:
                 results[ready[q]] = execute_run(spec, batch[ready[q]])
@@ -161,27 +164,28 @@ def _worker_version() -> str:
     return musv.__version__
 
 
-def auto_batch(n_runs: int, threads: int, kinematic: bool = False) -> int:
+def auto_batch(n_runs: int, threads: int, stepped: bool = False) -> int:
     """Runs per Dask task: about ten tasks per worker thread, at most :data:`MAX_BATCH`
-    (:data:`MAX_KINEMATIC_BATCH` for runs the compiled kinematic runner steps).
+    (:data:`MAX_STEPPED_BATCH` for runs the compiled batch runner steps together).
 
     A task costs a few milliseconds of scheduling and a simulated run 0.1-2 s,
     so one run per task is fine for small sweeps; large sweeps batch to keep
     the scheduler's load down, but not so much that an interrupted batch loses
-    much work or progress moves in big jumps. A compiled kinematic run takes
-    about a millisecond, so its tasks hold hundreds.
+    much work or progress moves in big jumps. A run stepped in a compiled
+    batch takes about a millisecond (kinematic) to a few tens (the Nomoto
+    model at 0.1 s), so its tasks hold hundreds.
     """
-    cap = MAX_KINEMATIC_BATCH if kinematic else MAX_BATCH
+    cap = MAX_STEPPED_BATCH if stepped else MAX_BATCH
     return max(1, min(cap, n_runs // (10 * max(1, threads))))
 
 
 def stepped_together(spec: SweepSpec, plans: Sequence[RunSettings]) -> bool:
-    """Whether the compiled kinematic runner steps the sweep's runs, judged by the first
+    """Whether the compiled batch runner steps the sweep's runs together, judged by the first
     (the runs share the base's model and legs; a swept current may still send some of them
     to the simulator). Only the batch size follows from it: :func:`execute_runs` sorts
     every run."""
     try:
-        return bool(plans) and not kinematic_problems(scenario_for(spec, plans[0]))
+        return bool(plans) and not batch_problems(scenario_for(spec, plans[0]))
     except Exception:  # noqa: BLE001 - the run records its error when it runs
         return False
 
@@ -288,12 +292,12 @@ def _check_workers(client: Any, report: Report) -> None:
 
 
 def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings], record: Callable[[RunResult], None],
-                    kinematic: bool) -> list[str]:
+                    stepped: bool) -> list[str]:
     # Simulated runs one at a time (a Ctrl-C stops at the run it reached);
-    # compiled kinematic runs in batches, recorded batch by batch.
-    size = auto_batch(len(plans), 1, kinematic=True) if kinematic else 1
+    # runs stepped together in batches on every core, recorded batch by batch.
+    size = auto_batch(len(plans), 1, stepped=True) if stepped else 1
     for first in range(0, len(plans), size):
-        for result in execute_runs(spec, plans[first:first + size]):
+        for result in execute_runs(spec, plans[first:first + size], parallel=True):
             if result.interrupted:  # simulate() swallowed the Ctrl-C: pass it on
                 raise KeyboardInterrupt
             record(result)
@@ -301,14 +305,14 @@ def _run_in_process(spec: SweepSpec, plans: Sequence[RunSettings], record: Calla
 
 
 def _run_on_dask(spec: SweepSpec, plans: Sequence[RunSettings], record: Callable[[RunResult], None],
-                 client: Any, batch: int | None, report: Report, kinematic: bool) -> list[str]:
+                 client: Any, batch: int | None, report: Report, stepped: bool) -> list[str]:
     """Submit ``plans`` in batches, a bounded number in flight; return the errors of lost batches."""
     from distributed import as_completed
 
     if not client.nthreads():
         client.wait_for_workers(1)  # an existing cluster may still be scaling up
     threads = max(1, sum(client.nthreads().values()))
-    size = batch or auto_batch(len(plans), threads, kinematic)
+    size = batch or auto_batch(len(plans), threads, stepped)
     queue = deque(plans[i:i + size] for i in range(0, len(plans), size))
     remote_spec = client.scatter(spec, broadcast=True, hash=False)
     in_flight: dict[Any, Sequence[RunSettings]] = {}
@@ -455,8 +459,8 @@ def run_sweep(
              f"the Dask cluster at {scheduler}" if scheduler else f"a Dask LocalCluster of {workers} "
              "worker process(es)")
     plans = plan_runs(spec, todo)  # before any cluster starts: a bad draw fails fast
-    kinematic = stepped_together(spec, plans)
-    how = " (kinematic: stepped together in compiled batches)" if kinematic else ""
+    stepped = stepped_together(spec, plans)
+    how = " (stepped together in compiled batches)" if stepped else ""
     report(f"sweep {spec.name}: {spec.n_runs} runs ({spec.n_points} grid point(s) x {spec.samples} "
            f"sample(s)); {len(finished)} already in {table.path}; running {len(todo)} on {where}{how}")
     errors: list[str] = []
@@ -472,10 +476,10 @@ def run_sweep(
 
         with table:
             if scheduler is None and workers == 0:
-                errors = _run_in_process(spec, plans, record, kinematic)
+                errors = _run_in_process(spec, plans, record, stepped)
             else:
                 with dask_client(scheduler, workers, report) as client:
-                    errors = _run_on_dask(spec, plans, record, client, batch, report, kinematic)
+                    errors = _run_on_dask(spec, plans, record, client, batch, report, stepped)
     rows = []
     if table.path.exists():
         table.rewrite_sorted()
