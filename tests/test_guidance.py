@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from musv.fleet import FleetState
-from musv.guidance import Guidance
+from musv.guidance import Guidance, GuidanceMemory, GuidanceOutput
 
 coord = st.floats(-60, 60, allow_nan=False).map(lambda x: round(x, 3))
 point = st.tuples(coord, coord)
@@ -205,3 +205,28 @@ def test_a_memory_or_fleet_of_another_guidance_is_refused():
         g.step(fleet, replace(memory, instance=memory.instance[:, :3], onset=memory.onset[:, :3]))
     out, _ = g.step(fleet, memory)  # its own memory is taken
     assert out.velocity.shape == (3, 2)
+
+
+def test_a_step_returns_every_field_and_arrays_no_later_step_writes():
+    # Guidance.step builds its results without their __init__ and its planner writes into
+    # buffers of its own: every field is there, and what a step returned stays as it was.
+    s = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0]], obstacles=[((30.0, 5.0), 4.0, 3.0)])
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(s.initial_positions())
+    memory = g.initial_memory(fleet)
+    first, after = g.step(fleet, memory)
+    assert set(vars(first)) == {f.name for f in fields(GuidanceOutput)}
+    assert set(vars(after)) == {f.name for f in fields(GuidanceMemory)}
+    kept = {name: np.copy(getattr(first, name)) for name in ("velocity", "heading", "speed", "left_out")}
+    kept_memory = (after.instance.copy(), after.onset.copy(), after.heading.copy())
+    moved = FleetState(s.initial_positions() + [[25.0, 2.0]] * 3, [0.5, -0.5, 1.0], [1.0, 1.0, 1.0])
+    second, _ = g.step(moved, after)
+    assert not np.allclose(second.velocity, first.velocity)
+    for name, value in kept.items():
+        assert np.array_equal(getattr(first, name), value), name
+    assert np.array_equal(after.instance, kept_memory[0])
+    assert np.array_equal(after.onset, kept_memory[1], equal_nan=True)
+    assert np.array_equal(after.heading, kept_memory[2])
+    # and unused memory slots read -1 / NaN, as initial_memory's do
+    _, again = g.step(fleet, g.initial_memory(fleet))
+    assert np.all(again.instance == -1) and np.all(np.isnan(again.onset))

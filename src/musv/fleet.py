@@ -38,8 +38,14 @@ class FleetState:
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"positions must be shaped (N, 2), got {p.shape}")
         n = p.shape[0]
-        h = np.broadcast_to(np.asarray(self.headings, dtype=float), (n,)).copy()
-        s = np.broadcast_to(np.asarray(self.speeds, dtype=float), (n,)).copy()
+        # Copies of their own (a caller may reuse its arrays); broadcast only when
+        # given one value for all (a user's loop builds a state every step).
+        h = np.array(self.headings, dtype=float)
+        if h.shape != (n,):
+            h = np.broadcast_to(h, (n,)).copy()
+        s = np.array(self.speeds, dtype=float)
+        if s.shape != (n,):
+            s = np.broadcast_to(s, (n,)).copy()
         object.__setattr__(self, "positions", p)
         object.__setattr__(self, "headings", h)
         object.__setattr__(self, "speeds", s)

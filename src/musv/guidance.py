@@ -21,6 +21,7 @@ One step, for all vessels at once, is one call of the engine
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -134,6 +135,9 @@ class Guidance:
         n = len(self.v_max)
         object.__setattr__(self, "_no_levels", (np.zeros((n, 0, 2)), np.zeros((n, 0, 2)),
                                                 np.zeros((n, 0), dtype=bool), np.zeros((n, 0))))
+        # The shapes step() checks, and the last leg (a step on it has no leg to end).
+        object.__setattr__(self, "_shapes", ((n, 2), (n, batches[0].slots), (n,)))
+        object.__setattr__(self, "_last_leg", len(batches) - 1)
 
     @property
     def tasks(self) -> tuple[Task, ...]:
@@ -171,20 +175,19 @@ class Guidance:
         Raises:
             ValueError: if the fleet's or the memory's shapes are not this guidance's.
         """
-        n = len(self.v_max)
         positions = fleet.positions
-        slots = (n, self._batches[0].slots)
-        if (positions.shape != (n, 2) or memory.instance.shape != slots or memory.onset.shape != slots
-                or memory.heading.shape != (n,)):
+        instance, onset, heading = memory.instance, memory.onset, memory.heading
+        vector, slots, scalar = self._shapes
+        if (positions.shape != vector or instance.shape != slots or onset.shape != slots
+                or heading.shape != scalar):
             # The compiled code reads the memory's slots unchecked: refuse a memory not of this guidance.
-            raise ValueError(f"this guidance is for {n} vessels with {slots[1]} memory slots each; got a "
-                             f"fleet of positions {positions.shape} and a memory of instances "
-                             f"{memory.instance.shape}, onsets {memory.onset.shape} and headings "
-                             f"{memory.heading.shape} (start from initial_memory)")
+            raise ValueError(f"this guidance is for {vector[0]} vessels with {slots[1]} memory slots each; "
+                             f"got a fleet of positions {positions.shape} and a memory of instances "
+                             f"{instance.shape}, onsets {onset.shape} and headings {heading.shape} "
+                             "(start from initial_memory)")
         leg = memory.leg
-        engine_memory = Memory(heading=_as(memory.heading[None], _FLOAT),
-                               instance=_as(memory.instance[None], _INT),
-                               onset=_as(memory.onset[None], _FLOAT))
+        engine_memory = Memory(_as(heading[None], _FLOAT), _as(instance[None], _INT),
+                               _as(onset[None], _FLOAT))
         out, new, diag = self._planners[leg](positions[None], fleet.headings[None], fleet.speeds[None],
                                               fleet.time, engine_memory, levels)
         if diag is not None:
@@ -192,17 +195,31 @@ class Guidance:
                 diag.scale[0]
         else:
             task_velocity, contribution, active, scale = self._no_levels
-        plan = GuidanceOutput(
-            velocity=out.velocity[0], heading=new.heading[0], speed=out.speed[0],
-            unbounded_velocity=out.unbounded[0], task_velocity=task_velocity, contribution=contribution,
-            active=active, scale=scale, labels=self.labels if levels else (), leg=leg,
-            left_out=out.left_out[0])
-        if leg < len(self.leg_tasks) - 1:
+        new_heading = new.heading[0]
+        plan = _built(GuidanceOutput, {
+            "velocity": out.velocity[0], "heading": new_heading, "speed": out.speed[0],
+            "unbounded_velocity": out.unbounded[0], "task_velocity": task_velocity,
+            "contribution": contribution, "active": active, "scale": scale,
+            "labels": self.labels if levels else (), "leg": leg, "left_out": out.left_out[0]})
+        if leg < self._last_leg:
             centre = positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
-        return plan, GuidanceMemory(instance=new.instance[0], onset=new.onset[0], heading=new.heading[0],
-                                    leg=leg)
+        return plan, _built(GuidanceMemory, {"instance": new.instance[0], "onset": new.onset[0],
+                                             "heading": new_heading, "leg": leg})
+
+
+def _built(cls: type, fields: dict) -> Any:
+    """A frozen dataclass of ``fields`` (all of them), built without its ``__init__``.
+
+    ``Guidance.step`` is called from Python every control cycle, and a frozen
+    dataclass's ``__init__`` sets each field through ``object.__setattr__``,
+    microseconds for the eleven of :class:`GuidanceOutput`. Neither class has
+    a ``__post_init__`` or defaults that this would skip.
+    """
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 _FLOAT, _INT = np.dtype(np.float64), np.dtype(np.int64)

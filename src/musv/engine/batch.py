@@ -310,11 +310,14 @@ class FleetPlanner:
 
     A small fleet's step costs a few microseconds, so the Python around the
     compiled call counts: the planner keeps the fleet's grid, the packed
-    obstacles while they stand still and, once Numba's dispatcher has typed
-    the first call, the compiled entry itself, which later calls take
-    directly (the dispatcher would type every argument again on every call).
-    Every argument it passes has one type from call to call: the state is
-    made contiguous float64 (:func:`_contiguous`), the memory int64/float64.
+    obstacles while they stand still, its own output and memory buffers and,
+    once Numba's dispatcher has typed the first call, the compiled entry
+    itself, which later calls take directly (the dispatcher would type every
+    argument again on every call). Every argument it passes has one type from
+    call to call: the state is made contiguous float64 (:func:`_contiguous`),
+    the memory int64/float64. The plan is written into the buffers and copied
+    out (cheaper than compiled code returning fresh arrays to Python), so one
+    planner serves one caller at a time.
     """
 
     def __init__(self, batch: Batch) -> None:
@@ -322,25 +325,35 @@ class FleetPlanner:
             raise ValueError(f"a FleetPlanner plans one fleet, the batch has {batch.n_batch}")
         self.batch = batch
         self.workspace = Workspace(batch)
+        self._memory = Memory.initial(batch, np.zeros((1, batch.n_vessels)))
         self._entry: Any = None
 
     def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
                  memory: Memory, diagnostics: bool = False) -> tuple[Output, Memory, Diagnostics | None]:
         """Plan the fleet (positions (1, N, 2) [m], headings and speeds (1, N)) with ``memory``
         ((1, N) and (1, N, K) arrays); returns the plan, the new memory and, if asked, the
-        dense record."""
+        dense record, all fresh arrays. The new memory's slots that no instance uses read
+        -1 (and NaN onsets)."""
         batch, ws = self.batch, self.workspace
         w = world(batch, positions, headings, speeds, batch.obstacles_at(time))
-        diag = ws.diagnostics(batch) if diagnostics else ws.no_diagnostics
-        args = (w, batch.stack, ws.grid, memory, diag)
+        if diagnostics:
+            diag = ws.diagnostics(batch)
+            arrays = plan_fleet(w, batch.stack, ws.grid, memory, diag)
+            return Output(*arrays[:5]), Memory(*arrays[5:]), diag
+        new, out = self._memory, ws.output
+        new.instance.fill(-1)
+        new.onset.fill(np.nan)
+        args = (w, batch.stack, ws.grid, memory, new, out, ws.no_diagnostics)
         entry = self._entry
-        if entry is None or diagnostics:
-            arrays = plan_fleet(*args)
-            if entry is None and not diagnostics:
-                self._entry = plan_fleet.get_overload(tuple(plan_fleet.typeof_pyval(a) for a in args))
+        if entry is None:
+            plan_batch_serial(*args)
+            self._entry = plan_batch_serial.get_overload(tuple(plan_batch_serial.typeof_pyval(a)
+                                                               for a in args))
         else:
-            arrays = entry(*args)
-        return Output(*arrays[:5]), Memory(*arrays[5:]), (diag if diagnostics else None)
+            entry(*args)
+        return (Output(out.velocity.copy(), new.heading.copy(), out.speed.copy(), out.unbounded.copy(),
+                       out.left_out.copy()),
+                Memory(new.heading.copy(), new.instance.copy(), new.onset.copy()), None)
 
 
 def world(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
