@@ -217,7 +217,7 @@ def _built(cls: type, fields: dict) -> Any:
     microseconds for the eleven of :class:`GuidanceOutput`. Neither class has
     a ``__post_init__`` or defaults that this would skip.
     """
-    obj = object.__new__(cls)
+    obj: Any = object.__new__(cls)
     obj.__dict__.update(fields)
     return obj
 
