@@ -8,7 +8,9 @@ from that state (applied over the following step). Arrays are shaped
 from __future__ import annotations
 
 import csv
+import io
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,12 @@ from musv.geometry import FloatArray
 
 #: Unit written in the CSV for each command column (angles go out in degrees).
 COMMAND_UNITS = {"heading": "deg", "speed": "mps", "rudder": "deg", "voltage": "V"}
+
+#: Rows of ``log.csv`` formatted at once (a bound on the memory it takes).
+CSV_ROWS_AT_ONCE = 50_000
+#: zlib level of ``log.npz``: 1, five times as fast as NumPy's ``savez_compressed`` (6)
+#: for files about a fifth larger.
+NPZ_LEVEL = 1
 
 
 @dataclass(frozen=True)
@@ -114,35 +122,50 @@ class SimLog:
         out.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, Any] = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         header = {k: v for k, v in self.__dict__.items() if not isinstance(v, np.ndarray)}
-        np.savez_compressed(out / "log.npz", header=json.dumps(header, default=list), **arrays)
+        write_npz(out / "log.npz", header=np.asarray(json.dumps(header, default=list)), **arrays)
         self.write_csv(out / "log.csv")
 
     def write_csv(self, path: str | Path) -> None:
-        """One row per (step, vessel): position, planned velocity, heading, active levels."""
+        """One row per (step, vessel): position, planned velocity, heading, active levels.
+
+        Formatted column by column (a run of the nominal model has a quarter of
+        a million rows): the numbers with ``%`` formats, the same digits as
+        ``f"{x:.4f}"``; names and level lists quoted as :mod:`csv` quotes them.
+        """
+        n_vessels, n_steps = len(self.vessel_names), self.n_steps
+        angle = {c for c in self.command_names if COMMAND_UNITS.get(c) == "deg"}
+        header = ["time_s", "vessel", "x_m", "y_m", "planned_vx_mps", "planned_vy_mps",
+                  "planned_speed_mps", "planned_heading_deg", "speed_mps", "heading_deg",
+                  *(f"command_{c}_{COMMAND_UNITS.get(c, 'si')}" for c in self.command_names),
+                  "arrived", "active_levels"]
+        # Each (step, vessel)'s active levels, as text: one string per distinct pattern.
+        active = self.active.reshape(n_steps * n_vessels, -1)
+        if active.shape[0] and active.shape[1]:
+            patterns, which = np.unique(active, axis=0, return_inverse=True)
+        else:  # no steps, or no level columns
+            patterns, which = np.zeros((1, active.shape[1]), dtype=bool), np.zeros(active.shape[0], dtype=int)
+        levels = [_csv_field(";".join(lab for lab, a in zip(self.labels, row, strict=True) if a))
+                  for row in patterns]
+        names = [_csv_field(name) for name in self.vessel_names]
+        columns = [
+            np.repeat(self.time, n_vessels), None,
+            self.positions[..., 0], self.positions[..., 1], self.velocity[..., 0], self.velocity[..., 1],
+            self.speed, np.degrees(self.heading), self.actual_speed, np.degrees(self.actual_heading),
+            *(np.degrees(self.command[..., c]) if name in angle else self.command[..., c]
+              for c, name in enumerate(self.command_names)),
+            self.arrived.astype(np.int64),
+        ]
+        row = ("%.3f,%s,%.4f,%.4f,%.5f,%.5f,%.5f,%.3f,%.5f,%.3f,"
+               + "".join("%.5f," for _ in self.command_names) + "%d,%s\r\n")
         with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["time_s", "vessel", "x_m", "y_m", "planned_vx_mps", "planned_vy_mps",
-                        "planned_speed_mps", "planned_heading_deg", "speed_mps", "heading_deg",
-                        *(f"command_{c}_{COMMAND_UNITS.get(c, 'si')}" for c in self.command_names),
-                        "arrived",
-                        "active_levels"])
-            speed = self.speed
-            angle = {c for c in self.command_names if COMMAND_UNITS.get(c) == "deg"}
-            for k in range(self.n_steps):
-                for i, name in enumerate(self.vessel_names):
-                    levels = ";".join(lab for lab, a in zip(self.labels, self.active[k, i],
-                                                            strict=True) if a)
-                    w.writerow([
-                        f"{self.time[k]:.3f}", name,
-                        f"{self.positions[k, i, 0]:.4f}", f"{self.positions[k, i, 1]:.4f}",
-                        f"{self.velocity[k, i, 0]:.5f}", f"{self.velocity[k, i, 1]:.5f}",
-                        f"{speed[k, i]:.5f}", f"{np.degrees(self.heading[k, i]):.3f}",
-                        f"{self.actual_speed[k, i]:.5f}",
-                        f"{np.degrees(self.actual_heading[k, i]):.3f}",
-                        *(f"{np.degrees(c) if n in angle else c:.5f}" for n, c in
-                          zip(self.command_names, self.command[k, i], strict=True)),
-                        int(self.arrived[k, i]), levels,
-                    ])
+            csv.writer(fh).writerow(header)
+            rows = n_steps * n_vessels
+            for first in range(0, rows, CSV_ROWS_AT_ONCE):
+                part = slice(first, min(rows, first + CSV_ROWS_AT_ONCE))
+                values = [[names[k % n_vessels] for k in range(part.start, part.stop)] if c is None
+                          else np.ravel(c)[part].tolist() for c in columns]
+                values.append([levels[k] for k in np.ravel(which)[part]])
+                fh.write("".join(map(row.__mod__, zip(*values, strict=True))))
 
     @classmethod
     def load(cls, directory: str | Path) -> SimLog:
@@ -155,3 +178,18 @@ class SimLog:
         header["command_names"] = tuple(header["command_names"])
         header["obstacle_specs"] = tuple(header["obstacle_specs"])
         return cls(**header, **arrays)
+
+
+def _csv_field(text: str) -> str:
+    """``text`` as :mod:`csv` writes one field (quoted if it must be)."""
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="").writerow([text])
+    return buffer.getvalue()
+
+
+def write_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    """``np.savez_compressed``'s file (``np.load`` reads it), compressed at :data:`NPZ_LEVEL`."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=NPZ_LEVEL) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
