@@ -250,5 +250,34 @@ def true_tracks(logs: list[Path]) -> list[np.ndarray]:
     return tracks
 
 
+def common_tracks(logs: list[Path], dt: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """The simulators' true tracks on one time line: (times (T,), positions (T, N, 2)).
+
+    Each simulator's clock starts when its own process is ready
+    (:func:`musv.bridges.mavlink.vessel_sim.serve` logs that instant as a
+    ``clock`` record), and five processes starting on a busy machine are
+    ready tenths of a second of wall clock apart: seconds of simulated time
+    at a speed-up. Rows of the same index are then not the same instant
+    (a vessel 3 m behind another, compared 3 s of its time later, would be
+    "on top of it"). Here every track is put on the machine's monotonic
+    clock and sampled every ``dt`` seconds of simulated time over the span
+    all of them cover; times are simulated seconds from the first
+    simulator's start.
+    """
+    walls, tracks = [], []
+    for path in logs:
+        records = read_jsonl(path)
+        clock = records["clock"][0]
+        speedup = clock["speedup"]
+        track = np.array([(r["t"], r["north"], r["east"]) for r in records["actuator"]]).reshape(-1, 3)
+        walls.append(clock["wall_clock"] + track[:, 0] / speedup)
+        tracks.append(track)
+    first = min(w[0] for w in walls)
+    grid = np.arange(max(w[0] for w in walls), min(w[-1] for w in walls), dt / speedup)
+    positions = np.stack([np.column_stack([np.interp(grid, w, t[:, 1]), np.interp(grid, w, t[:, 2])])
+                          for w, t in zip(walls, tracks, strict=True)], axis=1)
+    return (grid - first) * speedup, positions
+
+
 def with_target(scenario: Scenario, target: tuple[float, float]) -> Scenario:
     return replace(scenario, target=target)

@@ -26,6 +26,7 @@ os.environ.setdefault("MAVLINK20", "1")
 pytest.importorskip("pymavlink")
 
 from live_support import (  # noqa: E402
+    common_tracks,
     finish,
     fleet,
     live_process,
@@ -169,12 +170,14 @@ def test_loss_latency_and_garbage_leave_the_vessels_apart_and_the_run_completes(
         for t in threads:
             t.join(timeout=5)
     assert log.completed and "every vessel in the formation has arrived" in text
-    # From the simulators' true tracks at every control cycle, not only the session's samples.
-    tracks = true_tracks(fl.logs)
-    n = min(len(t) for t in tracks)
-    p = np.stack([t[:n, 1:] for t in tracks], axis=1)
+    # From the simulators' true tracks at every control cycle, not only the session's samples,
+    # compared at the same instants: each simulator's clock starts when its process is ready,
+    # and on a busy machine those starts are up to seconds of simulated time apart (rows of the
+    # same index, 4 s apart, put USV1 and USV2, 4 m apart one behind the other, 0.2 m "apart").
+    times, p = common_tracks(fl.logs)
+    assert times[-1] - times[0] > 400.0
     d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + np.eye(5) * 1e9
-    assert d.min() >= SAFE - SAFE_TOL
+    assert d.min() >= SAFE - SAFE_TOL, (d.min(), times[d.min(axis=(1, 2)).argmin()])
     live = compute_metrics(log)
     assert live.sailing_time_s == pytest.approx(offline.sailing_time_s, rel=0.10)
     assert sent[0] > 1000

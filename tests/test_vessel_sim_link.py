@@ -129,6 +129,7 @@ def read_log(path: Path) -> dict[str, list[dict]]:
 
 def test_guided_velocity_targets_move_the_boat_and_the_timeout_stops_it(tmp_path: Path) -> None:
     log = tmp_path / "sim.jsonl"
+    before = time.monotonic()
     with vessel_sim(tmp_path, "--speedup", "4", "--heading", "90", "--log", str(log)) as (port, _), \
             ground_station(port) as gcs:
         hb = wait_for(gcs, "HEARTBEAT", 10)
@@ -168,6 +169,10 @@ def test_guided_velocity_targets_move_the_boat_and_the_timeout_stops_it(tmp_path
         held = wait_for(gcs, "LOCAL_POSITION_NED", 3,
                         lambda m: m.time_boot_ms > stopped.time_boot_ms + 4000)
         assert math.hypot(held.x - stopped.x, held.y - stopped.y) < 0.1
+    # The first line puts the simulated clock on the machine's (to compare several simulators).
+    first = json.loads(log.read_text().splitlines()[0])
+    assert first["kind"] == "clock" and first["t"] == 0.0 and first["speedup"] == 4.0
+    assert before < first["wall_clock"] < time.monotonic()
     records = read_log(log)
     accepted = [r for r in records["command"] if r["accepted"]]
     assert len(accepted) >= 20

@@ -634,11 +634,14 @@ def serve(sim: VesselSim, connection: Any, faults: FaultInjector, *,
     """Run ``sim`` behind ``connection`` until ``should_stop()`` is true.
 
     Simulated time runs at ``speedup`` times the wall clock from the call.
-    Each pass: advance the vessel to the current time, read every pending
-    packet (each may be lost), act on it and queue the replies, queue the
-    telemetry due, send what the latency lets through, then wait for the next
-    packet or event (at most 50 ms of wall-clock time, so a stop request is
-    seen promptly).
+    A ``clock`` record (``t`` 0, ``wall_clock`` the clock's reading at the
+    call, ``speedup``) goes to the vessel's sink first, so that the logs of
+    several simulators can be put on one time line (``time.monotonic`` is
+    the machine's, shared by its processes). Each pass: advance the vessel
+    to the current time, read every pending packet (each may be lost), act
+    on it and queue the replies, queue the telemetry due, send what the
+    latency lets through, then wait for the next packet or event (at most
+    50 ms of wall-clock time, so a stop request is seen promptly).
 
     Args:
         sim: the vessel.
@@ -653,6 +656,7 @@ def serve(sim: VesselSim, connection: Any, faults: FaultInjector, *,
         raise ValueError(f"speedup: expected a finite value > 0, got {speedup}")
     clock = clock or time.monotonic
     start = clock()
+    sim._emit("clock", {"t": 0.0, "wall_clock": start, "speedup": speedup})
     while not should_stop():
         now = (clock() - start) * speedup
         sim.advance_to(now)
