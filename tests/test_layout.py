@@ -5,7 +5,7 @@ and given a stage from :data:`STAGES`; every import it makes, at the top, in a
 function or under ``TYPE_CHECKING``, and every string that names a musv
 module (the lazy-import tables, e.g. ``musv.cli.COMMANDS``), must go to a
 module of the same or a lower stage. The few imports that break the rule
-today are listed, one per line, in :data:`ALLOWED_UPWARD`.
+today would be listed, one per line, in :data:`ALLOWED_UPWARD` (none are).
 
 A new module gets the stage of the longest entry of :data:`STAGES` its name
 starts with; a new top-level module must be given one.
@@ -49,6 +49,8 @@ STAGES: dict[str, int] = {
     # 5 one fleet's guidance step and its heading / speed commands (eq. 7).
     "musv.guidance": 5,
     "musv.commands": 5,
+    #   and the check of a behaviour against that step (``check_task``), which needs no more.
+    "musv.testing": 5,
     # 6 the closed loop, its log and its metrics.
     "musv.simulate": 6,
     "musv.sim": 6,
@@ -58,9 +60,8 @@ STAGES: dict[str, int] = {
     "musv.output": 7,
     # 8 studies of many runs: the paper, sensitivity, sweeps, priority orders.
     "musv.studies": 8,
-    # 9 bridges to the world outside (MAVLink boats); ``musv.mavlink`` is the old path's alias.
+    # 9 bridges to the world outside (MAVLink boats).
     "musv.bridges": 9,
-    "musv.mavlink": 9,
     # 10 the command line.
     "musv.cli": 10,
     "musv.__main__": 10,
@@ -69,11 +70,7 @@ STAGES: dict[str, int] = {
 #: Imports that go up a stage today, (importer, imported), one per line, each
 #: pending the issue-14 rework of the module that makes it: delete a line once
 #: its import is gone (``test_the_allowlist_has_no_stale_entries`` says when).
-ALLOWED_UPWARD: set[tuple[str, str]] = {
-    # The loader checks [live] addresses with the MAVLink bridge's checker (9), through the
-    # old path's alias musv.mavlink.address: pending the issue-14 rework.
-    ("musv.scenario.load", "musv.mavlink.address"),
-}
+ALLOWED_UPWARD: set[tuple[str, str]] = set()  # none today
 
 
 def modules() -> dict[str, Path]:

@@ -24,9 +24,9 @@ from musv.disturbances import CurrentRegion, Disturbance
 from musv.dynamics.nomoto import NomotoParams
 from musv.exceptions import ModelParameterError, MusvWarning, ScenarioError
 from musv.formations import ASSIGNMENTS, SHAPES, SIZE_KEYS
-from musv.mavlink.address import address_problem
 from musv.nsb.fusion import PROJECTIONS
 from musv.obstacles import boundary
+from musv.scenario.address import address_problem
 from musv.scenario.schema import (
     LIVE_COMMANDS,
     LIVE_POSITIONS,
