@@ -6,6 +6,7 @@ line ``y = y_lane`` (a rank-1 task, ``sigma = y``, ``sigma_d = y_lane``,
 under ANSB. It is defined here, in the test, through the interface of
 ``musv.tasks.base`` alone; the scenario file names it in ``guidance.priority``
 and sets its ``[guidance.lane_keeping]`` table, and the fleet sails with it.
+Its ``task_function`` lets ``musv.testing.check_task`` check it.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from musv.compiled import kernel
 from musv.nsb.stack import AX, BLOCK, FLEET, J00, J01, J10, J11, LAW, PARAMETER, PY, VM, VX, VY
 from musv.scenario.load import parse_scenario
 from musv.simulate import simulate
-from musv.tasks.base import ROWS, Limits, Task, task_velocity
+from musv.tasks.base import ROWS, Limits, Task, TaskFunction, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
+from musv.testing import check_task
 
 
 class LaneData(NamedTuple):
@@ -75,6 +77,14 @@ class LaneKeeping(Task):
         return LaneData(lane=np.array([t.lane for t in tasks]),
                         gains=np.array([(t.gain_law.code, t.gain_law.parameter) for t in tasks], dtype=float))
 
+    def task_function(self, positions, fleet) -> TaskFunction:
+        # sigma = y, sigma_d = y_lane, J = [0, 1], for every vessel (one instance).
+        n = len(positions)
+        jac = np.zeros((n, 1, 1, 2))
+        jac[..., 1] = 1.0
+        return TaskFunction(sigma=np.asarray(positions)[:, None, 1:].copy(), jacobian=jac,
+                            desired=np.full((n, 1, 1), self.lane), active=np.ones((n, 1), dtype=bool))
+
 
 SCENARIO = {
     "scenario": {"name": "lane"},
@@ -97,6 +107,18 @@ def test_a_behaviour_defined_outside_the_package_steers_the_fleet():
     col = log.labels.index("lane_keeping")
     assert log.active[:, :, col].all()
     assert np.all(np.linalg.norm(log.velocity, axis=-1) <= log.v_max + 1e-9)
+
+
+def test_it_passes_check_task():
+    # Its Jacobian against finite differences, and the engine's eq. 8 (alone and with the
+    # package's behaviours, NSB and ANSB) against the one computed from its task function.
+    def params(rng):
+        return LaneKeeping.Params(lane_m=float(rng.uniform(-50.0, 50.0)),
+                                  gain_per_s=float(rng.uniform(0.01, 0.2)),
+                                  radius_m=float(rng.uniform(1.0, 20.0)))
+
+    report = check_task(LaneKeeping, params)
+    assert report.jacobian_error < 1e-8 and report.velocity_error <= 1e-12
 
 
 def test_without_it_the_fleet_does_not_go_to_the_lane():

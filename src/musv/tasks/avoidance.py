@@ -58,14 +58,15 @@ from typing import TYPE_CHECKING, Literal, NamedTuple
 import numpy as np
 
 from musv.compiled import kernel
-from musv.geometry import TINY
+from musv.geometry import TINY, FloatArray
 from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket
 from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_one
-from musv.obstacles import CIRCLE, Obstacle, circle_boundary, polygon_boundary_point
-from musv.tasks.base import STACKED, Limits, Task, task_velocity
+from musv.obstacles import CIRCLE, ON_BOUNDARY, Obstacle, circle_boundary, polygon_boundary_point
+from musv.tasks.base import STACKED, Limits, Task, TaskFunction, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, OnsetGain, gain_value, method_gain
 
 if TYPE_CHECKING:
+    from musv.fleet import FleetState
     from musv.scenario.schema import Scenario
 
 INTER_VESSEL_RULES = ("logical", "symmetric")
@@ -340,6 +341,49 @@ def avoidance_reach(data, b):
     return data.vessel_safe[b]
 
 
+def polygon_signed_distance(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """A polygon's ``sigma`` and ``J`` (eq. 14 for an outline), in NumPy.
+
+    Args:
+        points: (N, 2) [m].
+        vertices: (V, 2) [m] the outline, not repeated at the end, either orientation.
+
+    Returns:
+        ``(distance, normal)``: (N,) [m] the signed distance to the nearest
+        boundary point (negative inside, by even-odd ray casting); (N, 2) its
+        gradient, the unit vector from that point to the point (reversed
+        inside); within :data:`musv.obstacles.ON_BOUNDARY` of the outline, the
+        nearest edge's outward normal.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    b = np.roll(a, -1, axis=0)
+    edge = b - a  # (V, 2)
+    rel = p[:, None, :] - a[None, :, :]  # (N, V, 2)
+    t = np.clip(np.sum(rel * edge, axis=-1) / np.maximum(np.sum(edge * edge, axis=-1), TINY), 0.0, 1.0)
+    gap = rel - t[..., None] * edge  # the point minus its nearest point on each edge
+    dist = np.sqrt(np.sum(gap * gap, axis=-1))
+    nearest = np.argmin(dist, axis=1)
+    rows = np.arange(len(p))
+    best, away = dist[rows, nearest], gap[rows, nearest]
+    py = p[:, None, 1]
+    crosses = (a[None, :, 1] > py) != (b[None, :, 1] > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = a[None, :, 0] + (py - a[None, :, 1]) * edge[None, :, 0] / edge[None, :, 1]
+    inside = np.sum(crosses & (p[:, None, 0] < x_cross), axis=1) % 2 == 1
+    sign = np.where(inside, -1.0, 1.0)
+    on = best <= ON_BOUNDARY
+    normal = np.zeros_like(p)
+    normal[~on] = sign[~on, None] * away[~on] / best[~on, None]
+    ccw = np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]) > 0.0  # positive shoelace area
+    e = edge[nearest]
+    # The outward normal: to the right of an edge of an anticlockwise outline.
+    out = np.column_stack([e[:, 1], -e[:, 0]]) * (1.0 if ccw else -1.0)
+    out /= np.maximum(np.sqrt(np.sum(out * out, axis=1, keepdims=True)), TINY)
+    normal[on] = out[on]
+    return np.where(on, best, sign * best), normal
+
+
 @dataclass(frozen=True)
 class CollisionAvoidance(Task):
     """Keep each vessel outside the safe distance of obstacles and other vessels (eqs. 12-14).
@@ -446,3 +490,65 @@ class CollisionAvoidance(Task):
     def labels(self) -> tuple[str, ...]:
         obstacles = tuple(f"avoid_obstacle_{k + 1}" for k in range(self.n_obstacles))
         return obstacles + tuple(f"avoid_usv_{j + 1}" for j in range(self.n_vessels))
+
+    def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
+        """Eqs. 12-14 in NumPy: one instance per obstacle (scenario order), then one per vessel.
+
+        Obstacle ``q``: a circle's ``sigma = |p - c(t)|`` (its centre at
+        ``fleet.time``), ``J`` the unit vector from the centre (+x on it),
+        ``sigma_d = r + r_in``; a polygon's ``sigma`` its signed boundary
+        distance, ``J`` the outward normal (:func:`polygon_signed_distance`),
+        ``sigma_d = r_in``. Vessel ``j``: ``sigma = |p - p_j|`` with ``p_j``
+        from ``fleet``, ``J`` the unit vector from ``p_j`` (of two vessels on
+        one point, the higher-numbered pushed along +x), ``sigma_d`` the
+        inter-vessel safe distance, acting only where the inter-vessel rule
+        says so (NaN for a vessel and itself). Each acts while
+        ``sigma < sigma_d``; with motion compensation a moving obstacle or
+        vessel that closes in along ``J`` adds that speed as a feed-forward.
+        Activity ignores :class:`Limits` (the engine's cap on instances acting at once).
+        """
+        p = np.asarray(positions, dtype=float)
+        n, m = len(p), self.n_obstacles
+        k_all = m + self.n_vessels
+        sigma = np.full((n, k_all), np.nan)
+        jac = np.zeros((n, k_all, 2))
+        desired = np.zeros((n, k_all))
+        active = np.zeros((n, k_all), dtype=bool)
+        ff = np.zeros((n, k_all))
+        t = float(fleet.time)
+        for q, obstacle in enumerate(self.obstacles):
+            velocity = np.zeros(2)
+            if obstacle.shape == "polygon":
+                dist, u = polygon_signed_distance(p, np.asarray(obstacle.vertices, dtype=float))
+            else:
+                rel = p - obstacle.centre_at(t)
+                dist = np.sqrt(np.sum(rel * rel, axis=1))
+                u = np.tile([1.0, 0.0], (n, 1))
+                far = dist > TINY
+                u[far] = rel[far] / dist[far, None]
+                velocity = obstacle.velocity_at(t)
+            sigma[:, q], jac[:, q], desired[:, q] = dist, u, obstacle.safe_distance
+            active[:, q] = dist < obstacle.safe_distance
+            ff[:, q] = np.maximum(u @ velocity, 0.0)
+        others = np.asarray(fleet.positions, dtype=float)
+        own_velocity = np.asarray(fleet.speeds, dtype=float)[:, None] * np.column_stack(
+            [np.cos(fleet.headings), np.sin(fleet.headings)])
+        numbers = np.arange(n)
+        rule = self.rule_code
+        for j in range(self.n_vessels):
+            q = m + j
+            rel = p - others[j]
+            dist = np.sqrt(np.sum(rel * rel, axis=1))
+            u = np.zeros((n, 2))
+            u[:, 0] = np.where(numbers >= j, 1.0, -1.0)
+            far = dist > TINY
+            u[far] = rel[far] / dist[far, None]
+            sigma[:, q], jac[:, q], desired[:, q] = dist, u, self.vessel_safe_distance
+            sigma[j, q] = np.nan  # not an instance of vessel j itself
+            allowed = (numbers > j) if rule == LOGICAL else (numbers != j)
+            active[:, q] = allowed & (dist < self.vessel_safe_distance)
+            ff[:, q] = np.maximum(u @ own_velocity[j], 0.0)
+        if not self.compensate_vessel_motion:
+            ff[:] = 0.0
+        return TaskFunction(sigma=sigma[..., None], jacobian=jac[:, :, None, :], desired=desired[..., None],
+                            active=active, feedforward=np.where(active, ff, 0.0))

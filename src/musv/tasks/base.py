@@ -46,8 +46,14 @@ A behaviour is one subclass of :class:`Task` in one module, which declares:
 The engine (:mod:`musv.engine`) is generic over the registered behaviours: it
 calls these through :func:`behaviour_level`, :func:`behaviour_prepare` and
 :func:`behaviour_reach`, which Numba resolves by the type of ``Data``.
-``musv.testing.check_task`` checks a behaviour against an independent
-computation.
+
+A behaviour may also give its task function in NumPy, :meth:`Task.task_function`
+(``sigma``, ``J``, ``sigma_d`` and which instances act, as a
+:class:`TaskFunction`): written from the behaviour's equations, not from its
+kernel, it is what :func:`musv.testing.check_task` checks the behaviour
+against (its Jacobian against finite differences of its ``sigma``, and the
+engine's eq. 8 velocities against eq. 8 computed from it). The package's
+behaviours all give it.
 """
 
 from __future__ import annotations
@@ -58,6 +64,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
 from numba.core.extending import overload
 
 from musv.compiled import kernel
@@ -65,6 +72,8 @@ from musv.nsb.pinv import RANK_TOL, pinv_apply_2x2
 from musv.tasks.gains import GainLaw
 
 if TYPE_CHECKING:
+    from musv.fleet import FleetState
+    from musv.geometry import FloatArray
     from musv.scenario.schema import Scenario
 
 #: kind -> Task subclass, filled by ``Task.__init_subclass__``.
@@ -125,6 +134,37 @@ class Limits:
 
     max_obstacles: int = 16
     max_neighbours: int = 16
+
+
+@dataclass(frozen=True)
+class TaskFunction:
+    """A behaviour's task (eq. 8's inputs) for N vessels and its K instances, in NumPy.
+
+    Vessel ``i``'s instance ``k`` is the task ``sigma(p)`` of an m-vector
+    (m = 1 for a distance, 2 for a position offset) evaluated at the point
+    ``p = positions[i]`` given to :meth:`Task.task_function`, everything it
+    refers to (the goals, the formation centre, the obstacles, the other
+    vessels) held where the fleet state puts them: ``J = d sigma / d p`` is
+    the derivative with respect to that vessel's own position alone.
+
+    Attributes:
+        sigma: (N, K, m) the task value [the task's unit: m for the package's
+            behaviours]; NaN where it is not defined (a vessel and itself).
+        jacobian: (N, K, m, 2) ``J = d sigma / d p`` [task unit per m]; a
+            rank-1 task's J is its one row.
+        desired: (N, K, m) ``sigma_d`` [task unit].
+        active: (N, K) whether the instance acts on the vessel (a level of its
+            stack); an instance that does not act plans no velocity.
+        feedforward: (N, K) [task unit/s] a scalar task's rate that cancels its
+            reference's own motion (a closing obstacle or vessel), added to
+            ``lambda (sigma_d - sigma)`` before ``J^+``; zero if none (None: zero).
+    """
+
+    sigma: FloatArray
+    jacobian: FloatArray
+    desired: FloatArray
+    active: np.ndarray
+    feedforward: FloatArray | None = None
 
 
 class Task(ABC):
@@ -193,6 +233,33 @@ class Task(ABC):
     def labels(self) -> tuple[str, ...]:
         """A readable name for each instance, used in logs."""
         return (self.kind,)
+
+    def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
+        """The task function of every vessel and instance, in NumPy (optional).
+
+        Written from the behaviour's equations (not from its kernel), it is
+        what :func:`musv.testing.check_task` checks the behaviour against. The
+        behaviour's gain law (:attr:`gain_law`) applies to the error norm
+        ``|sigma_d - sigma|`` of each instance, as in the compiled code.
+
+        Args:
+            positions: (N, 2) [m] the point at which each vessel's task is
+                evaluated (``fleet.positions`` for the task now; other points
+                for finite differences).
+            fleet: the fleet's state at the start of the step: what the task
+                refers to and holds while a vessel acts (the other vessels'
+                positions and velocities, the formation centre, the time for
+                moving obstacles).
+
+        Returns:
+            ``sigma``, ``J``, ``sigma_d`` and activity of the :attr:`n_instances`
+            instances, in :meth:`labels` order.
+
+        Raises:
+            NotImplementedError: if the behaviour does not give its task function.
+        """
+        raise NotImplementedError(f"behaviour {self.kind!r} ({type(self).__qualname__}) gives no "
+                                  "task_function")
 
 
 def behaviour_of(data: Any) -> type[Task]:

@@ -47,10 +47,11 @@ from musv.nsb.stack import (
     VX,
     VY,
 )
-from musv.tasks.base import ROWS, Limits, Task, task_velocity
+from musv.tasks.base import ROWS, Limits, Task, TaskFunction, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
 if TYPE_CHECKING:
+    from musv.fleet import FleetState
     from musv.scenario.schema import Scenario
 
 
@@ -170,3 +171,14 @@ class CooperativeFormation(Task):
             offsets[b] = task.offsets
             gains[b] = (task.gain_law.code, task.gain_law.parameter)
         return FormationData(offsets=offsets, gains=gains, centre=np.zeros((len(tasks), 2)))
+
+    def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
+        """Eq. 15 in NumPy: ``sigma = delta_f = p - c`` with the centre ``c`` the mean of
+        ``fleet.positions`` (held), ``sigma_d = delta_f,d``, ``J = I``; one instance."""
+        p = np.asarray(positions, dtype=float)
+        n = len(p)
+        centre = formation_centre(np.asarray(fleet.positions, dtype=float))
+        return TaskFunction(sigma=(p - centre)[:, None, :],
+                            jacobian=np.broadcast_to(np.eye(2), (n, 1, 2, 2)).copy(),
+                            desired=np.asarray(self.offsets, dtype=float)[:, None, :].copy(),
+                            active=np.ones((n, 1), dtype=bool))

@@ -47,10 +47,11 @@ from musv.nsb.stack import (
     VX,
     VY,
 )
-from musv.tasks.base import ROWS, Limits, Task, task_velocity
+from musv.tasks.base import ROWS, Limits, Task, TaskFunction, task_velocity
 from musv.tasks.gains import CONSTANT, GainLaw, SoftSaturationGain, gain_value, method_gain
 
 if TYPE_CHECKING:
+    from musv.fleet import FleetState
     from musv.scenario.schema import Scenario
 
 
@@ -153,3 +154,15 @@ class TargetReaching(Task):
             goals[b] = task.goals
             gains[b] = (task.gain_law.code, task.gain_law.parameter)
         return TargetData(goals=goals, gains=gains)
+
+    def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
+        """Eq. 11 in NumPy: ``sigma = D_c = |p_t - p|``, ``sigma_d = 0``,
+        ``J = -(p_t - p)^T / D_c`` (the zero row on the goal itself); one instance."""
+        p = np.asarray(positions, dtype=float)
+        to_goal = np.asarray(self.goals, dtype=float) - p
+        dist = np.sqrt(np.sum(to_goal * to_goal, axis=1))
+        jac = np.zeros((len(p), 1, 1, 2))
+        far = dist > TINY
+        jac[far, 0, 0] = -to_goal[far] / dist[far, None]
+        return TaskFunction(sigma=dist[:, None, None], jacobian=jac, desired=np.zeros((len(p), 1, 1)),
+                            active=np.ones((len(p), 1), dtype=bool))
