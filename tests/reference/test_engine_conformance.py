@@ -171,11 +171,6 @@ def test_reference_bound_at_avoidance_onset_is_exact():
     check_close("reference velocity", ref.velocity[1], exact, 1e-15)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "musv.nsb.speed_bound.bound_factor: once the running sum is at v_max to rounding (an ANSB "
-    "avoidance at onset, eq. 13), the root sqrt(v_max^2 - |S|^2) / |c| of the next level turns "
-    "the rounding of |S|^2 into about 1e-8 v_max of lower-priority motion (here 1.5e-8 m/s of "
-    "target reaching) where exact arithmetic gives none"))
 def test_bound_at_avoidance_onset_is_exact():
     scenario, fleet, exact = _onset_case()
     g = Guidance.from_scenario(scenario)

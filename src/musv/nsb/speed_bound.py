@@ -8,8 +8,10 @@ here, level by level from the top: each contribution ``c_k`` is added whole
 while the running sum stays within ``v_max``; the first contribution that would
 break the bound is scaled by the largest ``s_k`` in ``[0, 1]`` that keeps
 ``|sum| <= v_max``, and every level below it is dropped for that step
-(``s = 0``). Higher-priority motion is never reduced to make room for a lower
-one, and the direction of the highest-priority contribution is never changed.
+(``s = 0``), as is every level below a sum that reaches ``v_max`` (to
+rounding, :data:`AT_BOUND`). Higher-priority motion is never reduced to make
+room for a lower one, and the direction of the highest-priority contribution
+is never changed.
 
 :func:`bound_factor` is one level's factor on scalars, compiled (the guidance
 engine calls it per vessel and level); :func:`bound_levels` bounds one
@@ -24,6 +26,20 @@ import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import FloatArray
+
+
+#: A running sum this close to ``v_max`` (relative, on the squares) is at the bound: the
+#: levels below it get nothing. Exact arithmetic puts an ANSB avoidance at its onset
+#: (eq. 13) exactly at ``v_max``; its rounding, a few units in the last place, would
+#: otherwise leave the next level a root ``sqrt(v_max^2 - |t|^2) / |b|`` of about
+#: 1e-8 v_max (the square root of the rounding). 64 units of 2^-52.
+AT_BOUND = 64.0 * 2.0**-52
+
+
+@kernel(inline="always")
+def at_bound(tx: float, ty: float, v_max: float) -> bool:
+    """Whether the running sum ``t`` is at ``v_max`` to rounding (:data:`AT_BOUND`)."""
+    return tx * tx + ty * ty >= v_max * v_max * (1.0 - AT_BOUND)
 
 
 @kernel(inline="always")
@@ -70,7 +86,7 @@ def bound_levels(contrib: np.ndarray, n_levels: int, v_max: float,
         scale[k] = s
         tx += s * contrib[k, 0]
         ty += s * contrib[k, 1]
-        open_ = open_ and s >= 1.0
+        open_ = open_ and s >= 1.0 and not at_bound(tx, ty, v_max)
     return tx, ty
 
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from musv.compiled import kernel
 from musv.nsb.fusion import WEIGHTED, project_step
-from musv.nsb.speed_bound import bound_factor
+from musv.nsb.speed_bound import at_bound, bound_factor
 
 #: Vessels planned together (see the module docstring).
 BLOCK = 256
@@ -58,7 +58,8 @@ def stack_level(p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, v_max, j00, j0
     The level adds ``c = P v`` (eq. 4, :mod:`musv.nsb.fusion`) to the plain
     sum ``u``, and ``s c`` to the bounded sum ``s``, with ``s`` from
     :func:`musv.nsb.speed_bound.bound_factor` while the bound is ``open_``
-    (0 once a level above was cut); ``whole`` stays 1 while ``u`` is within
+    (0 once a level above was cut, or the bounded sum reached ``v_max``:
+    :func:`musv.nsb.speed_bound.at_bound`); ``whole`` stays 1 while ``u`` is within
     ``v_max`` (then the bounded plan is ``u`` itself, the bound's exact fast
     path); ``P`` moves below the level. Flags are 1.0 or 0.0. Scalars in and
     out, so that a loop over vessels calling it vectorises.
@@ -72,7 +73,7 @@ def stack_level(p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, v_max, j00, j0
     whole = 1.0 if (whole != 0.0 and ux * ux + uy * uy <= v_max * v_max) else 0.0
     s = bound_factor(sx, sy, cx, cy, v_max) if open_ != 0.0 else 0.0
     sx, sy = sx + s * cx, sy + s * cy
-    open_ = 1.0 if s >= 1.0 else 0.0
+    open_ = 1.0 if (s >= 1.0 and not at_bound(sx, sy, v_max)) else 0.0
     if projection != WEIGHTED:
         p00, p01, p10, p11 = project_step(p00, p01, p10, p11, j00, j01, j10, j11, projection)
     return p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, cx, cy, s
