@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from helpers import make_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st

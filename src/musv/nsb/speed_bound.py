@@ -27,7 +27,6 @@ import numpy as np
 from musv.compiled import kernel
 from musv.geometry import FloatArray
 
-
 #: A running sum this close to ``v_max`` (relative, on the squares) is at the bound: the
 #: levels below it get nothing. Exact arithmetic puts an ANSB avoidance at its onset
 #: (eq. 13) exactly at ``v_max``; its rounding, a few units in the last place, would
