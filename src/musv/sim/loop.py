@@ -328,11 +328,10 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
     dt = course.dt
     nomoto = vessels.model == Model.NOMOTO
     logging = record.time.shape[0] > 0
-    levels = diag.task.shape[2]
     work = scratch(stack.max_levels, stack.max_neighbours)
     yaw = np.zeros(n)
     x, u, arrived, previous = sailing.x, sailing.u, sailing.arrived, sailing.previous
-    floats, ints, arrival = summary.floats[b], summary.ints[b], summary.arrival[b]
+    floats, ints = summary.floats[b], summary.ints[b]
     status = Status.RUNNING
     k = sailing.step[b]
     while k < end:
@@ -380,8 +379,7 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
                 ex, ey = cx - course.waypoint[b, 0], cy - course.waypoint[b, 1]
                 leg_done = math.sqrt(ex * ex + ey * ey) <= course.leg_radius
         # 4. Arrivals and the sample's metrics (as musv.metrics reads the log).
-        _sample(b, k, t, pos, out.speed, world, stack.v_max, course, arrived, previous, floats, ints, arrival,
-                summary.speed_tol)
+        _sample(b, k, t, planner, course, sailing, summary)
         all_in = True
         for i in range(n):
             all_in = all_in and arrived[b, i]
@@ -409,8 +407,7 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
                 u[b, i, 0], u[b, i, 1] = wrap_one(heading_ref), max(speed_ref, 0.0)
         # 6. The log row.
         if logging:
-            _log_row(record, k, t, pos[b], out, b, heading_plan[b], diag, levels, arrived[b], head[b], spd[b],
-                     yaw, u[b], world)
+            _log_row(record, b, t, planner, sailing, yaw)
         if all_in:
             floats[SAILING] = t
             status = Status.ARRIVED
@@ -441,8 +438,16 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
 
 
 @kernel(inline="always")
-def _sample(b, k, t, pos, speed, world, v_max, course, arrived, previous, floats, ints, arrival, speed_tol):
-    """The sample at step ``k``: arrivals, the largest speed, formation error and clearances."""
+def _sample(b, k, t, planner, course, sailing, summary):
+    """Fleet ``b``'s sample at step ``k`` (time ``t``), into its summary.
+
+    Arrivals, the largest speed, the formation error and the clearances.
+    """
+    world = planner.world
+    pos, speed, v_max = world.pos, planner.out.speed, planner.stack.v_max
+    arrived, previous = sailing.arrived, sailing.previous
+    floats, ints, arrival = summary.floats[b], summary.ints[b], summary.arrival[b]
+    speed_tol = summary.speed_tol
     n, m = pos.shape[1], world.shapes.shape[0]
     dt = course.dt
     cx, cy = 0.0, 0.0
@@ -490,8 +495,12 @@ def _sample(b, k, t, pos, speed, world, v_max, course, arrived, previous, floats
 
 
 @kernel(inline="always")
-def _log_row(record, k, t, pos, out, b, heading, diag, levels, arrived, head, spd, yaw, u, world):
-    """Row ``record.rows[0]`` of the chunk's log: step ``k`` of fleet ``b``."""
+def _log_row(record, b, t, planner, sailing, yaw):
+    """Row ``record.rows[0]`` of the chunk's log: fleet ``b`` at time ``t`` (yaw rates ``yaw``)."""
+    world, out, diag = planner.world, planner.out, planner.diag
+    pos, head, spd = world.pos[b], world.head[b], world.spd[b]
+    heading, arrived, u = planner.memory_a.heading[b], sailing.arrived[b], sailing.u[b]
+    levels = diag.task.shape[2]
     r = record.rows[0]
     n, m = pos.shape[0], world.shapes.shape[0]
     record.time[r] = t
