@@ -124,6 +124,7 @@ class Guidance:
                    waypoints=scenario.waypoints(), arrival_radii=np.array(radii))
 
     def __post_init__(self) -> None:
+        """Pack each leg for the engine (a batch of one fleet) and give it a planner."""
         # The engine's packed form of each leg (a batch of one fleet), and its
         # planner, which keeps its buffers and compiled entry between calls.
         batches = tuple(
@@ -226,8 +227,10 @@ _FLOAT, _INT = np.dtype(np.float64), np.dtype(np.int64)
 
 
 def _as(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """``values`` as a C-contiguous array of ``dtype``, copied only if it must be (the
-    engine's compiled entry takes one type for each)."""
+    """``values`` as a C-contiguous array of ``dtype``, copied only if it must be.
+
+    The engine's compiled entry takes one type for each argument.
+    """
     if (type(values) is np.ndarray and (values.dtype is dtype or values.dtype == dtype)
             and values.flags.carray):
         return values

@@ -137,10 +137,16 @@ def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray
 
     Args:
         pos: (N, 2) [m] one fleet's positions.
-        shapes, circles, poly, poly_index: the fleet's obstacles
-            (:func:`musv.obstacles.pack_obstacles`).
-        cell, start, order, frame: the fleet's grid.
-        cand, n_cand: (N, C) and (N,) outputs.
+        shapes: (M,) the obstacles' shape codes (:func:`musv.obstacles.pack_obstacles`).
+        circles: (M, 4) ``(cx, cy, radius, safe distance)`` [m].
+        poly: (V, 2) [m] every polygon's outline.
+        poly_index: (M + 1,) obstacle ``k``'s outline is ``poly[poly_index[k]:poly_index[k + 1]]``.
+        cell: the grid's cell side [m].
+        start: (T + 1,) the grid's bucket starts (:func:`build_grid`).
+        order: (N,) the grid's vessels, bucket by bucket.
+        frame: (5,) the grid's frame.
+        cand: (N, C) output: each vessel's candidate obstacles.
+        n_cand: (N,) output: how many of ``cand`` each vessel has (-1: check every obstacle).
     """
     n, m, c_max = pos.shape[0], shapes.shape[0], cand.shape[1]
     mask = start.shape[0] - 2

@@ -185,9 +185,12 @@ class Batch:
         return self._pack_obstacles(0.0)
 
     def obstacles_at(self, t: float | FloatArray) -> tuple[np.ndarray, ...]:
-        """``(shapes, circles, velocities, poly, index)`` of every fleet at time ``t`` (see
-        :func:`musv.obstacles.pack_obstacles`), stacked over the batch: the world's obstacles
-        (:class:`musv.engine.groups.World`). Fixed obstacles are packed once."""
+        """``(shapes, circles, velocities, poly, index)`` of every fleet at time ``t`` [s].
+
+        Packed by :func:`musv.obstacles.pack_obstacles` and stacked over the
+        batch: the world's obstacles (:class:`musv.engine.groups.World`).
+        Fixed obstacles are packed once.
+        """
         if not self.moving_obstacles:
             return self._still_obstacles
         return self._pack_obstacles(t)
@@ -246,6 +249,7 @@ class Workspace:
     """
 
     def __init__(self, batch: Batch) -> None:
+        """Allocate the grid, the outputs and the two memories for ``batch``'s shapes."""
         b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
         self.grid = Grid(start=np.zeros((b, size + 1), dtype=np.uint32),
@@ -265,9 +269,11 @@ class Workspace:
         self._entries: dict[Any, Any] = {}
 
     def entry(self, function: Any, memory: Memory, *args: Any) -> Any:
-        """``function`` (a compiled planner function), or its compiled entry once the
-        dispatcher has typed a call with ``args``: for a call that reads one of this
-        workspace's :attr:`memories`, without diagnostics.
+        """``function`` (a compiled planner function), or its compiled entry for ``args``.
+
+        The compiled entry, typed once by the dispatcher from ``args``, serves a
+        call that reads one of this workspace's :attr:`memories`, without
+        diagnostics; any other call gets ``function`` itself.
 
         A call through the dispatcher types every argument anew, and typing the
         named groups (a stack's tuple of behaviours above all) costs tens of
@@ -321,6 +327,7 @@ class FleetPlanner:
     """
 
     def __init__(self, batch: Batch) -> None:
+        """Take ``batch`` (one fleet: ``n_batch`` must be 1) and allocate its buffers."""
         if batch.n_batch != 1:
             raise ValueError(f"a FleetPlanner plans one fleet, the batch has {batch.n_batch}")
         self.batch = batch
@@ -330,10 +337,21 @@ class FleetPlanner:
 
     def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
                  memory: Memory, diagnostics: bool = False) -> tuple[Output, Memory, Diagnostics | None]:
-        """Plan the fleet (positions (1, N, 2) [m], headings and speeds (1, N)) with ``memory``
-        ((1, N) and (1, N, K) arrays); returns the plan, the new memory and, if asked, the
-        dense record, all fresh arrays. The new memory's slots that no instance uses read
-        -1 (and NaN onsets)."""
+        """Plan the fleet for this instant; every array returned is fresh.
+
+        The new memory's slots that no instance uses read -1 (and NaN onsets).
+
+        Args:
+            positions: (1, N, 2) [m].
+            headings: (1, N) [rad].
+            speeds: (1, N) [m/s].
+            time: [s] (moving obstacles).
+            memory: (1, N) and (1, N, K) arrays, from the previous step.
+            diagnostics: also return the dense record of every level.
+
+        Returns:
+            The plan, the new memory and the dense record (None unless asked).
+        """
         batch, ws = self.batch, self.workspace
         w = world(batch, positions, headings, speeds, batch.obstacles_at(time))
         if diagnostics:
@@ -372,8 +390,9 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
 
     Args:
         batch: the fleets' stacks.
-        positions: (B, N, 2) [m]; headings, speeds: (B, N) [rad, m/s] (the
-            speeds and headings feed the moving-vessel compensation).
+        positions: (B, N, 2) [m].
+        headings: (B, N) [rad] (feeds the moving-vessel compensation).
+        speeds: (B, N) [m/s] (feeds the moving-vessel compensation).
         time: [s], one for all or (B,) (moving obstacles).
         memory: from :meth:`Batch.initial_memory` or the previous step.
         diagnostics: also return every dense level's velocity, contribution,
@@ -410,24 +429,35 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
 
 
 def threads_for(n_vessels: int) -> int:
-    """Threads to plan ``n_vessels`` (fleets x vessels) with: one for a small batch, else
-    Numba's thread count (``NUMBA_NUM_THREADS``, every core by default)."""
+    """Threads to plan ``n_vessels`` (fleets x vessels) with.
+
+    One for a small batch, else Numba's thread count (``NUMBA_NUM_THREADS``,
+    every core by default).
+    """
     return 1 if n_vessels <= PARALLEL_ABOVE else thread_count()
 
 
 def thread_count() -> int:
-    """Threads for a large batch: ``numba.set_num_threads``'s setting once Numba's threading
-    layer is running (setting it starts the layer), else ``NUMBA_NUM_THREADS`` (every core
-    by default), read without starting the layer (which ``numba.get_num_threads`` would:
-    a process that never plans a large batch stays free to fork)."""
+    """Threads for a large batch.
+
+    ``numba.set_num_threads``'s setting once Numba's threading layer is
+    running (setting it starts the layer), else ``NUMBA_NUM_THREADS`` (every
+    core by default), read without starting the layer (which
+    ``numba.get_num_threads`` would: a process that never plans a large batch
+    stays free to fork).
+    """
     if getattr(numba_parallel, "_is_initialized", False):
         return max(1, numba.get_num_threads())
     return max(1, int(vars(numba.config)["NUMBA_NUM_THREADS"]))
 
 
 def in_threads(threads: int, share: Any, *args: Any) -> None:
-    """``share(t, threads, *args)`` for ``t`` in ``0 .. threads - 1``, each in a thread of its
-    own (the compiled shares release the GIL); the calling thread runs the first."""
+    """``share(t, threads, *args)`` for ``t`` in ``0 .. threads - 1``, each in its own thread.
+
+    The compiled shares release the GIL; the calling thread runs the first.
+    The first error raised in any thread is raised again here once all have
+    finished.
+    """
     if threads == 1:
         share(0, 1, *args)
         return
@@ -456,8 +486,10 @@ def _kinds(arrays: tuple[np.ndarray, ...]) -> tuple:
 
 
 def _contiguous(values: FloatArray, shape: tuple[int, ...]) -> np.ndarray:
-    """``values`` as an aligned, writeable, C-contiguous float array of ``shape``, copied only
-    if it must be: the compiled planner's one type for it."""
+    """``values`` as an aligned, writeable, C-contiguous float array of ``shape``.
+
+    Copied only if it must be: the compiled planner's one type for it.
+    """
     if (type(values) is np.ndarray and (values.dtype is _FLOAT or values.dtype == _FLOAT)
             and values.shape == shape and values.flags.carray):
         return values

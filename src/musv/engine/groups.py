@@ -74,8 +74,11 @@ class Memory(NamedTuple):
 
     @classmethod
     def initial(cls, batch: Any, headings: np.ndarray) -> Memory:
-        """Nothing active yet; headings as the fleets' own (B, N) for ``batch``
-        (a :class:`musv.engine.batch.Batch`)."""
+        """Nothing active yet; headings as the fleets' own (B, N) [rad].
+
+        Shaped for ``batch`` (a :class:`musv.engine.batch.Batch`): every
+        slot's instance -1 and its onset NaN.
+        """
         b, n, k = batch.n_batch, batch.n_vessels, batch.slots
         return cls(heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float),
                    instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan))
@@ -157,8 +160,9 @@ class Stack(NamedTuple):
 
 
 class Block(NamedTuple):
-    """What a behaviour's ``level`` sees of the block of vessels being planned
-    (:mod:`musv.nsb.stack`): built by the engine for each block.
+    """What a behaviour's ``level`` sees of the block of vessels being planned.
+
+    Built by the engine for each block (:mod:`musv.nsb.stack`).
 
     Attributes:
         w: the block's vessels (at most BLOCK).

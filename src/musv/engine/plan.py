@@ -158,9 +158,12 @@ def prepare(behaviours, b, world):
 
 
 def _unrolled(name: str, arguments: str, first: str, body: str, last: str, behaviours: Any) -> Any:
-    """The function ``name(behaviours, <arguments>)``: the line ``first``, then ``body``
-    once for each of the behaviours (``{k}`` its number; ``f{k}`` its compiled ``name``,
-    found by the type of its ``Data``), then the line ``last``."""
+    """The function ``name(behaviours, <arguments>)``, unrolled over the behaviours.
+
+    Its lines: ``first``, then ``body`` once for each of the behaviours
+    (``{k}`` its number; ``f{k}`` its compiled ``name``, found by the type of
+    its ``Data``), then ``last``.
+    """
     lines = [f"def {name}(behaviours, {arguments}):", f"    {first}"]
     lines += [f"    {body.format(k=k)}" for k in range(len(behaviours))]
     lines.append(f"    {last}")
@@ -266,9 +269,12 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
 
 @kernel(inline="always")
 def prepare_fleet(b, world, stack, grid):
-    """Per-fleet work before fleet ``b``'s vessels are planned: the neighbour grid and each
-    vessel's candidate obstacles (every obstacle without a grid), then each behaviour's own
-    ``prepare`` (the formation centre, say)."""
+    """Per-fleet work before fleet ``b``'s vessels are planned.
+
+    The neighbour grid and each vessel's candidate obstacles (every obstacle
+    without a grid), then each behaviour's own ``prepare`` (the formation
+    centre, say).
+    """
     behaviours = stack.behaviours
     r = reach(behaviours, b)
     if grid.start.shape[1] > 2 and r > 0.0:
@@ -306,9 +312,12 @@ def scratch(n_levels: int, max_neighbours: int) -> tuple:
 
 @kernel(nogil=True)
 def plan_share(first, stride, chunks, world, stack, grid, memory_in, memory_out, out, diag):
-    """One thread's share of a batch: chunks ``first, first + stride, ...`` of ``chunks``
-    equal runs of the batch's vessels (:func:`plan_range`). Run by several threads at
-    once (:func:`musv.engine.batch.plan`), each on its own share, without the GIL."""
+    """One thread's share of a batch: chunks ``first, first + stride, ...``.
+
+    The batch's vessels are cut into ``chunks`` equal runs (:func:`plan_range`).
+    Run by several threads at once (:func:`musv.engine.batch.plan`), each on its
+    own share, without the GIL.
+    """
     total = world.pos.shape[0] * world.pos.shape[1]
     work = scratch(stack.max_levels, stack.max_neighbours)
     for c in range(first, chunks, stride):
@@ -337,11 +346,10 @@ def plan_batch_serial(world, stack, grid, memory_in, memory_out, out, diag):
 
 @kernel
 def plan_fleet(world, stack, grid, memory_in, diag):
-    """One fleet's step (a batch of one) into fresh arrays: the fields of the
-    :class:`~musv.engine.groups.Output` and then of the new
-    :class:`~musv.engine.groups.Memory`, as one flat tuple.
+    """One fleet's step (a batch of one) into fresh arrays, as one flat tuple.
 
-    The path of :class:`musv.guidance.Guidance`: what it returns is the
+    The fields of the :class:`~musv.engine.groups.Output` and then of the new
+    :class:`~musv.engine.groups.Memory`. The path of :class:`musv.guidance.Guidance`: what it returns is the
     caller's to keep. The new memory's slots that no instance uses read -1
     (and NaN onsets). A flat tuple of arrays, not the named groups: Numba
     builds a named tuple for Python by unpickling its class at every call.

@@ -67,8 +67,14 @@ def project_step(p00: float, p01: float, p10: float, p11: float, a: float, b: fl
     """The projector below a level, from the one above it (``P_{k-1}``) and its Jacobian ``J_k``.
 
     Args:
-        p00, p01, p10, p11: ``P_{k-1}``, row-major (``I`` above the first level).
-        a, b, c, d: ``J_k``, row-major (a rank-1 task's second row is zero).
+        p00: ``P_{k-1}[0, 0]`` (``P_{k-1}`` is ``I`` above the first level).
+        p01: ``P_{k-1}[0, 1]``.
+        p10: ``P_{k-1}[1, 0]``.
+        p11: ``P_{k-1}[1, 1]``.
+        a: ``J_k[0, 0]``.
+        b: ``J_k[0, 1]``.
+        c: ``J_k[1, 0]`` (0 for a rank-1 task).
+        d: ``J_k[1, 1]`` (0 for a rank-1 task).
         projection: :data:`SUCCESSIVE` or :data:`AUGMENTED`.
 
     Returns:

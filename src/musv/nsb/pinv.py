@@ -149,6 +149,7 @@ def null_projector(jac: FloatArray, tol: float = RANK_TOL) -> FloatArray:
 
     Args:
         jac: (..., m, 2) matrices, ``m`` in (1, 2).
+        tol: singular values ``<= tol`` count as zero.
 
     Returns:
         (..., 2, 2) projectors: symmetric, idempotent, ``J N = 0``.

@@ -43,8 +43,10 @@ def at_bound(tx: float, ty: float, v_max: float) -> bool:
 
 @kernel(inline="always")
 def bound_factor(tx: float, ty: float, bx: float, by: float, v_max: float) -> float:
-    """The largest ``s`` in ``[0, 1]`` with ``|t + s b| <= v_max``, for a running sum ``t``
-    already within ``v_max`` and the next contribution ``b``."""
+    """The largest ``s`` in ``[0, 1]`` with ``|t + s b| <= v_max`` [m/s].
+
+    For a running sum ``t`` already within ``v_max`` and the next contribution ``b``.
+    """
     bb = bx * bx + by * by
     if bb <= 0.0:
         return 1.0

@@ -113,8 +113,9 @@ def closing_speed(ux: float, uy: float, vx: float, vy: float) -> float:
 
 
 class AvoidanceData(NamedTuple):
-    """What the compiled collision avoidance reads, for B fleets (the obstacles themselves
-    are the world's, :class:`musv.engine.groups.World`).
+    """What the compiled collision avoidance reads, for B fleets.
+
+    The obstacles themselves are the world's (:class:`musv.engine.groups.World`).
 
     Attributes:
         gains: (B, 2) the gain law ``(code, parameter)`` (:func:`musv.tasks.gains.gain_value`).
@@ -133,10 +134,10 @@ class AvoidanceData(NamedTuple):
 
 @kernel
 def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
-    """The other vessels within the safe distance of each of the first ``w`` vessels of a
-    block (eq. 14), by ascending number, at most K of them (the lowest numbers).
+    """The other vessels within the safe distance of each of the block's first ``w`` vessels.
 
-    A dense loop for a small fleet, the grid (:mod:`musv.neighbours`) for a
+    Distances of eq. 14, by ascending number, at most K of them (the lowest
+    numbers). A dense loop for a small fleet, the grid (:mod:`musv.neighbours`) for a
     large one. Writes the block's neighbour lists ``near``: (BLOCK, K) their
     numbers, their distances, (BLOCK, K, 2) the Jacobian rows and (BLOCK,)
     how many; adds those left out to the block's LEFT_OUT row. Its own pass
@@ -424,12 +425,14 @@ class CollisionAvoidance(Task):
     compensate_vessel_motion: bool = True
 
     def __post_init__(self) -> None:
+        """Refuse an inter-vessel rule not in :data:`INTER_VESSEL_RULES`."""
         if self.rule not in INTER_VESSEL_RULES:
             raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, "
                              f"got {self.rule!r}")
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
+        """Avoid ``scenario``'s obstacles and vessels with its method's gain law (eq. 13 for ANSB)."""
         return cls(
             obstacles=tuple(scenario.obstacles),
             vessel_safe_distance=params.vessel_safe_distance_m,
@@ -451,23 +454,30 @@ class CollisionAvoidance(Task):
 
     @property
     def n_instances(self) -> int:
+        """M + N: one instance per obstacle, then one per vessel (the vessel itself never acts)."""
         return self.n_obstacles + self.n_vessels
 
     def max_levels(self, limits: Limits) -> int:
+        """At most ``limits.max_obstacles`` obstacles and ``limits.max_neighbours`` vessels at once."""
         return min(limits.max_obstacles, self.n_obstacles) + min(limits.max_neighbours, self.n_vessels)
 
     def n_slots(self, limits: Limits) -> int:
+        """One slot per instance that may act at once: its number and onset error ``d - D_a0`` [m]."""
         return limits.max_obstacles + limits.max_neighbours
 
     @classmethod
     def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> AvoidanceData:
+        """Zero gains and safe distances for B fleets without collision avoidance."""
         return AvoidanceData(gains=np.zeros((n_batch, 2)), vessel_safe=np.zeros(n_batch), rule=LOGICAL,
                              compensate=False, max_obstacles=int(limits.max_obstacles))
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> AvoidanceData:
-        """The ``Data`` of B fleets' avoidance; every fleet must have the same inter-vessel
-        rule and motion compensation, and ``n_vessels`` vessels."""
+        """The ``Data`` of B fleets' avoidance.
+
+        Every fleet must have the same inter-vessel rule and motion
+        compensation, and ``n_vessels`` vessels.
+        """
         gains = np.zeros((len(tasks), 2))
         safe = np.zeros(len(tasks))
         rules = set()
@@ -488,6 +498,7 @@ class CollisionAvoidance(Task):
                              compensate=bool(compensate), max_obstacles=int(limits.max_obstacles))
 
     def labels(self) -> tuple[str, ...]:
+        """``avoid_obstacle_1 ...`` in scenario order, then ``avoid_usv_1 ...`` by vessel number."""
         obstacles = tuple(f"avoid_obstacle_{k + 1}" for k in range(self.n_obstacles))
         return obstacles + tuple(f"avoid_usv_{j + 1}" for j in range(self.n_vessels))
 

@@ -1,10 +1,10 @@
-"""The behaviour interface (section III, eq. 8): what one module declares to add a behaviour.
+r"""The behaviour interface (section III, eq. 8): what one module declares to add a behaviour.
 
 A behaviour is a *task*: a function ``sigma(p)`` of the vessel's position with
 Jacobian ``J = d sigma / d p``, a desired value ``sigma_d`` and a gain law.
 Its velocity is eq. 8,
 
-.. math:: v = J^{+} \\lambda (\\sigma_d - \\sigma),
+.. math:: v = J^{+} \lambda (\sigma_d - \sigma),
 
 and, because ``sigma_dot = J v``, following ``v`` drives the task error to zero
 at rate ``lambda``. :func:`task_velocity` is eq. 8 for one vessel and one task
@@ -92,8 +92,12 @@ def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1:
     """Eq. 8 for one task instance: ``v = J^+ (lambda (sigma_d - sigma) + f)``.
 
     Args:
-        j00, j01, j10, j11: the Jacobian, row-major (a rank-1 task's second row is 0).
-        e0, e1: the error ``sigma_d - sigma`` (``e1 = 0`` for a scalar task).
+        j00: ``J[0, 0]``.
+        j01: ``J[0, 1]``.
+        j10: ``J[1, 0]`` (0 for a rank-1 task).
+        j11: ``J[1, 1]`` (0 for a rank-1 task).
+        e0: the error ``sigma_d - sigma``, first component.
+        e1: its second component (0 for a scalar task).
         gain: ``lambda`` [1/s].
         feedforward: a scalar task's rate that cancels its reference's own
             motion (a closing obstacle, :mod:`musv.tasks.avoidance`), 0 if none.
@@ -186,6 +190,11 @@ class Task(ABC):
     gain_law: GainLaw
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Register a behaviour that names its ``kind``, by kind and by ``Data`` class.
+
+        Raises:
+            TypeError: if another class already registered that kind.
+        """
         super().__init_subclass__(**kwargs)
         kind = cls.__dict__.get("kind")
         if kind is not None:

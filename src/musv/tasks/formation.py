@@ -99,8 +99,10 @@ def formation_prepare(data, b, world):
 
 @kernel
 def formation_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
-    """Eqs. 15-17 for the vessels of a block: ``sigma = p_i - c``, ``sigma_d = delta_f,d``,
-    ``J = I``; ``(J, v)`` into the block's rows (one instance per vessel)."""
+    """Eqs. 15-17 for the vessels of a block, ``(J, v)`` into the block's rows.
+
+    ``sigma = p_i - c``, ``sigma_d = delta_f,d``, ``J = I``; one instance per vessel.
+    """
     state = block.state
     index = block.index_rows
     w = block.w
@@ -152,17 +154,20 @@ class CooperativeFormation(Task):
     def from_scenario(
         cls, scenario: Scenario, params: CooperativeFormation.Params
     ) -> CooperativeFormation:
+        """The scenario's slot offsets, with its method's gain law (eq. 16 for ANSB)."""
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.threshold_m))
         return cls(offsets=scenario.slot_offsets(), gain_law=law)
 
     @classmethod
     def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> FormationData:
+        """Zero offsets, gains and centres for B fleets without the formation task."""
         return FormationData(offsets=np.zeros((n_batch, n_vessels, 2)), gains=np.zeros((n_batch, 2)),
                              centre=np.zeros((n_batch, 2)))
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> FormationData:
+        """Each fleet's slot offsets [m] and gain law; the centres are filled in by ``prepare``."""
         offsets = np.zeros((len(tasks), n_vessels, 2))
         gains = np.zeros((len(tasks), 2))
         for b, task in enumerate(tasks):
@@ -173,8 +178,10 @@ class CooperativeFormation(Task):
         return FormationData(offsets=offsets, gains=gains, centre=np.zeros((len(tasks), 2)))
 
     def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
-        """Eq. 15 in NumPy: ``sigma = delta_f = p - c`` with the centre ``c`` the mean of
-        ``fleet.positions`` (held), ``sigma_d = delta_f,d``, ``J = I``; one instance."""
+        """Eq. 15 in NumPy: ``sigma = delta_f = p - c``, ``sigma_d = delta_f,d``, ``J = I``.
+
+        The centre ``c`` is the mean of ``fleet.positions`` (held); one instance.
+        """
         p = np.asarray(positions, dtype=float)
         n = len(p)
         centre = formation_centre(np.asarray(fleet.positions, dtype=float))

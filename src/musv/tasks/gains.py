@@ -39,8 +39,10 @@ def gain_value(code: int, parameter: float, error: float, onset_error: float,
     """``lambda`` [1/s] of one task instance under law ``code``.
 
     Args:
-        code: :data:`CONSTANT` (``parameter`` is the gain), :data:`SOFT_SATURATION`
-            (``parameter`` is the radius ``r`` of eqs. 10 and 16) or :data:`ONSET` (eq. 13).
+        code: :data:`CONSTANT`, :data:`SOFT_SATURATION` (eqs. 10 and 16) or
+            :data:`ONSET` (eq. 13).
+        parameter: the gain [1/s] (CONSTANT), the radius ``r`` [m] (SOFT_SATURATION)
+            or unused (ONSET).
         error: current error norm ``e = |sigma_d - sigma|``.
         onset_error: ``e0``, the error norm when the instance became active (NaN: now).
         v_max: [m/s] the vessel's maximum speed.
@@ -70,8 +72,10 @@ class GainLaw(ABC):
 
     @property
     def bounds_speed(self) -> bool:
-        """Whether the law promises ``lambda e <= v_max`` (the ANSB laws do); a task
-        adding a feed-forward rate then caps its total rate at ``v_max``."""
+        """Whether the law promises ``lambda e <= v_max`` (the ANSB laws do).
+
+        A task adding a feed-forward rate then caps its total rate at ``v_max``.
+        """
         return self.code != CONSTANT
 
     def __call__(self, error: FloatArray, onset_error: FloatArray, v_max: FloatArray) -> FloatArray:
@@ -95,6 +99,7 @@ class ConstantGain(GainLaw):
 
     @property
     def parameter(self) -> float:
+        """The gain ``lambda`` [1/s]."""
         return self.value
 
 
@@ -112,6 +117,7 @@ class SoftSaturationGain(GainLaw):
 
     @property
     def parameter(self) -> float:
+        """The radius ``r`` [m]."""
         return self.radius
 
 
@@ -135,6 +141,7 @@ class OnsetGain(GainLaw):
 
     @property
     def parameter(self) -> float:
+        """Unused (0): the law needs only the onset error and ``v_max``."""
         return 0.0
 
 

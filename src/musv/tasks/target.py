@@ -86,10 +86,10 @@ class TargetData(NamedTuple):
 
 @kernel
 def target_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
-    """Eqs. 9-11 for the vessels of a block: ``sigma = D_c``, ``sigma_d = 0``, ``J`` the unit
-    row away from the goal; ``(J, v)`` into the block's rows (one instance per vessel).
+    """Eqs. 9-11 for the vessels of a block, ``(J, v)`` into the block's rows.
 
-    The inputs are gathered into the block's rows first, so that the loop that
+    ``sigma = D_c``, ``sigma_d = 0``, ``J`` the unit row away from the goal;
+    one instance per vessel. The inputs are gathered into the block's rows first, so that the loop that
     does the maths reads and writes rows only and compiles to SIMD code.
     """
     state = block.state
@@ -136,16 +136,19 @@ class TargetReaching(Task):
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: TargetReaching.Params) -> TargetReaching:
+        """The scenario's goals, with its method's gain law (eq. 10 for ANSB)."""
         law = method_gain(scenario.guidance.method, params.gain_per_s,
                           SoftSaturationGain(params.regulation_radius_m))
         return cls(goals=scenario.goals(), gain_law=law)
 
     @classmethod
     def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> TargetData:
+        """Zero goals and gains for B fleets without target reaching."""
         return TargetData(goals=np.zeros((n_batch, n_vessels, 2)), gains=np.zeros((n_batch, 2)))
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> TargetData:
+        """Each fleet's goals [m] and gain law ``(code, parameter)``."""
         goals = np.zeros((len(tasks), n_vessels, 2))
         gains = np.zeros((len(tasks), 2))
         for b, task in enumerate(tasks):
@@ -156,8 +159,10 @@ class TargetReaching(Task):
         return TargetData(goals=goals, gains=gains)
 
     def task_function(self, positions: FloatArray, fleet: FleetState) -> TaskFunction:
-        """Eq. 11 in NumPy: ``sigma = D_c = |p_t - p|``, ``sigma_d = 0``,
-        ``J = -(p_t - p)^T / D_c`` (the zero row on the goal itself); one instance."""
+        """Eq. 11 in NumPy: ``sigma = D_c = |p_t - p|``, ``sigma_d = 0``, ``J = -(p_t - p)^T / D_c``.
+
+        ``J`` is the zero row on the goal itself; one instance.
+        """
         p = np.asarray(positions, dtype=float)
         to_goal = np.asarray(self.goals, dtype=float) - p
         dist = np.sqrt(np.sum(to_goal * to_goal, axis=1))

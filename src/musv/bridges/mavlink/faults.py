@@ -38,6 +38,7 @@ class FaultConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        """Check every fault: loss in [0, 1], latency, dead-after time and noise finite and >= 0."""
         if not (math.isfinite(self.loss) and 0.0 <= self.loss <= 1.0):
             raise ValueError(f"loss: expected a probability in [0, 1], got {self.loss}")
         if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
@@ -74,6 +75,7 @@ class FaultInjector:
     counters: FaultCounters = field(default_factory=FaultCounters)
 
     def __post_init__(self) -> None:
+        """Seed the random generator and start with no packet held."""
         self._rng = np.random.default_rng(self.config.seed)
         self._queue: list[tuple[float, int, bytes]] = []
         self._order = 0  # keeps packets due at the same time in the order they were sent

@@ -45,6 +45,7 @@ class GeoOrigin:
     alt_m: float = 0.0
 
     def __post_init__(self) -> None:
+        """Check the origin: latitude in [-85, 85] [deg], longitude in [-180, 180] [deg], altitude finite."""
         if not (math.isfinite(self.lat_deg) and -85.0 <= self.lat_deg <= 85.0):
             raise ValueError(f"origin latitude: expected a value in [-85, 85] deg, got {self.lat_deg}")
         if not (math.isfinite(self.lon_deg) and -180.0 <= self.lon_deg <= 180.0):

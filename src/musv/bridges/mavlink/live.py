@@ -212,7 +212,8 @@ def command_message(dialect: Any, cmd: Command, kind: str, target_system: int, t
             that this module does not import pymavlink.
         cmd: a clamped command.
         kind: ``"velocity"`` or ``"attitude"``.
-        target_system, target_component: the vessel's autopilot.
+        target_system: the vessel's MAVLink system id.
+        target_component: the component id of the vessel's autopilot.
         time_boot_ms: the sender's time [ms].
     """
     boot = int(time_boot_ms) & 0xFFFFFFFF
@@ -296,6 +297,7 @@ class Telemetry:
 
     @property
     def mode_name(self) -> str:
+        """Rover mode's name (``"GUIDED"``, ``"HOLD"`` ...), or ``"mode N"`` for one not in RoverMode."""
         try:
             return rover.RoverMode(self.mode).name
         except ValueError:

@@ -1,7 +1,7 @@
-"""The network loop of ``musv live``: a scenario's guidance on boats that speak MAVLink as
-ArduPilot Rover does.
+"""The network loop of ``musv live``.
 
-The guidance, the telemetry table, staleness and command clamping are in
+It runs a scenario's guidance on boats that speak MAVLink as ArduPilot Rover
+does. The guidance, the telemetry table, staleness and command clamping are in
 :mod:`musv.bridges.mavlink.live` (:class:`~musv.bridges.mavlink.live.Bridge`);
 this module is the loop around it (:func:`run_session`): the links, the
 heartbeats, arming and mode requests, the stop on exit and the session log,
@@ -111,7 +111,8 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
         max_time: end the session after this long [s of session time].
         out: the session's folder: ``log.npz``, ``log.csv`` (rewritten every
             ``save_every`` wall-clock seconds and at the end) and ``events.log``.
-        arm, guided: ask for arming, and for GUIDED at the start and HOLD on exit.
+        arm: ask each vessel to arm at the start.
+        guided: ask for GUIDED at the start and HOLD on exit.
         save_every: [s, wall clock].
 
     Raises:
@@ -155,12 +156,12 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
 
 
 def _warm_up(scenario: Any) -> None:
-    """One guidance step of the scenario as written, before any link opens and the session
-    clock starts.
+    """One guidance step of the scenario as written, before any link opens.
 
-    The first run on a fresh installation compiles the guidance engine (about
-    half a minute; later runs load it from Numba's cache in well under a
-    second). Done here, no boat waits for commands while it compiles.
+    It runs before the session clock starts. The first run on a fresh
+    installation compiles the guidance engine (about half a minute; later runs
+    load it from Numba's cache in well under a second). Done here, no boat
+    waits for commands while it compiles.
     """
     from musv.fleet import FleetState
     from musv.guidance import Guidance
@@ -411,8 +412,10 @@ class _Session:
     # ------------------------------------------------------------ the log
 
     def _save(self, log: Any) -> None:
-        """Write ``log`` into the session's folder, each file replaced whole, so a reader
-        (or a second Ctrl-C) never finds a half-written file."""
+        """Write ``log`` into the session's folder, each file replaced whole.
+
+        So a reader (or a second Ctrl-C) never finds a half-written file.
+        """
         from musv.output.run_folder import save_log
 
         save_log(log, self.out)

@@ -86,6 +86,7 @@ class TelemetryRates:
     vfr_hud_hz: float = 4.0
 
     def __post_init__(self) -> None:
+        """Check that every rate is finite and >= 0 [Hz]."""
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -126,6 +127,7 @@ class VesselSimConfig:
     history: int = 100_000
 
     def __post_init__(self) -> None:
+        """Check the ids, the step, the guided timeout, scalar parameters, the mode and the start."""
         if not 1 <= self.sysid <= 255:
             raise ValueError(f"sysid: expected 1..255, got {self.sysid}")
         if not 0 <= self.compid <= 255:

@@ -1,7 +1,7 @@
-"""Files written by ``musv priority``: the ranked table, the instantaneous table, the graphs.
+r"""Files written by ``musv priority``: the ranked table, the instantaneous table, the graphs.
 
 Everything written is a function of the analysis alone (no dates, no run
-times), with fixed number formats and ``\\n`` line ends, so the same scenario
+times), with fixed number formats and ``\n`` line ends, so the same scenario
 and options give the same bytes.
 
 * ``ranking.md``, ``ranking.csv``: one row per candidate, best first.

@@ -101,8 +101,12 @@ def uniform_in_disc(rng: np.random.Generator, radius: float, n: int) -> np.ndarr
 
 def _impossible(starts: np.ndarray, centres: np.ndarray, radii: np.ndarray,
                 collision_distance: float) -> bool:
-    """A start inside an obstacle (the loader's rule: no start within a radius), or two
-    vessels starting closer than the collision distance: a mission that fails before it begins."""
+    """Whether the mission fails before it begins.
+
+    It does with a start inside an obstacle (the loader's rule: no start
+    within a radius), or two vessels starting closer than the collision
+    distance [m].
+    """
     if centres.size and np.any(np.linalg.norm(starts[:, None] - centres[None], axis=-1) <= radii):
         return True
     i, j = np.triu_indices(len(starts), 1)

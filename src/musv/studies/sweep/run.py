@@ -158,17 +158,17 @@ def run_batch(spec: SweepSpec, batch: Sequence[RunSettings]) -> list[RunResult]:
 
 
 def _worker_version() -> str:
-    """musv's version on a worker (fails there when the worker cannot import musv)."""
+    """The version of musv on a worker (fails there when the worker cannot import musv)."""
     import musv
 
     return musv.__version__
 
 
 def auto_batch(n_runs: int, threads: int, stepped: bool = False) -> int:
-    """Runs per Dask task: about ten tasks per worker thread, at most :data:`MAX_BATCH`
-    (:data:`MAX_STEPPED_BATCH` for runs the compiled batch runner steps together).
+    """Runs per Dask task: about ten tasks per worker thread, at most :data:`MAX_BATCH`.
 
-    A task costs a few milliseconds of scheduling and a simulated run 0.1-2 s,
+    At most :data:`MAX_STEPPED_BATCH` for runs the compiled batch runner steps
+    together (``stepped``). A task costs a few milliseconds of scheduling and a simulated run 0.1-2 s,
     so one run per task is fine for small sweeps; large sweeps batch to keep
     the scheduler's load down, but not so much that an interrupted batch loses
     much work or progress moves in big jumps. A run stepped in a compiled
@@ -180,10 +180,12 @@ def auto_batch(n_runs: int, threads: int, stepped: bool = False) -> int:
 
 
 def stepped_together(spec: SweepSpec, plans: Sequence[RunSettings]) -> bool:
-    """Whether the compiled batch runner steps the sweep's runs together, judged by the first
-    (the runs share the base's model and legs; a swept current may still send some of them
-    to the simulator). Only the batch size follows from it: :func:`execute_runs` sorts
-    every run."""
+    """Whether the compiled batch runner steps the sweep's runs together, judged by the first.
+
+    The runs share the base's model and legs; a swept current may still send
+    some of them to the simulator. Only the batch size follows from it:
+    :func:`execute_runs` sorts every run.
+    """
     try:
         return bool(plans) and not batch_problems(scenario_for(spec, plans[0]))
     except Exception:  # noqa: BLE001 - the run records its error when it runs
@@ -197,13 +199,15 @@ class Progress:
     """``[done/total] runs done`` lines, at most one every ``every`` seconds, and the last.
 
     Args:
-        total: runs in the sweep; ``done``: already in the table.
+        total: runs in the sweep.
+        done: runs already in the table.
         session: runs submitted now (for the time estimate).
         report: where lines go.
         every: seconds between lines.
     """
 
     def __init__(self, total: int, done: int, session: int, report: Report, every: float) -> None:
+        """Start the clock; no line written yet (see the class for the arguments)."""
         self.total, self.done, self.session = total, done, session
         self.finished = self.unsuccessful = 0
         self.report, self.every = report, every
@@ -212,6 +216,12 @@ class Progress:
         self.last = -math.inf
 
     def update(self, success: bool) -> None:
+        """Count one finished run (``success`` or not); write a line if one is due.
+
+        A line is due ``every`` seconds and after the session's last run. Its
+        time estimate is measured from the first finished run, so the cluster's
+        start-up does not inflate it.
+        """
         self.done += 1
         self.finished += 1
         self.unsuccessful += not success
@@ -383,6 +393,7 @@ class SweepOutcome:
 
     @property
     def complete(self) -> bool:
+        """Whether every run of the sweep is in the table."""
         return self.done == self.total
 
 

@@ -92,6 +92,7 @@ class Swept:
 
     @property
     def label(self) -> str:
+        """The column's label in the summary and the plots, with its unit (its name if it has none)."""
         return LABELS.get(self.name, self.name)
 
 
@@ -171,6 +172,7 @@ class RunsTable:
     """
 
     def __init__(self, path: str | Path, columns: Sequence[str]) -> None:
+        """Name the file and its header; nothing is opened until the first :meth:`append`."""
         self.path = Path(path)
         self.columns = list(columns)
         self._fh: Any = None
@@ -226,14 +228,17 @@ class RunsTable:
         self._fh.flush()  # a killed sweep keeps every row reported as done
 
     def close(self) -> None:
+        """Close the file if :meth:`append` opened it (the next append opens it again)."""
         if self._fh is not None:
             self._fh.close()
             self._fh = self._writer = None
 
     def __enter__(self) -> RunsTable:
+        """The table itself, closed on leaving the ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close the file, whether or not the block raised."""
         self.close()
 
     def rewrite_sorted(self) -> None:
@@ -335,6 +340,7 @@ class Stats:
 
     @property
     def rate(self) -> float:
+        """Fraction of the runs that succeeded (NaN for no runs)."""
         return self.successes / self.runs if self.runs else math.nan
 
 
@@ -402,8 +408,11 @@ def _table(first: str, lines: list[tuple[str, Stats]]) -> list[str]:
 
 def method_groups(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
                   column: Swept) -> list[tuple[str | None, list[Mapping[str, Any]]]]:
-    """Rows split by method when several are swept (NSB and ANSB sail on different time
-    scales, so pooling them would hide both), else one group with method ``None``."""
+    """Rows split by method when several are swept, else one group with method ``None``.
+
+    NSB and ANSB sail on different time scales, so pooling them would hide
+    both. A sweep over the method itself is one group too: ``column`` splits it.
+    """
     if column.name == "method" or len(spec.methods) < 2:
         return [(None, list(rows))]
     return [(m, [r for r in rows if r["method"] == m]) for m in spec.methods]
