@@ -168,14 +168,19 @@ def test_report_only_without_a_table_is_an_error(tmp_path):
 
 
 @pytest.mark.filterwarnings("ignore:.*acts under ANSB only")
-def test_kinematic_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_path):
-    # execute_runs steps kinematic runs in one compiled batch (grouped by what a
-    # batch must share: here the method); each row is the one execute_run, which
-    # simulates, gives: the same outcome, steps and counts, and the metrics to
-    # round-off (positions drift apart by ~1e-14 m per step; a safe-distance
-    # crossing decided by round-off can make that millimetres).
+@pytest.mark.parametrize("model", ["kinematic", "nomoto"])
+def test_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_path, model):
+    # execute_runs steps the runs in compiled batches (grouped by what a batch must
+    # share: here the method); each row is the one execute_run, which simulates,
+    # gives: the same loop, so the same outcome, steps and counts, and the metrics
+    # (summed in the loop, or computed from the log) to round-off.
     sweep = TOY_SWEEP.replace("[grid]\n", "[grid]\nmethod = [\"ansb\", \"nsb\"]\n")
-    spec = load_sweep(write_toy(tmp_path, sweep))
+    base = TOY_BASE if model == "kinematic" else TOY_BASE.replace(
+        "[simulation]\ndt_s = 1.0\n", "[simulation]\nmodel = \"nomoto\"\ndt_s = 0.1\n")
+    assert model == "kinematic" or "nomoto" in base
+    path = write_toy(tmp_path, sweep)
+    (tmp_path / "toy.toml").write_text(base, encoding="utf-8")
+    spec = load_sweep(path)
     plans = plan_runs(spec)
     assert sweep_run.stepped_together(spec, plans)
     together = [r.row for r in sweep_run.execute_runs(spec, plans)]
@@ -189,7 +194,7 @@ def test_kinematic_runs_are_stepped_together_with_the_simulator_s_metrics(tmp_pa
             assert a[column] == b[column], column
         for column in ("max_expected_speed_mps", "formation_rms_error_m", "final_formation_error_m",
                        "min_inter_vessel_distance_m", "min_inter_vessel_time_s", "min_obstacle_clearance_m"):
-            assert a[column] == pytest.approx(b[column], abs=1e-3), column
+            assert a[column] == pytest.approx(b[column], abs=1e-9), column
 
 
 def test_runs_the_compiled_runner_cannot_step_are_simulated(tmp_path):
