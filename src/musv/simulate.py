@@ -99,21 +99,22 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     # CHUNK_SECONDS, up to CHUNK_ENTRIES log entries.
     largest = max(1, CHUNK_ENTRIES // (n * (16 + m + 5 * loop.levels) + 2 * m + 4))
     chunk = min(FIRST_CHUNK, largest)
-    chunks: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
+    # The log's chunks, each (its first step, its columns), appended whole (one list
+    # append, so that a Ctrl-C leaves either all of a chunk's columns or none).
+    parts: list[tuple[int, dict[str, np.ndarray]]] = []
     sailing = loop.sailing
     leg = 0
     interrupted = False
     record = loop.record(chunk, leg)
-    kept = True  # the record's rows are in ``chunks``
+    first = 0
     try:
         while True:
             record.rows[0] = 0
-            kept = False
+            first = int(sailing.step[0])
             start = time.perf_counter()
-            run_fleet(0, min(int(sailing.step[0]) + chunk, n_steps), loop.planner, loop.vessels, loop.course,
-                      sailing, loop.summary, record)
-            _keep(record, chunks)
-            kept = True
+            run_fleet(0, min(first + chunk, n_steps), loop.planner, loop.vessels, loop.course, sailing,
+                      loop.summary, record)
+            parts.append((first, _rows(record)))
             status = int(sailing.status[0])
             if progress is not None:
                 progress(min(float(sailing.step[0]) * dt, sim.max_time), sim.max_time)
@@ -128,8 +129,8 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                 record = loop.record(chunk, leg)
     except KeyboardInterrupt:
         interrupted = True
-        if not kept:
-            _keep(record, chunks)
+        if not parts or parts[-1][0] != first:  # the chunk the loop was in when Ctrl-C came
+            parts.append((first, _rows(record)))
     if loop.summary.ints[0, LEFT_OUT] > 0:
         flagged = np.flatnonzero(sailing.flagged[0])
         warnings.warn(
@@ -137,8 +138,9 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
             f"{', '.join(str(i + 1) for i in flagged)} had more obstacles or vessels inside their safe "
             "distances than the guidance keeps at once (16 each); the rest were left out", MusvWarning,
             stacklevel=2)
-    arrays = {key: np.concatenate(parts) if parts else _empty(loop.record(0, 0), _RECORDED[key])
-              for key, parts in chunks.items()}
+    empty = _rows(loop.record(0, 0))
+    arrays = {key: np.concatenate([columns[key] for _, columns in parts]) if parts else empty[key]
+              for key in _RECORDED}
     n = len(arrays["time"])
     return SimLog(
         scenario=scenario.name,
@@ -162,14 +164,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     )
 
 
-def _keep(record: Record, chunks: dict[str, list[np.ndarray]]) -> None:
-    """Copy the rows the loop wrote into ``chunks`` (the record is reused for the next chunk)."""
+def _rows(record: Record) -> dict[str, np.ndarray]:
+    """The log columns of the rows the loop wrote, copied (the record is reused for the next chunk)."""
     rows = int(record.rows[0])
-    if rows:
-        for key, name in _RECORDED.items():
-            chunks[key].append(getattr(record, name)[:rows].copy())
-
-
-def _empty(record: Record, name: str) -> np.ndarray:
-    return getattr(record, name)[:0].copy()
-
+    return {key: getattr(record, name)[:rows].copy() for key, name in _RECORDED.items()}
