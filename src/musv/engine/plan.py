@@ -276,8 +276,9 @@ def prepare_fleet(b, world, stack, grid):
     centre, say).
     """
     behaviours = stack.behaviours
-    r = reach(behaviours, b)
-    if grid.start.shape[1] > 2 and r > 0.0:
+    # A small fleet has no grid (a dense loop finds its neighbours): no reach to ask for.
+    r = reach(behaviours, b) if grid.start.shape[1] > 2 else 0.0
+    if r > 0.0:
         side = 2.0 * r  # see the neighbour search of musv.tasks.avoidance
         build_grid(world.pos[b], side, grid.start[b], grid.order[b], grid.frame[b])
         obstacle_candidates(world.pos[b], world.shapes, world.circles[b], world.poly[b], world.poly_index,
