@@ -86,6 +86,26 @@ class GuidanceOutput:
     left_out: np.ndarray | None = None
 
 
+def leg_tasks(scenario: Scenario) -> tuple[tuple[Task, ...], ...]:
+    """Per mission leg, the behaviours named by ``scenario.guidance.priority``, highest first."""
+    spec = scenario.guidance
+    legs = []
+    for k in range(scenario.n_legs):
+        leg = scenario.leg_scenario(k)
+        tasks = []
+        for kind in spec.priority:
+            task_type = TASK_TYPES[kind]
+            params = spec.params.get(kind) or task_type.Params()
+            tasks.append(task_type.from_scenario(leg, params))
+        legs.append(tuple(tasks))
+    return tuple(legs)
+
+
+def arrival_radii(scenario: Scenario) -> FloatArray:
+    """(L,) [m] each leg's arrival radius for the formation centre (0 for the last leg)."""
+    return np.array([leg.arrival_radius for leg in scenario.legs] + [0.0])
+
+
 @dataclass(frozen=True)
 class Guidance:
     """NSB / ANSB guidance for one fleet.
@@ -109,19 +129,8 @@ class Guidance:
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Guidance:
         """Build the task stack named by ``scenario.guidance.priority``, for every leg."""
-        spec = scenario.guidance
-        legs = []
-        for k in range(scenario.n_legs):
-            leg = scenario.leg_scenario(k)
-            tasks = []
-            for kind in spec.priority:
-                task_type = TASK_TYPES[kind]
-                params = spec.params.get(kind) or task_type.Params()
-                tasks.append(task_type.from_scenario(leg, params))
-            legs.append(tuple(tasks))
-        radii = [leg.arrival_radius for leg in scenario.legs] + [0.0]
-        return cls(leg_tasks=tuple(legs), v_max=scenario.v_max(), spec=spec,
-                   waypoints=scenario.waypoints(), arrival_radii=np.array(radii))
+        return cls(leg_tasks=leg_tasks(scenario), v_max=scenario.v_max(), spec=scenario.guidance,
+                   waypoints=scenario.waypoints(), arrival_radii=arrival_radii(scenario))
 
     def __post_init__(self) -> None:
         """Pack each leg for the engine (a batch of one fleet) and give it a planner."""

@@ -27,7 +27,7 @@ continuous (not wrapped) so that it integrates smoothly;
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
@@ -99,9 +99,12 @@ class NomotoParams:
                 f"per-vessel parameters must share one length N, got {shapes}"
             ) from None
 
-        def require(name: str, ok: ArrayLike, expected: str) -> None:
+        def require(name: str, ok: ArrayLike, expected: str | Callable[[], str]) -> None:
+            # ``expected`` may be a function, so that a message that formats arrays is
+            # only written when it is raised (a batch of runs checks thousands of these).
             if not np.all(ok):
-                raise ModelParameterError(f"{name}: expected {expected}, got {_show(v[name])}")
+                text = expected() if callable(expected) else expected
+                raise ModelParameterError(f"{name}: expected {text}, got {_show(v[name])}")
 
         # Checked in order, so each check may rely on the ones before it.
         finite = {name: np.isfinite(a) for name, a in v.items()}
@@ -126,14 +129,14 @@ class NomotoParams:
         require(
             "voltage_max",
             2.0 * k1 * n_max + k2 >= -1e-9 * k2,
-            f"<= {_show(peak)} V, the peak k2 / (2 |k1|) of the speed map "
+            lambda: f"<= {_show(peak)} V, the peak k2 / (2 |k1|) of the speed map "
             "(beyond it more voltage gives less speed)",
         )
         top = speed_map(self, n_max)
         require(
             "voltage_max",
             top > 0,
-            f"a range [voltage_min, voltage_max] over which u = k1 n^2 + k2 n + k3 gives "
+            lambda: "a range [voltage_min, voltage_max] over which u = k1 n^2 + k2 n + k3 gives "
             f"forward speed (its maximum there is {_show(top)} m/s)",
         )
 

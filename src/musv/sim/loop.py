@@ -332,6 +332,8 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
     yaw = np.zeros(n)
     x, u, arrived, previous = sailing.x, sailing.u, sailing.arrived, sailing.previous
     floats, ints = summary.floats[b], summary.ints[b]
+    # The gain of each vessel's drift estimate, a first-order filter of time constant drift_tau.
+    gain = min(1.0, dt / course.drift_tau) if course.drift_tau > 0 else 1.0
     status = Status.RUNNING
     k = sailing.step[b]
     while k < end:
@@ -418,7 +420,6 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
             k += 1
             break
         # 7. The model over dt, and each vessel's drift estimate.
-        gain = min(1.0, dt / course.drift_tau) if course.drift_tau > 0 else 1.0
         for i in range(n):
             x0, y0 = x[b, i, 0], x[b, i, 1]
             previous[b, i, 0], previous[b, i, 1] = x0, y0

@@ -18,10 +18,10 @@ import numpy as np
 from musv.disturbances import pack_drift
 from musv.dynamics import KinematicModel, NomotoModel, stack_params
 from musv.dynamics.base import VesselModel
-from musv.dynamics.nomoto import params_table
+from musv.dynamics.nomoto import TABLE_COLUMNS, params_table
 from musv.engine.batch import Batch, Workspace
 from musv.engine.groups import World
-from musv.guidance import Guidance
+from musv.guidance import Guidance, arrival_radii, leg_tasks
 from musv.metrics import SPEED_TOL
 from musv.obstacles import pack_motion
 from musv.scenario.schema import Scenario
@@ -127,13 +127,16 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
         levels: the log keeps every stack level (task velocities, contributions, activity).
     """
     first = scenarios[0]
-    guidances = list(guidances) if guidances is not None else [Guidance.from_scenario(s) for s in scenarios]
     sim, spec = first.simulation, first.guidance
-    v_max = np.stack([g.v_max for g in guidances])
+    # The behaviours of every leg: a Guidance's own, else built for the loop alone (a
+    # Guidance would also pack a planner of its own for each run of a batch).
+    tasks = ([g.leg_tasks for g in guidances] if guidances is not None
+             else [leg_tasks(s) for s in scenarios])
+    v_max = np.stack([s.v_max() for s in scenarios])
     # Every scenario's obstacles in the world, whether or not the stack avoids them: the
     # log and the metrics measure the clearance to them.
     obstacles = [tuple(s.obstacles) for s in scenarios]
-    batches = tuple(Batch.pack([g.leg_tasks[k] for g in guidances], v_max, projection=spec.projection,
+    batches = tuple(Batch.pack([legs[k] for legs in tasks], v_max, projection=spec.projection,
                                bounded=spec.bounded, hold_speed=spec.heading_hold_speed, obstacles=obstacles)
                     for k in range(first.n_legs))
     batch = batches[0]
@@ -146,16 +149,19 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
     x = np.zeros((b, n, 4))
     u = np.zeros((b, n, 2))
     first_memory, second_memory = ws.memories
+    nomoto = sim.model == "nomoto"
+    # Each vessel's eq. 6 parameters, for the Nomoto model only (the kinematic loop reads none).
+    table = np.zeros((b, n, len(TABLE_COLUMNS)))
     for q, s in enumerate(scenarios):
         model = vessel_model(s)
         x0, u0 = model.initial_state(s.initial_positions(), s.initial_headings(), np.zeros(n))
         x[q, :, :x0.shape[1]], u[q] = x0, u0
         first_memory.heading[q] = model.outputs(x0, u0).heading
+        if isinstance(model, NomotoModel):
+            table[q] = params_table(model.params, n)
     memories = (first_memory, second_memory._replace(heading=first_memory.heading))
     diag = ws.diagnostics(batch) if levels else ws.no_diagnostics
     planner = Planner(world, batch.stack, ws.grid, memories[0], memories[1], ws.output, diag)
-    nomoto = sim.model == "nomoto"
-    table = np.stack([params_table(stack_params([v.nomoto for v in s.vessels]), n) for s in scenarios])
     gains = [np.ascontiguousarray(np.broadcast_to(np.array([getattr(s.simulation, name) for s in scenarios],
                                                            dtype=float)[:, None, :], (b, n, 3)))
              for name in ("heading_pid", "speed_pid")]
@@ -163,7 +169,7 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
                       heading_pid=gains[0], speed_pid=gains[1],
                       projected=bool(nomoto and sim.speed_reference == "projected"))
     waypoints = np.ascontiguousarray(np.stack([s.waypoints() for s in scenarios], axis=1), dtype=float)
-    radii = np.array(guidances[0].arrival_radii, dtype=float)
+    radii = np.array(arrival_radii(first), dtype=float)
     env = first.environment
     course = Course(dt=float(sim.dt), max_steps=int(np.floor(sim.max_time / sim.dt + 1e-9)),
                     guidance_every=int(sim.guidance_every), tolerance=float(sim.arrival_tolerance),
