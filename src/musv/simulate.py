@@ -89,7 +89,6 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
                       f"levels is more than the log keeps per step ({LEVELS_LOGGED_UP_TO}); the log "
                       "has no per-level columns (task velocities, contributions, active levels)",
                       MusvWarning, stacklevel=2)
-    model = vessel_model(scenario)
     loop = prepare([scenario], [guidance], levels=levels)
     dt = sim.dt
     goals = scenario.goals()
@@ -148,7 +147,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         model=sim.model,
         vessel_names=tuple(v.name for v in scenario.vessels),
         labels=guidance.labels if levels else (),
-        command_names=tuple(model.command_names),
+        command_names=loop.command_names,
         goals=goals,
         waypoints=scenario.waypoints(),
         leg_offsets=np.stack([scenario.leg_scenario(k).slot_offsets()

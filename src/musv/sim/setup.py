@@ -75,6 +75,7 @@ class Loop:
         batches: each mission leg's packed guidance stack.
         waypoints: (L, B, 2) [m] each leg's end; radii: (L,) [m] its arrival radius.
         levels: the number of stack levels the log keeps (0: none).
+        command_names: the columns of the applied command (the model's ``command_names``).
     """
 
     planner: Planner
@@ -86,6 +87,7 @@ class Loop:
     waypoints: np.ndarray
     radii: np.ndarray
     levels: int
+    command_names: tuple[str, ...]
 
     @property
     def n_legs(self) -> int:
@@ -189,4 +191,4 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
                       flagged=np.zeros((b, n), dtype=np.bool_))
     return Loop(planner=planner, vessels=vessels, course=course, sailing=sailing,
                 summary=new_summary(b, n, SPEED_TOL), batches=batches, waypoints=waypoints, radii=radii,
-                levels=len(batch.labels) if levels else 0)
+                levels=len(batch.labels) if levels else 0, command_names=tuple(model.command_names))
