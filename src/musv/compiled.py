@@ -13,6 +13,14 @@ the package shares:
 
 Use it bare (``@kernel``) or with more options (``@kernel(parallel=True)``,
 ``@kernel(inline="always")``).
+
+``@kernel(_nrt=False)`` (Numba's flag for compiling without its runtime) marks
+the planner's per-block functions: ``plan_range`` and each behaviour's
+``level``. They allocate nothing and return no array, and without the
+runtime Numba emits no reference counting: it otherwise counts a reference up
+and down for every array it takes out of a named group, a third of a small
+fleet's step (one 5-vessel plan measured 4.2 µs with it, 2.6 µs without). A
+function so marked that allocated an array would not compile.
 """
 
 from __future__ import annotations

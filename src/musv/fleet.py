@@ -32,23 +32,23 @@ class FleetState:
     speeds: FloatArray
     time: float = 0.0
 
-    def __post_init__(self) -> None:
-        """Store float arrays, with headings and speeds broadcast to one per vessel."""
-        p = np.asarray(self.positions, dtype=float)
+    def __init__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
+                 time: float = 0.0) -> None:
+        """Store float arrays, with headings and speeds broadcast to one per vessel.
+
+        Written out rather than generated: a user's loop builds a state every
+        control cycle, and the frozen dataclass's ``__init__`` would set each
+        field through ``object.__setattr__`` and then again after conversion.
+        """
+        p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"positions must be shaped (N, 2), got {p.shape}")
         n = p.shape[0]
         # Copies of their own (a caller may reuse its arrays); broadcast only when
-        # given one value for all (a user's loop builds a state every step).
-        h = np.array(self.headings, dtype=float)
-        if h.shape != (n,):
-            h = np.broadcast_to(h, (n,)).copy()
-        s = np.array(self.speeds, dtype=float)
-        if s.shape != (n,):
-            s = np.broadcast_to(s, (n,)).copy()
-        object.__setattr__(self, "positions", p)
-        object.__setattr__(self, "headings", h)
-        object.__setattr__(self, "speeds", s)
+        # given one value for all.
+        h, s = _own(headings, n), _own(speeds, n)
+        fields = self.__dict__  # frozen: no attribute is set after this
+        fields["positions"], fields["headings"], fields["speeds"], fields["time"] = p, h, s, time
 
     @property
     def n_vessels(self) -> int:
@@ -61,3 +61,14 @@ class FleetState:
         p = np.asarray(positions, dtype=float)
         h = np.zeros(p.shape[0]) if headings is None else np.asarray(headings, dtype=float)
         return cls(positions=p, headings=h, speeds=np.zeros(p.shape[0]))
+
+
+def _own(values: FloatArray, n: int) -> np.ndarray:
+    """A float array of ``n`` of its own: ``values``, copied (broadcast if one for all)."""
+    if type(values) is np.ndarray and values.dtype is _FLOAT and values.shape == (n,):
+        return values.copy()  # the common case, a third cheaper than np.array
+    return np.array(np.broadcast_to(np.asarray(values, dtype=float), (n,)))
+
+
+#: NumPy's float64, compared by identity in :func:`_own`.
+_FLOAT = np.dtype(np.float64)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from musv.engine import Batch, Memory
-from musv.engine.batch import FleetPlanner
+from musv.engine.step import FleetPlanner
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
 from musv.scenario.schema import GuidanceSpec, Scenario
@@ -51,6 +51,16 @@ class GuidanceMemory:
     onset: FloatArray
     heading: FloatArray
     leg: int = 0
+
+    def __post_init__(self) -> None:
+        """Store arrays of the types the compiled step reads (int64 instances, float64 the rest).
+
+        :meth:`Guidance.step` builds its memories with these types already and
+        without this check.
+        """
+        object.__setattr__(self, "instance", np.asarray(self.instance, dtype=np.int64))
+        object.__setattr__(self, "onset", np.asarray(self.onset, dtype=float))
+        object.__setattr__(self, "heading", np.asarray(self.heading, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -185,37 +195,38 @@ class Guidance:
         Raises:
             ValueError: if the fleet's or the memory's shapes are not this guidance's.
         """
-        positions = fleet.positions
+        positions, headings, speeds = fleet.positions, fleet.headings, fleet.speeds
         instance, onset, heading = memory.instance, memory.onset, memory.heading
         vector, slots, scalar = self._shapes
-        if (positions.shape != vector or instance.shape != slots or onset.shape != slots
-                or heading.shape != scalar):
+        if (positions.shape != vector or headings.shape != scalar or speeds.shape != scalar
+                or instance.shape != slots or onset.shape != slots or heading.shape != scalar):
             # The compiled code reads the memory's slots unchecked: refuse a memory not of this guidance.
             raise ValueError(f"this guidance is for {vector[0]} vessels with {slots[1]} memory slots each; "
-                             f"got a fleet of positions {positions.shape} and a memory of instances "
-                             f"{instance.shape}, onsets {onset.shape} and headings {heading.shape} "
-                             "(start from initial_memory)")
+                             f"got a fleet of positions {positions.shape}, headings {headings.shape} and "
+                             f"speeds {speeds.shape} and a memory of instances {instance.shape}, onsets "
+                             f"{onset.shape} and headings {heading.shape} (start from initial_memory)")
+        # The compiled entry reads float64 (int64) arrays of any strides, unchecked: a
+        # FleetState and a GuidanceMemory hold arrays of those types (their constructors
+        # convert, and step builds its memories of them).
+        arrays = (positions, headings, speeds, float(fleet.time), heading, instance, onset)
         leg = memory.leg
-        engine_memory = Memory(_as(heading[None], _FLOAT), _as(instance[None], _INT),
-                               _as(onset[None], _FLOAT))
-        out, new, diag = self._planners[leg](positions[None], fleet.headings[None], fleet.speeds[None],
-                                              fleet.time, engine_memory, levels)
-        if diag is not None:
-            task_velocity, contribution, active, scale = diag.task[0], diag.contrib[0], diag.active[0], \
-                diag.scale[0]
+        if levels:
+            (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset), diag = \
+                self._planners[leg].with_levels(*arrays)
+            task_velocity, contribution, active, scale = diag
         else:
+            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset = \
+                self._planners[leg](*arrays)
             task_velocity, contribution, active, scale = self._no_levels
-        new_heading = new.heading[0]
         plan = _built(GuidanceOutput, {
-            "velocity": out.velocity[0], "heading": new_heading, "speed": out.speed[0],
-            "unbounded_velocity": out.unbounded[0], "task_velocity": task_velocity,
-            "contribution": contribution, "active": active, "scale": scale,
-            "labels": self.labels if levels else (), "leg": leg, "left_out": out.left_out[0]})
+            "velocity": velocity, "heading": new_heading, "speed": speed, "unbounded_velocity": unbounded,
+            "task_velocity": task_velocity, "contribution": contribution, "active": active, "scale": scale,
+            "labels": self.labels if levels else (), "leg": leg, "left_out": left_out})
         if leg < self._last_leg:
             centre = positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
-        return plan, _built(GuidanceMemory, {"instance": new.instance[0], "onset": new.onset[0],
+        return plan, _built(GuidanceMemory, {"instance": new_instance, "onset": new_onset,
                                              "heading": new_heading, "leg": leg})
 
 
@@ -224,23 +235,11 @@ def _built(cls: type, fields: dict) -> Any:
 
     ``Guidance.step`` is called from Python every control cycle, and a frozen
     dataclass's ``__init__`` sets each field through ``object.__setattr__``,
-    microseconds for the eleven of :class:`GuidanceOutput`. Neither class has
-    a ``__post_init__`` or defaults that this would skip.
+    microseconds for the eleven of :class:`GuidanceOutput`. The arrays given
+    are of the types :class:`GuidanceMemory`'s ``__post_init__`` (the one
+    step that this skips) would make them.
     """
     obj: Any = object.__new__(cls)
     obj.__dict__.update(fields)
     return obj
 
-
-_FLOAT, _INT = np.dtype(np.float64), np.dtype(np.int64)
-
-
-def _as(values: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """``values`` as a C-contiguous array of ``dtype``, copied only if it must be.
-
-    The engine's compiled entry takes one type for each argument.
-    """
-    if (type(values) is np.ndarray and (values.dtype is dtype or values.dtype == dtype)
-            and values.flags.carray):
-        return values
-    return np.ascontiguousarray(values, dtype=dtype)

@@ -24,7 +24,7 @@ import numpy as np
 from numba.np.ufunc import parallel as numba_parallel
 
 from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
-from musv.engine.plan import keep_out_of_cache, plan_batch_serial, plan_fleet, plan_share, prepare_share
+from musv.engine.plan import keep_out_of_cache, plan_batch_serial, plan_share, prepare_share
 from musv.geometry import FloatArray
 from musv.neighbours import FRAME_SIZE, table_size
 from musv.nsb.fusion import PROJECTIONS
@@ -309,69 +309,6 @@ class Workspace:
         levels = len(batch.labels)
         return Diagnostics(np.empty((b, n, levels, 2)), np.empty((b, n, levels, 2)),
                            np.empty((b, n, levels), dtype=np.bool_), np.empty((b, n, levels)))
-
-
-class FleetPlanner:
-    """One fleet's step, its outputs the caller's to keep: the path of :class:`musv.guidance.Guidance`.
-
-    A small fleet's step costs a few microseconds, so the Python around the
-    compiled call counts: the planner keeps the fleet's grid, the packed
-    obstacles while they stand still, its own output and memory buffers and,
-    once Numba's dispatcher has typed the first call, the compiled entry
-    itself, which later calls take directly (the dispatcher would type every
-    argument again on every call). Every argument it passes has one type from
-    call to call: the state is made contiguous float64 (:func:`_contiguous`),
-    the memory int64/float64. The plan is written into the buffers and copied
-    out (cheaper than compiled code returning fresh arrays to Python), so one
-    planner serves one caller at a time.
-    """
-
-    def __init__(self, batch: Batch) -> None:
-        """Take ``batch`` (one fleet: ``n_batch`` must be 1) and allocate its buffers."""
-        if batch.n_batch != 1:
-            raise ValueError(f"a FleetPlanner plans one fleet, the batch has {batch.n_batch}")
-        self.batch = batch
-        self.workspace = Workspace(batch)
-        self._memory = Memory.initial(batch, np.zeros((1, batch.n_vessels)))
-        self._entry: Any = None
-
-    def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
-                 memory: Memory, diagnostics: bool = False) -> tuple[Output, Memory, Diagnostics | None]:
-        """Plan the fleet for this instant; every array returned is fresh.
-
-        The new memory's slots that no instance uses read -1 (and NaN onsets).
-
-        Args:
-            positions: (1, N, 2) [m].
-            headings: (1, N) [rad].
-            speeds: (1, N) [m/s].
-            time: [s] (moving obstacles).
-            memory: (1, N) and (1, N, K) arrays, from the previous step.
-            diagnostics: also return the dense record of every level.
-
-        Returns:
-            The plan, the new memory and the dense record (None unless asked).
-        """
-        batch, ws = self.batch, self.workspace
-        w = world(batch, positions, headings, speeds, batch.obstacles_at(time))
-        if diagnostics:
-            diag = ws.diagnostics(batch)
-            arrays = plan_fleet(w, batch.stack, ws.grid, memory, diag)
-            return Output(*arrays[:5]), Memory(*arrays[5:]), diag
-        new, out = self._memory, ws.output
-        new.instance.fill(-1)
-        new.onset.fill(np.nan)
-        args = (w, batch.stack, ws.grid, memory, new, out, ws.no_diagnostics)
-        entry = self._entry
-        if entry is None:
-            plan_batch_serial(*args)
-            self._entry = plan_batch_serial.get_overload(tuple(plan_batch_serial.typeof_pyval(a)
-                                                               for a in args))
-        else:
-            entry(*args)
-        return (Output(out.velocity.copy(), new.heading.copy(), out.speed.copy(), out.unbounded.copy(),
-                       out.left_out.copy()),
-                Memory(new.heading.copy(), new.instance.copy(), new.onset.copy()), None)
 
 
 def world(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,

@@ -191,7 +191,7 @@ def _prepare(behaviours, b, world):
                      behaviours)
 
 
-@kernel
+@kernel(_nrt=False)
 def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, work):
     """Plan vessels ``lo .. hi - 1`` of the batch, numbered fleet by fleet (``b N + i``).
 

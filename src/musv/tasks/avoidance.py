@@ -132,7 +132,7 @@ class AvoidanceData(NamedTuple):
     max_obstacles: int
 
 
-@kernel
+@kernel(_nrt=False)
 def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
     """The other vessels within the safe distance of each of the block's first ``w`` vessels.
 
@@ -218,7 +218,7 @@ def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
         index[LEFT_OUT + k] += left_out
 
 
-@kernel
+@kernel(_nrt=False)
 def avoidance_level(data, dense, slot, block):
     """Eqs. 12-14 (``sigma = D_a``, ``sigma_d = d``) for the vessels of a block, vessel by vessel.
 

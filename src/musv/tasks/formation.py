@@ -97,7 +97,7 @@ def formation_prepare(data, b, world):
     data.centre[b, 0], data.centre[b, 1] = sx / n, sy / n
 
 
-@kernel
+@kernel(_nrt=False)
 def formation_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
     """Eqs. 15-17 for the vessels of a block, ``(J, v)`` into the block's rows.
 

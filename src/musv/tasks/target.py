@@ -84,7 +84,7 @@ class TargetData(NamedTuple):
     gains: np.ndarray
 
 
-@kernel
+@kernel(_nrt=False)
 def target_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
     """Eqs. 9-11 for the vessels of a block, ``(J, v)`` into the block's rows.
 

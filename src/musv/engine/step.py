@@ -1,0 +1,196 @@
+"""One fleet's step from Python, a few microseconds each: the path of :class:`musv.guidance.Guidance`.
+
+A small fleet's plan costs a few microseconds of compiled work, so the Python
+around the compiled call counts, and so does the call itself: Numba unboxes
+every array it is given on every call (some 70 ns each) and the engine's
+named groups hold about forty. :class:`FleetPlanner` therefore packs all that
+does not change from step to step (the stack, the grid, the obstacles, the
+buffers of the plan and of the memory) once into a Numba structref,
+:class:`StepState`, which a call unboxes as one pointer; the compiled
+:func:`plan_step` copies the fleet's state and memory into it, moves the
+obstacles to the instant, and plans the fleet with the engine's own
+:func:`~musv.engine.plan.plan_range`, as the closed loop does.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import types
+from numba.experimental import structref
+
+from musv.compiled import kernel
+from musv.engine.batch import Batch, Workspace, world
+from musv.engine.groups import Diagnostics, Memory, Output, World
+from musv.engine.plan import STACK_TYPED, plan_fleet, plan_range, prepare_fleet, scratch
+from musv.geometry import FloatArray
+from musv.obstacles import CIRCLE, circle_at, pack_motion
+
+
+@structref.register
+class StepStateType(types.StructRef):
+    """Numba's type of :class:`StepState` (one per type of its fields: of its stack above all)."""
+
+    def preprocess_fields(self, fields: Any) -> tuple:
+        """Fields typed as values, not literals (one compiled step for every batch of one stack)."""
+        return tuple((name, types.unliteral(kind)) for name, kind in fields)
+
+
+class StepState(structref.StructRefProxy):
+    """What one fleet's step reads and writes apart from the fleet's state and memory.
+
+    Attributes (as compiled code reads them):
+        world: the fleet's :class:`~musv.engine.groups.World` (a batch of one),
+            whose state :func:`plan_step` overwrites and whose circles it moves.
+        stack, grid, diag: the engine's groups (no diagnostics: zero levels).
+        memory_in, memory_out: the memory of the last step (copied in) and of this one.
+        out: the plan.
+        motion: how the obstacles move (:class:`musv.obstacles.Motion`).
+        moving: whether any of them does.
+        work: the planner's scratch (:func:`musv.engine.plan.scratch`).
+    """
+
+    def __new__(cls, world: World, stack: Any, grid: Any, diag: Any, memory_in: Memory,
+                memory_out: Memory, out: Output, motion: Any, moving: bool, work: tuple) -> StepState:
+        """Pack the groups (compiled code builds the structref)."""
+        return structref.StructRefProxy.__new__(cls, world, stack, grid, diag, memory_in, memory_out, out,
+                                                motion, moving, work)
+
+
+structref.define_proxy(StepState, StepStateType, ["world", "stack", "grid", "diag", "memory_in", "memory_out",
+                                                  "out", "motion", "moving", "work"])
+
+
+@kernel
+def plan_step(state, positions, headings, speeds, time, heading, instance, onset):
+    """Plan one fleet at ``time`` from its state and last memory into ``state``'s buffers.
+
+    Args:
+        state: the :class:`StepState`.
+        positions: (N, 2) [m].
+        headings: (N,) [rad].
+        speeds: (N,) [m/s].
+        time: [s] (moving obstacles).
+        heading: (N,) [rad], the last step's memory, as are
+        instance: (N, K) and
+        onset: (N, K).
+    """
+    world, memory_in, memory_out = state.world, state.memory_in, state.memory_out
+    for i in range(positions.shape[0]):
+        world.pos[0, i, 0], world.pos[0, i, 1] = positions[i, 0], positions[i, 1]
+        world.head[0, i], world.spd[0, i] = headings[i], speeds[i]
+        memory_in.heading[0, i] = heading[i]
+        for s in range(instance.shape[1]):
+            memory_in.instance[0, i, s], memory_in.onset[0, i, s] = instance[i, s], onset[i, s]
+            # The slots no instance uses read -1 (and NaN onsets) in the new memory.
+            memory_out.instance[0, i, s], memory_out.onset[0, i, s] = -1, np.nan
+    if state.moving:
+        for q in range(world.shapes.shape[0]):
+            if world.shapes[q] == CIRCLE:
+                world.circles[0, q, 0], world.circles[0, q, 1], world.obs_vel[0, q, 0], \
+                    world.obs_vel[0, q, 1] = circle_at(state.motion, 0, q, time)
+    stack, grid = state.stack, state.grid
+    prepare_fleet(0, world, stack, grid)
+    plan_range(np.int64(0), positions.shape[0], world, stack, grid, memory_in, memory_out, state.out,
+               state.diag, state.work)
+
+
+STACK_TYPED.append(plan_step)
+
+_FLOAT = types.Array(types.float64, 1, "A")
+
+
+class FleetPlanner:
+    """One fleet's step, its outputs the caller's to keep.
+
+    The planner keeps the :class:`StepState` and, once typed, the compiled
+    entry of :func:`plan_step`, which later calls take directly (Numba's
+    dispatcher would type every argument again on every call). The state and
+    memory arrays may have any strides; the caller passes float64 arrays (int64
+    instances) of the fleet's shapes, which compiled code reads unchecked. The
+    plan is written into the state's buffers and copied out (cheaper than
+    compiled code returning fresh arrays to Python), so one planner serves one
+    caller at a time.
+    """
+
+    def __init__(self, batch: Batch) -> None:
+        """Take ``batch`` (one fleet: ``n_batch`` must be 1) and build its state."""
+        if batch.n_batch != 1:
+            raise ValueError(f"a FleetPlanner plans one fleet, the batch has {batch.n_batch}")
+        self.batch = batch
+        ws = Workspace(batch)
+        shapes, circles, velocities, poly, index = (np.array(a) for a in batch.obstacles_at(0.0))
+        n = batch.n_vessels
+        world = World(np.zeros((1, n, 2)), np.zeros((1, n)), np.zeros((1, n)), shapes, circles, velocities,
+                      poly, index)
+        memory_in, memory_out = ws.memories
+        self._workspace = ws
+        self._state = StepState(world, batch.stack, ws.grid, ws.no_diagnostics, memory_in, memory_out,
+                                ws.output, pack_motion(list(batch.obstacles)), batch.moving_obstacles,
+                                scratch(batch.stack.max_levels, batch.stack.max_neighbours))
+        out = ws.output
+        # The (N, ...) views of the buffers, copied out after each call.
+        self._outputs = (out.velocity[0], memory_out.heading[0], out.speed[0], out.unbounded[0],
+                         out.left_out[0], memory_out.instance[0], memory_out.onset[0])
+        self._entry: Any = None
+
+    def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
+                 heading: FloatArray, instance: np.ndarray, onset: FloatArray) -> tuple[np.ndarray, ...]:
+        """Plan the fleet for this instant; every array returned is fresh.
+
+        Args:
+            positions: (N, 2) [m], float64 as the rest but ``instance``.
+            headings: (N,) [rad].
+            speeds: (N,) [m/s].
+            time: [s] (moving obstacles).
+            heading: (N,) [rad], the memory from the previous step, as are
+            instance: (N, K) int64 and
+            onset: (N, K).
+
+        Returns:
+            ``(velocity, heading, speed, unbounded, left_out, instance, onset)``:
+            the plan's (:class:`~musv.engine.groups.Output`) and then the new
+            memory's arrays, the heading shared by both. The new memory's slots
+            that no instance uses read -1 (and NaN onsets).
+        """
+        entry = self._entry
+        if entry is None:
+            entry = self._entry = self._compile()
+        entry(self._state, positions, headings, speeds, time, heading, instance, onset)
+        velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset = self._outputs
+        return (velocity.copy(), new_heading.copy(), speed.copy(), unbounded.copy(), left_out.copy(),
+                new_instance.copy(), new_onset.copy())
+
+    def with_levels(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
+                    heading: FloatArray, instance: np.ndarray,
+                    onset: FloatArray) -> tuple[tuple, Diagnostics]:
+        """:meth:`__call__`'s arrays and the dense record of every level (for logs and plots).
+
+        Through Numba's dispatcher, with fresh arrays from compiled code: this
+        path is for diagnostics, not for speed.
+        """
+        batch, grid = self.batch, self._workspace.grid  # rebuilt by every step
+        w = world(batch, positions[None], headings[None], speeds[None], batch.obstacles_at(time))
+        memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset)))
+        diag = self._workspace.diagnostics(batch)
+        velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset = plan_fleet(
+            w, batch.stack, grid, memory, diag)
+        return ((velocity[0], new_heading[0], speed[0], unbounded[0], left_out[0], new_instance[0],
+                 new_onset[0]), Diagnostics(*(a[0] for a in diag)))
+
+    def _compile(self) -> Any:
+        """The compiled entry of :func:`plan_step` for this state and arrays of any strides."""
+        table = types.Array(types.float64, 2, "A")
+        signature = (plan_step.typeof_pyval(self._state), table, _FLOAT, _FLOAT, types.float64, _FLOAT,
+                     types.Array(types.int64, 2, "A"), table)
+        plan_step.compile(signature)  # compiles, or loads from the cache, once
+        return plan_step.get_overload(signature)
+
+    def __getstate__(self) -> dict:
+        """What a copy or a pickle keeps: the batch (the state is built again)."""
+        return {"batch": self.batch}
+
+    def __setstate__(self, state: dict) -> None:
+        """Build the state again from the batch."""
+        self.__init__(state["batch"])  # type: ignore[misc]
