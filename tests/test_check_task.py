@@ -91,10 +91,22 @@ class AxisKeeping(Task):
 OURS = {AxisKeeping.kind}
 
 
-@pytest.mark.parametrize("kind", sorted(set(TASK_TYPES) - OURS))
+#: Fleet-level tasks, whose Jacobians couple the vessels: checked against the
+#: fleet-level reference instead (tests/test_barycentre.py).
+COUPLED = {kind for kind, task in TASK_TYPES.items() if task.coupled}
+
+
+def test_a_fleet_level_task_is_refused_with_a_reason():
+    assert "barycentre_formation" in COUPLED
+    with pytest.raises(TaskCheckError, match="fleet-level task"):
+        check_task("barycentre_formation")
+
+
+@pytest.mark.parametrize("kind", sorted(set(TASK_TYPES) - OURS - COUPLED))
 def test_every_registered_behaviour_passes(kind):
-    """Every behaviour registered when this module is collected but its own (checked below):
-    the package's (lane keeping, of tests/test_new_behaviour.py, is checked there)."""
+    """Every behaviour registered when this module is collected but its own (checked below)
+    and the fleet-level ones: the package's (lane keeping, of tests/test_new_behaviour.py,
+    is checked there)."""
     report = check_task(TASK_TYPES[kind])
     assert isinstance(report, TaskCheckReport) and report.kind == kind
     assert report.jacobian_entries > 0 and report.velocity_entries > 0

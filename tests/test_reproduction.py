@@ -1,14 +1,21 @@
-"""The paper's experiments (IV.A-D) reproduced within stated bands.
+"""The paper's experiments (IV.A-D) reproduced within stated bands, under both readings.
 
-Bands (issue 2, docs/paper-reproduction.md): ANSB max expected speed <= 1.50
-m/s; ANSB and NSB sailing times within +-20 % of Table 3; NSB at least 3x
-slower than ANSB; NSB condition 3 saturates (> 1.5 m/s) while NSB condition 1
-stays at most 1.6 m/s; no vessel inside an obstacle; no two vessels closer
-than 1 m. Nominal model (IV.D): ANSB at least 5x quicker than NSB, its expected
-speed never above Dolphin-I's 1 m/s, actual speed tracking within 0.2 m/s RMS,
-no USVs closer than the safe distance minus 1 m (the paper's own start puts
-USVs 4 and 5 9.2 m apart, inside the 10 m safe distance), nobody inside the
-obstacle.
+Every experiment runs under the paper's per-vessel tasks and under the
+barycentre reading (``task_set = "barycentre"``, issue 15). Bands (issue 2,
+docs/paper-reproduction.md): ANSB max expected speed <= 1.50 m/s; every Table 3
+cell within +-20 % of the paper's (sailing times and max expected speeds,
+NSB's included); NSB at least 3x slower than ANSB; NSB condition 3 saturates
+(> 1.5 m/s) while NSB condition 1 stays at most 1.6 m/s; no vessel inside an
+obstacle; no two vessels closer than 1 m. Nominal model (IV.D): ANSB at least
+5x quicker than NSB, its expected speed never above Dolphin-I's 1 m/s, actual
+speed tracking within 0.2 m/s RMS, no USVs closer than the safe distance minus
+1 m (the paper's own start puts USVs 4 and 5 9.2 m apart, inside the 10 m safe
+distance), nobody inside the obstacle. Barycentre reading (issue 15): the
+formation's RMS error in transit at most 5 m under ANSB, kinematic and nominal.
+
+Where a reading misses a band, the test says so as a strict expected failure
+with the deviation, and docs/paper-reproduction.md explains it: the bands are
+not widened.
 """
 
 from __future__ import annotations
@@ -20,17 +27,22 @@ import numpy as np
 import pytest
 
 from musv.log import SimLog
-from musv.studies.paper import reproduce
+from musv.studies.paper import READINGS, reproduce
 
 PAPER_TIMES = {("ANSB", 1): 742, ("ANSB", 2): 502, ("ANSB", 3): 1762,
                ("NSB", 1): 5602, ("NSB", 2): 5002, ("NSB", 3): 6602}
+PAPER_SPEEDS = {("ANSB", 1): 1.50, ("ANSB", 2): 1.50, ("ANSB", 3): 1.50,
+                ("NSB", 1): 1.51, ("NSB", 2): 1.19, ("NSB", 3): 2.85}
+#: Cells the paper's per-vessel reading misses (docs/paper-reproduction.md, NSB peak speeds).
+PER_VESSEL_MISSES = {("NSB", 1): "-26 %", ("NSB", 2): "-28 %"}
+PER_VESSEL, BARYCENTRE = READINGS
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     rows = reproduce(out=out, report=lambda _msg: None)
-    return out, {(r["method"], r["condition"]): r for r in rows["kinematic"]}
+    return out, {(r["reading"], r["method"], r["condition"]): r for r in rows["kinematic"]}
 
 
 @pytest.fixture(scope="module")
@@ -41,41 +53,65 @@ def nominal(results):
 
 def results_nominal(out):
     summary = json.loads((out / "summary.json").read_text())
-    return {(r["method"], int(r["safe_distance_m"])): r for r in summary["nominal"]}
+    return {(r["reading"], r["method"], int(r["safe_distance_m"])): r for r in summary["nominal"]}
+
+
+def cells(table):
+    """Every (reading, method, condition) of Table 3, each reading's misses marked as expected."""
+    out = []
+    for reading in READINGS:
+        for key in sorted(table):
+            miss = PER_VESSEL_MISSES.get(key) if reading == PER_VESSEL and table is PAPER_SPEEDS else None
+            marks = [pytest.mark.xfail(strict=True, reason=f"the per-vessel reading's {key[0]} peak speed "
+                                       f"in condition {key[1]} is {miss} from the paper's")] if miss else []
+            out.append(pytest.param((reading, *key), marks=marks, id=f"{reading}-{key[0]}-{key[1]}"))
+    return out
 
 
 def test_every_condition_and_method_ran_to_arrival(results):
     _, rows = results
-    assert set(rows) == set(PAPER_TIMES)
+    assert set(rows) == {(reading, *key) for reading in READINGS for key in PAPER_TIMES}
     assert all(r["completed"] for r in rows.values())
 
 
 def test_ansb_never_plans_above_vmax(results):
     _, rows = results
-    for c in (1, 2, 3):
-        r = rows[("ANSB", c)]
-        assert r["max_expected_speed_mps"] <= 1.50 + 1e-9
-        assert r["speed_bound_violations"] == 0
+    for reading in READINGS:
+        for c in (1, 2, 3):
+            r = rows[(reading, "ANSB", c)]
+            assert r["max_expected_speed_mps"] <= 1.50 + 1e-9
+            assert r["speed_bound_violations"] == 0
 
 
-@pytest.mark.parametrize("key", sorted(PAPER_TIMES))
+@pytest.mark.parametrize("key", cells(PAPER_TIMES))
 def test_sailing_time_within_20_percent_of_table3(results, key):
     _, rows = results
     r = rows[key]
-    assert r["paper_sailing_time_s"] == PAPER_TIMES[key]
-    assert abs(r["sailing_time_s"] / PAPER_TIMES[key] - 1.0) <= 0.20
+    assert r["paper_sailing_time_s"] == PAPER_TIMES[key[1:]]
+    assert abs(r["sailing_time_s"] / PAPER_TIMES[key[1:]] - 1.0) <= 0.20
 
 
-def test_nsb_at_least_three_times_slower(results):
+@pytest.mark.parametrize("key", cells(PAPER_SPEEDS))
+def test_max_expected_speed_within_20_percent_of_table3(results, key):
+    _, rows = results
+    r = rows[key]
+    assert r["paper_max_expected_speed_mps"] == PAPER_SPEEDS[key[1:]]
+    assert abs(r["max_expected_speed_mps"] / PAPER_SPEEDS[key[1:]] - 1.0) <= 0.20
+
+
+@pytest.mark.parametrize("reading", READINGS)
+def test_nsb_at_least_three_times_slower(results, reading):
     _, rows = results
     for c in (1, 2, 3):
-        assert rows[("NSB", c)]["sailing_time_s"] >= 3.0 * rows[("ANSB", c)]["sailing_time_s"]
+        nsb, ansb = rows[(reading, "NSB", c)], rows[(reading, "ANSB", c)]
+        assert nsb["sailing_time_s"] >= 3.0 * ansb["sailing_time_s"]
 
 
-def test_nsb_saturated_planning_only_in_condition3(results):
+@pytest.mark.parametrize("reading", READINGS)
+def test_nsb_saturated_planning_only_in_condition3(results, reading):
     _, rows = results
-    assert rows[("NSB", 3)]["max_expected_speed_mps"] > 1.5
-    assert rows[("NSB", 1)]["max_expected_speed_mps"] <= 1.6
+    assert rows[(reading, "NSB", 3)]["max_expected_speed_mps"] > 1.5
+    assert rows[(reading, "NSB", 1)]["max_expected_speed_mps"] <= 1.6
 
 
 def test_safety(results):
@@ -85,32 +121,47 @@ def test_safety(results):
         assert r["min_inter_vessel_distance_m"] >= 1.0
 
 
+def test_the_barycentre_reading_holds_the_formation_in_transit(results, nominal):
+    _, rows = results
+    _, nominal_rows = nominal
+    for c in (1, 2, 3):
+        assert rows[(BARYCENTRE, "ANSB", c)]["formation_transit_rms_m"] <= 5.0
+    for safe in (2, 10):
+        assert nominal_rows[(BARYCENTRE, "ANSB", safe)]["formation_transit_rms_m"] <= 5.0
+        # The voyage still at least 3x faster than NSB's (issue 15).
+        assert (3.0 * nominal_rows[(BARYCENTRE, "ANSB", safe)]["voyage_time_s"]
+                <= nominal_rows[(BARYCENTRE, "NSB", safe)]["voyage_time_s"])
+
+
 def test_outputs_written(results):
     out, _ = results
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["complete"] and len(summary["kinematic"]) == 6
+    assert summary["complete"] and len(summary["kinematic"]) == 12
     first = summary["kinematic"][0]
-    for key in ("condition", "method", "max_expected_speed_mps", "sailing_time_s",
+    for key in ("condition", "reading", "method", "max_expected_speed_mps", "sailing_time_s",
                 "paper_max_expected_speed_mps", "paper_sailing_time_s",
                 "min_obstacle_clearance_m", "min_inter_vessel_distance_m",
-                "formation_rms_error_m"):
+                "formation_rms_error_m", "formation_transit_rms_m", "time_to_form_s"):
         assert key in first
     with open(out / "table3.csv", newline="") as fh:
         table = list(csv.reader(fh))
-    assert [row[0] for row in table[1:]] == ["1", "2", "3"]
-    assert "| 1 | (800, 100) |" in (out / "table3.md").read_text()
+    assert [(row[0], row[1]) for row in table[1:]] == [(c, r) for c in "123" for r in READINGS]
+    text = (out / "table3.md").read_text()
+    assert "| 1 | per-vessel | (800, 100) |" in text and "| 1 | barycentre | (800, 100) |" in text
     for fig in range(7, 28):
         if fig == 19:
             continue  # Fig. 19 is a photograph of Dolphin-I
-        assert len(list(out.glob(f"fig{fig:02d}-*.png"))) == 1
+        figures = sorted(p.name for p in out.glob(f"fig{fig:02d}-*.png"))
+        assert len(figures) == 2 and sum(f.endswith("-barycentre.png") for f in figures) == 1, figures
     assert (out / "condition1-ansb" / "log.csv").stat().st_size > 0
 
 
-def test_nominal_ansb_many_times_quicker_within_vmax_and_tracked(nominal):
+@pytest.mark.parametrize("reading", READINGS)
+def test_nominal_ansb_many_times_quicker_within_vmax_and_tracked(nominal, reading):
     _, rows = nominal
-    assert set(rows) == {("NSB", 2), ("ANSB", 2), ("NSB", 10), ("ANSB", 10)}
+    assert set(rows) == {(r, m, safe) for r in READINGS for m in ("NSB", "ANSB") for safe in (2, 10)}
     for safe in (2, 10):
-        nsb, ansb = rows[("NSB", safe)], rows[("ANSB", safe)]
+        nsb, ansb = rows[(reading, "NSB", safe)], rows[(reading, "ANSB", safe)]
         assert nsb["completed"] and ansb["completed"]
         assert nsb["voyage_time_s"] > 5000  # the paper: "more than 5000 s"
         assert ansb["voyage_time_s"] * 5 <= nsb["voyage_time_s"]
@@ -119,14 +170,21 @@ def test_nominal_ansb_many_times_quicker_within_vmax_and_tracked(nominal):
         assert ansb["speed_tracking_rms_mps"] <= 0.2
 
 
-def test_nominal_safety_under_ansb_logical_rule(nominal):
+@pytest.mark.parametrize("reading", [
+    PER_VESSEL,
+    pytest.param(BARYCENTRE, marks=pytest.mark.xfail(strict=True, reason=(
+        "the nominal files' fixed slot assignment makes USV 2 cross USV 4 while the shape forms; under "
+        "the logical rule only USV 4 gives way, and with Dolphin-I's dynamics they come within 4.8 m "
+        "(10 m safe distance) and 0.7 m (2 m) (docs/paper-reproduction.md)"))),
+])
+def test_nominal_safety_under_ansb_logical_rule(nominal, reading):
     _, rows = nominal
-    for safe in (2, 10):
-        r = rows[("ANSB", safe)]
-        assert r["inter_vessel_rule"] == "logical"
-        assert r["min_inter_vessel_distance_m"] >= safe - 1.0
     for r in rows.values():
         assert r["min_obstacle_clearance_m"] >= 0.0
+    for safe in (2, 10):
+        r = rows[(reading, "ANSB", safe)]
+        assert r["inter_vessel_rule"] == "logical"
+        assert r["min_inter_vessel_distance_m"] >= safe - 1.0
 
 
 def _avoiding(log, vessel, other):

@@ -97,13 +97,16 @@ class GuidanceOutput:
 
 
 def leg_tasks(scenario: Scenario) -> tuple[tuple[Task, ...], ...]:
-    """Per mission leg, the behaviours named by ``scenario.guidance.priority``, highest first."""
+    """Per mission leg, the behaviours of ``scenario.guidance.stack``, highest first.
+
+    That is the priority as written, read under its task set.
+    """
     spec = scenario.guidance
     legs = []
     for k in range(scenario.n_legs):
         leg = scenario.leg_scenario(k)
         tasks = []
-        for kind in spec.priority:
+        for kind in spec.stack:
             task_type = TASK_TYPES[kind]
             params = spec.params.get(kind) or task_type.Params()
             tasks.append(task_type.from_scenario(leg, params))

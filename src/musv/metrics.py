@@ -21,6 +21,14 @@ from musv.obstacles import spec_moves
 
 #: A planned speed above ``v_max`` by more than this counts as a bound violation [m/s].
 SPEED_TOL = 1e-9
+#: The formation has formed once the RMS over the vessels of their formation
+#: errors is this small [m] (about a tenth of a side of the paper's 20 m pentagon).
+FORMED_RMS_M = 2.0
+#: Transit starts when the formation has formed, or at the latest this long after the start [s].
+SETTLING_TIME_S = 120.0
+#: Transit ends, and the approach begins, when the fleet's centre first comes
+#: this close to the final target [m] (beyond the ANSB regulation radius r_c = 40 m).
+APPROACH_DISTANCE_M = 50.0
 
 
 @dataclass(frozen=True)
@@ -46,6 +54,15 @@ class Metrics:
         formation_iae_m_s: integral over time of the fleet-mean formation error.
         formation_itae_m_s2: the same weighted by time (penalises late errors).
         final_formation_error_m: the largest such distance at the end.
+        time_to_form_s: the first time the formation has formed (the RMS over
+            the vessels of their formation errors at most :data:`FORMED_RMS_M`).
+        transit_start_s, transit_end_s: the transit (:func:`transit`): from
+            the formation formed, or :data:`SETTLING_TIME_S` at the latest,
+            until the centre comes within :data:`APPROACH_DISTANCE_M` of the
+            target (or the end of the run).
+        formation_transit_rms_m: RMS over the transit and the vessels of the
+            formation error; along and across: of its components along the
+            fleet's course over ground (the centre's velocity) and across it.
         path_length_m: per vessel.
         peak_heading_rate_dps: per vessel, the largest turn rate [deg/s]: the
             yaw rate for a vessel model, the rate of change of the planned
@@ -78,6 +95,12 @@ class Metrics:
     formation_iae_m_s: float
     formation_itae_m_s2: float
     final_formation_error_m: float
+    time_to_form_s: float
+    transit_start_s: float
+    transit_end_s: float
+    formation_transit_rms_m: float
+    formation_transit_along_rms_m: float
+    formation_transit_across_rms_m: float
     path_length_m: list[float]
     peak_heading_rate_dps: list[float]
     rudder_effort_deg2_s: list[float]
@@ -124,11 +147,75 @@ def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[Fl
     return np.sqrt(np.sum(closest * closest, axis=-1)), tau
 
 
-def formation_errors(log: SimLog) -> FloatArray:
-    """(T, N) [m] each vessel's distance to its desired formation point (eq. 17)."""
+def formation_error_vectors(log: SimLog) -> FloatArray:
+    """(T, N, 2) [m] each vessel's desired formation point ``c + delta_f,d`` less its position."""
     centre = log.positions.mean(axis=1, keepdims=True)
     offsets = log.leg_offsets[log.leg]  # (T, N, 2): the formation of the leg being sailed
-    return np.linalg.norm(log.positions - centre - offsets, axis=-1)
+    return centre + offsets - log.positions
+
+
+def formation_errors(log: SimLog) -> FloatArray:
+    """(T, N) [m] each vessel's distance to its desired formation point (eq. 17)."""
+    return np.linalg.norm(formation_error_vectors(log), axis=-1)
+
+
+def time_to_form(log: SimLog) -> float:
+    """[s] The first time the formation has formed (NaN if never).
+
+    Formed: the RMS over the vessels of their formation errors at most :data:`FORMED_RMS_M`.
+    """
+    rms = np.sqrt(np.mean(formation_errors(log) ** 2, axis=1))
+    formed = np.flatnonzero(rms <= FORMED_RMS_M)
+    return float(log.time[formed[0]]) if formed.size else math.nan
+
+
+def transit(log: SimLog) -> tuple[float, float]:
+    """``(start, end)`` [s] of the transit, in which a formation is meant to be held.
+
+    It starts when the formation has formed (:func:`time_to_form`), or at
+    :data:`SETTLING_TIME_S` if that is sooner (or it never forms), and ends when
+    the approach to the target begins: the first time the fleet's centre is
+    within :data:`APPROACH_DISTANCE_M` of the final target (else the end of
+    the run). Empty (``end <= start``) for a run that starts near its target.
+    """
+    formed = time_to_form(log)
+    start = min(SETTLING_TIME_S, formed) if math.isfinite(formed) else SETTLING_TIME_S
+    centre = log.positions.mean(axis=1)
+    near = np.flatnonzero(np.linalg.norm(centre - log.target, axis=-1) <= APPROACH_DISTANCE_M)
+    end = float(log.time[near[0]]) if near.size else float(log.time[-1])
+    return float(start), end
+
+
+def course_frame(log: SimLog) -> FloatArray:
+    """(T, 2) the unit vector of the fleet's course over ground: the centre's velocity.
+
+    Where the centre is (nearly) still, the bearing from it to the target.
+    """
+    centre = log.positions.mean(axis=1)
+    velocity = np.gradient(centre, log.time, axis=0) if len(log.time) > 1 else np.zeros_like(centre)
+    speed = np.linalg.norm(velocity, axis=-1, keepdims=True)
+    to_target = log.target - centre
+    fallback = to_target / np.maximum(np.linalg.norm(to_target, axis=-1, keepdims=True), 1e-12)
+    return np.where(speed > 1e-6, velocity / np.maximum(speed, 1e-12), fallback)
+
+
+def transit_formation_errors(log: SimLog) -> tuple[float, float, float]:
+    """RMS [m] over the transit (:func:`transit`) and the vessels of the formation error.
+
+    Returns:
+        ``(whole, along, across)``: of the error, and of its components along
+        and across the course (:func:`course_frame`); NaN for an empty transit.
+    """
+    start, end = transit(log)
+    inside = (log.time >= start) & (log.time < end)
+    if not inside.any():
+        return math.nan, math.nan, math.nan
+    e = formation_error_vectors(log)[inside]  # (T', N, 2)
+    along_unit = course_frame(log)[inside][:, None, :]
+    along = np.sum(e * along_unit, axis=-1)
+    across = along_unit[..., 0] * e[..., 1] - along_unit[..., 1] * e[..., 0]
+    rms = lambda x: float(np.sqrt(np.mean(x * x)))  # noqa: E731
+    return rms(np.linalg.norm(e, axis=-1)), rms(along), rms(across)
 
 
 def inter_vessel_distances(log: SimLog) -> FloatArray:
@@ -193,6 +280,8 @@ def compute_metrics(log: SimLog) -> Metrics:
     unbounded = np.linalg.norm(log.unbounded_velocity, axis=-1)
     saturated = np.any(unbounded > log.v_max[None, :] + SPEED_TOL, axis=1)
     mean_error = ferr.mean(axis=1)
+    start, end = transit(log)
+    in_transit, along, across = transit_formation_errors(log)
     if log.model == "kinematic":
         turn = np.abs(np.angle(np.exp(1j * np.diff(log.actual_heading, axis=0)))) / log.dt
         peak_rate = turn.max(axis=0) if turn.size else np.zeros(log.positions.shape[1])
@@ -230,6 +319,12 @@ def compute_metrics(log: SimLog) -> Metrics:
         formation_iae_m_s=float(mean_error.sum() * log.dt),
         formation_itae_m_s2=float(np.sum(log.time * mean_error) * log.dt),
         final_formation_error_m=float(ferr[-1].max()),
+        time_to_form_s=time_to_form(log),
+        transit_start_s=start,
+        transit_end_s=end,
+        formation_transit_rms_m=in_transit,
+        formation_transit_along_rms_m=along,
+        formation_transit_across_rms_m=across,
         path_length_m=[float(x) for x in steps.sum(axis=0)],
         peak_heading_rate_dps=[float(np.degrees(r)) for r in peak_rate],
         rudder_effort_deg2_s=[float(x) for x in rudder],

@@ -105,6 +105,10 @@ def check_task(task_type: type[Task] | str, params: Any = None, *, fleets: int =
     """
     cls = _registered(task_type)
     kind = cls.kind
+    if cls.coupled:
+        raise TaskCheckError(f"check_task({kind!r}): a fleet-level task (Task.coupled): its Jacobian "
+                             "couples the vessels, and check_task checks each vessel's own; check it "
+                             "against a fleet-level computation of eq. 8 instead")
     rng = np.random.default_rng(seed)
     jac_worst, jac_n, jac_skipped = 0.0, 0, 0
     vel_worst, vel_n, act_n = 0.0, 0, 0

@@ -90,7 +90,18 @@ BAD = [
     ("fleet.nomoto.rudder_limit_deg", "<= 90", GOOD + "[fleet.nomoto]\nrudder_limit_deg = 100\n"),
     ("vessel[1].nomoto.voltage_max_V", "forward speed",
      GOOD + "[vessel.nomoto]\nk3 = -5.0\nvoltage_max_V = 1.0\n"),
+    ("guidance.task_set", "one of 'per-vessel', 'barycentre'", GOOD + '[guidance]\ntask_set = "centre"\n'),
+    ("guidance.task_set", "which has neither",
+     GOOD + '[guidance]\ntask_set = "barycentre"\npriority = ["collision_avoidance"]\n'),
 ]
+
+
+def test_the_barycentre_reading_keeps_the_gains_of_the_tasks_it_replaces(tmp_path):
+    s = load_scenario(write(tmp_path, GOOD + '[guidance]\ntask_set = "barycentre"\n'
+                            "[guidance.formation]\ngain_per_s = 0.05\n"))
+    assert s.guidance.stack == ("collision_avoidance", "barycentre_formation")
+    assert s.guidance.params["formation"].gain_per_s == 0.05
+    assert s.guidance.params["target_reaching"].gain_per_s == 0.001  # its default, read all the same
 
 
 @pytest.mark.parametrize(("field", "fragment", "text"), BAD, ids=[b[0] + ":" + b[1] for b in BAD])

@@ -32,6 +32,8 @@ from musv.scenario.schema import (
     LIVE_POSITIONS,
     LIVE_THRUST_MAPS,
     METHODS,
+    PER_VESSEL_FORMATION,
+    TASK_SETS,
     FormationSpec,
     GuidanceSpec,
     LegSpec,
@@ -482,11 +484,17 @@ def _guidance(r: _Reader) -> GuidanceSpec:
     projection = r.text("projection", "successive", choices=PROJECTIONS)
     bound = r.flag("speed_bound") if r.has("speed_bound") else r.raw("speed_bound", None)
     hold = r.number("heading_hold_speed_mps", 1e-3, low=0.0)
+    task_set = r.text("task_set", "per-vessel", choices=TASK_SETS)
+    if task_set != "per-vessel" and not set(PER_VESSEL_FORMATION) & set(raw_priority):
+        raise r.error("task_set", f"{task_set!r} replaces {_quoted(PER_VESSEL_FORMATION)} in the "
+                      f"priority, which has neither: {raw_priority!r}")
+    # The barycentre reading takes its gains from the tasks it replaces.
+    wanted = set(raw_priority) | (set(PER_VESSEL_FORMATION) if task_set != "per-vessel" else set())
     params = {kind: _params(r.sub(kind), TASK_TYPES[kind].Params) for kind in kinds
-              if kind in raw_priority or r.has(kind)}
+              if kind in wanted or r.has(kind)}
     r.finish()
     return GuidanceSpec(method=method, priority=tuple(raw_priority), projection=projection,
-                        speed_bound=bound, params=params, heading_hold_speed=hold)
+                        speed_bound=bound, params=params, heading_hold_speed=hold, task_set=task_set)
 
 
 def _params(r: _Reader, params_type: type) -> Any:

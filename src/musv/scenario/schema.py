@@ -80,6 +80,13 @@ class LegSpec:
     formation: FormationSpec | None = None
 
 
+#: The readings of the formation (``[guidance] task_set``).
+TASK_SETS = ("per-vessel", "barycentre")
+#: The per-vessel tasks that the barycentre reading replaces, and what replaces them.
+PER_VESSEL_FORMATION = ("target_reaching", "formation")
+BARYCENTRE_FORMATION = "barycentre_formation"
+
+
 @dataclass(frozen=True)
 class GuidanceSpec:
     """How the behaviours are fused.
@@ -92,6 +99,11 @@ class GuidanceSpec:
         params: kind -> that task's ``Params``.
         heading_hold_speed: below this planned speed [m/s] the heading command
             holds its last value instead of ``atan2`` of a vanishing vector.
+        task_set: how the formation is read (:data:`TASK_SETS`): ``"per-vessel"``,
+            the paper's target reaching and formation of each vessel (eqs. 9-11,
+            15-17); ``"barycentre"``, the fleet's barycentre and formation shape
+            (:mod:`musv.tasks.barycentre`), which take the place of those two in
+            the stack, with their parameters.
     """
 
     method: Method = "ansb"
@@ -100,6 +112,26 @@ class GuidanceSpec:
     speed_bound: bool | None = None
     params: Mapping[str, Any] = field(default_factory=dict)
     heading_hold_speed: float = 1e-3
+    task_set: str = "per-vessel"
+
+    @property
+    def stack(self) -> tuple[str, ...]:
+        """The behaviours' kinds as the engine stacks them, highest first.
+
+        :attr:`priority` itself, with ``"barycentre"``'s one fleet-level
+        behaviour in the place of the first of target reaching and formation
+        (and the other left out).
+        """
+        if self.task_set == "per-vessel":
+            return tuple(self.priority)
+        out: list[str] = []
+        for kind in self.priority:
+            if kind in PER_VESSEL_FORMATION:
+                if BARYCENTRE_FORMATION not in out:
+                    out.append(BARYCENTRE_FORMATION)
+            else:
+                out.append(kind)
+        return tuple(out)
 
     @property
     def bounded(self) -> bool:

@@ -51,7 +51,7 @@ def batch_traits(scenario: Scenario) -> dict[str, tuple]:
     env = scenario.environment
     return {
         "vessel count": (len(scenario.vessels),),
-        "[guidance] priority": tuple(g.priority),
+        "[guidance] priority or task set": tuple(g.stack),
         "obstacle shapes": tuple((o.shape, len(o.vertices), len(o.track)) for o in scenario.obstacles),
         "[simulation] settings": (sim.dt, sim.max_time, sim.guidance_every, sim.arrival_tolerance, sim.model,
                                   sim.speed_reference),

@@ -4,6 +4,10 @@ Each scenario file under ``scenarios/paper/`` holds one kinematic condition
 and, in its ``[reference]`` table, what the paper reports for it; it is run
 with NSB and with ANSB. Each file under ``scenarios/paper/nominal/`` is one
 nominal-model case (Dolphin-I under PID control) run with its own method.
+Every run is made under both readings of the formation tasks
+(:data:`READINGS`): the paper's per-vessel target reaching and formation, as
+the files give them, and the fleet's barycentre and formation shape
+(``[guidance] task_set = "barycentre"``, :mod:`musv.tasks.barycentre`).
 :func:`reproduce` runs them on a small process pool and writes each run's log,
 metrics and figures as soon as it finishes; ``summary.json`` is rewritten after
 every run, so an interrupted reproduction keeps what was done. At the end it
@@ -17,7 +21,7 @@ import json
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -32,6 +36,9 @@ from musv.simulate import simulate
 
 #: Methods in the order of Table 3's columns.
 METHOD_ORDER = ("nsb", "ansb")
+#: The readings of the formation tasks every experiment is run under (``[guidance] task_set``);
+#: the paper's scenario files give the first.
+READINGS = ("per-vessel", "barycentre")
 
 
 def bundled_scenarios(group: str = "paper") -> Path:
@@ -70,13 +77,26 @@ class Experiment:
 
     Attributes:
         group: ``"kinematic"`` (Table 3) or ``"nominal"`` (IV.D).
-        scenario: the scenario, with the method to run already set.
-        label: folder and file-name stem, e.g. ``condition1-nsb``.
+        scenario: the scenario, with the method and the reading to run already set.
+        label: folder and file-name stem, e.g. ``condition1-nsb`` (the paper's
+            reading) or ``condition1-nsb-barycentre``.
     """
 
     group: str
     scenario: Scenario
     label: str
+
+    @property
+    def reading(self) -> str:
+        """The reading of the formation tasks (:data:`READINGS`)."""
+        return self.scenario.guidance.task_set
+
+
+def read_as(scenario: Scenario, reading: str) -> tuple[Scenario, str]:
+    """``scenario`` under ``reading``, and the suffix of its label (none for the paper's)."""
+    if reading == READINGS[0]:
+        return scenario, ""
+    return replace(scenario, guidance=replace(scenario.guidance, task_set=reading)), f"-{reading}"
 
 
 GROUPS = ("kinematic", "nominal")
@@ -86,15 +106,20 @@ def experiments(scenarios_dir: str | Path | None = None,
                 groups: tuple[str, ...] = GROUPS) -> list[Experiment]:
     """Every run of the reproduction in ``groups``, in the order they are reported."""
     runs = []
-    for s in paper_scenarios(scenarios_dir) if "kinematic" in groups else ():
-        cond = int(s.reference.get("condition", 0))
-        runs += [Experiment("kinematic", s.with_method(m), f"condition{cond}-{m}")
-                 for m in METHOD_ORDER]
+    for reading in READINGS:
+        for s in paper_scenarios(scenarios_dir) if "kinematic" in groups else ():
+            cond = int(s.reference.get("condition", 0))
+            for m in METHOD_ORDER:
+                scenario, suffix = read_as(s.with_method(m), reading)
+                runs.append(Experiment("kinematic", scenario, f"condition{cond}-{m}{suffix}"))
     nominal_dir = None if scenarios_dir is None else Path(scenarios_dir) / "nominal"
     if "nominal" in groups and (nominal_dir is None or nominal_dir.is_dir()):
-        for s in nominal_scenarios(nominal_dir):
-            safe = s.reference.get("safe_distance_m", 0)
-            runs.append(Experiment("nominal", s, f"nominal-{s.guidance.method}-{safe:g}m"))
+        for reading in READINGS:
+            for s in nominal_scenarios(nominal_dir):
+                safe = s.reference.get("safe_distance_m", 0)
+                scenario, suffix = read_as(s, reading)
+                label = f"nominal-{s.guidance.method}-{safe:g}m{suffix}"
+                runs.append(Experiment("nominal", scenario, label))
     return runs
 
 
@@ -105,6 +130,7 @@ def summary_row(scenario: Scenario, m: Metrics) -> dict:
     return {
         "condition": int(ref.get("condition", 0)),
         "scenario": scenario.name,
+        "reading": scenario.guidance.task_set,
         "method": method.upper(),
         "target_m": list(scenario.target),
         "max_expected_speed_mps": m.max_expected_speed_mps,
@@ -115,9 +141,18 @@ def summary_row(scenario: Scenario, m: Metrics) -> dict:
         "min_obstacle_clearance_m": m.min_obstacle_clearance_m,
         "min_inter_vessel_distance_m": m.min_inter_vessel_distance_m,
         "formation_rms_error_m": m.formation_rms_error_m,
+        **formation_columns(m),
         "speed_bound_violations": m.speed_bound_violations,
         "completed": m.completed,
     }
+
+
+def formation_columns(m: Metrics) -> dict:
+    """The formation in transit (:func:`musv.metrics.transit`): its error and the time to form."""
+    return {"formation_transit_rms_m": m.formation_transit_rms_m,
+            "formation_transit_along_rms_m": m.formation_transit_along_rms_m,
+            "formation_transit_across_rms_m": m.formation_transit_across_rms_m,
+            "time_to_form_s": m.time_to_form_s}
 
 
 def nominal_row(scenario: Scenario, m: Metrics, log: SimLog) -> dict:
@@ -125,6 +160,7 @@ def nominal_row(scenario: Scenario, m: Metrics, log: SimLog) -> dict:
     ref = scenario.reference
     return {
         "scenario": scenario.name,
+        "reading": scenario.guidance.task_set,
         "safe_distance_m": ref.get("safe_distance_m"),
         "method": m.method.upper(),
         "inter_vessel_rule": scenario.guidance.params["collision_avoidance"].inter_vessel_rule,
@@ -138,6 +174,7 @@ def nominal_row(scenario: Scenario, m: Metrics, log: SimLog) -> dict:
         "initial_min_inter_vessel_distance_m": initial_min_distance(log),
         "min_obstacle_clearance_m": m.min_obstacle_clearance_m,
         "formation_rms_error_m": m.formation_rms_error_m,
+        **formation_columns(m),
         "v_max_mps": float(log.v_max.max()),
         "speed_bound_violations": m.speed_bound_violations,
         "completed": m.completed,
@@ -166,29 +203,47 @@ def _write_summary(out: Path, kinematic: list[dict], nominal: list[dict], comple
 
 
 def table3(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
-    """Table 3's layout: one line per condition, NSB then ANSB, ours beside the paper's."""
-    header = ["Condition", "Target (m)"]
+    """Table 3's layout: one line per condition and reading, NSB then ANSB, ours beside the paper's.
+
+    Each of our cells carries its deviation from the paper's; the last
+    columns are the formation's RMS error in transit under each method.
+    """
+    header = ["Condition", "Reading", "Target (m)"]
     for method in METHOD_ORDER:
         up = method.upper()
         header += [f"{up} max expected speed (m/s)", f"{up} paper", f"{up} sailing time (s)",
                    f"{up} paper"]
-    by_condition: dict[int, dict[str, dict]] = {}
+    header += [f"{m.upper()} formation RMS in transit (m)" for m in METHOD_ORDER]
+    by_line: dict[tuple[int, int], dict[str, dict]] = {}
     for r in rows:
-        by_condition.setdefault(r["condition"], {})[r["method"].lower()] = r
+        reading = READINGS.index(r.get("reading", READINGS[0]))
+        by_line.setdefault((r["condition"], reading), {})[r["method"].lower()] = r
     lines = []
-    for cond in sorted(by_condition):
-        entry = by_condition[cond]
+    for cond, reading in sorted(by_line):
+        entry = by_line[(cond, reading)]
         tx, ty = next(iter(entry.values()))["target_m"]
-        line = [str(cond), f"({tx:g}, {ty:g})"]
+        line = [str(cond), READINGS[reading], f"({tx:g}, {ty:g})"]
         for method in METHOD_ORDER:
             r = entry.get(method)
             if r is None:
                 line += ["", "", "", ""]
                 continue
-            line += [_fmt(r["max_expected_speed_mps"], 2), _fmt(r["paper_max_expected_speed_mps"], 2),
-                     _fmt(r["sailing_time_s"], 0), _fmt(r["paper_sailing_time_s"], 0)]
+            line += [_with_deviation(r["max_expected_speed_mps"], r["paper_max_expected_speed_mps"], 2),
+                     _fmt(r["paper_max_expected_speed_mps"], 2),
+                     _with_deviation(r["sailing_time_s"], r["paper_sailing_time_s"], 0),
+                     _fmt(r["paper_sailing_time_s"], 0)]
+        line += [_fmt(entry[m].get("formation_transit_rms_m") if m in entry else None, 1)
+                 for m in METHOD_ORDER]
         lines.append(line)
     return header, lines
+
+
+def _with_deviation(value: float | None, paper: float | None, digits: int) -> str:
+    """``value`` and, when the paper gives one, its deviation from it: ``"1.33 (-12 %)"``."""
+    text = _fmt(value, digits)
+    if value is None or value != value or not paper:
+        return text
+    return f"{text} ({100.0 * (value / paper - 1.0):+.0f} %)"
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -209,8 +264,11 @@ def write_table3(out: Path, rows: list[dict]) -> str:
         w = csv.writer(fh)
         w.writerow(header)
         w.writerows(lines)
-    text = ("Table 3 (kinematic runs): ours beside the paper's. Max expected speed is the largest "
-            "planned speed of any vessel; sailing time is when the last vessel reached its goal.\n\n"
+    text = ("Table 3 (kinematic runs): ours, with the deviation from the paper's, beside the paper's, "
+            "under each reading of the formation tasks (per-vessel: the paper's; barycentre: the "
+            "fleet's barycentre and shape). Max expected speed is the largest planned speed of any "
+            "vessel; sailing time is when the last vessel reached its goal; the formation's RMS error "
+            "is over the transit (from formed, or 120 s at the latest, to 50 m from the target).\n\n"
             + _markdown(header, lines))
     (out / "table3.md").write_text(text, encoding="utf-8")
     return text
@@ -218,15 +276,17 @@ def write_table3(out: Path, rows: list[dict]) -> str:
 
 def write_nominal_table(out: Path, rows: list[dict]) -> str:
     """Write ``nominal.md``: the IV.D cases, our numbers and the paper's statement."""
-    header = ["Safe distance (m)", "Method", "Rule", "Voyage time (s)", "Max expected (m/s)",
+    header = ["Safe distance (m)", "Reading", "Method", "Rule", "Voyage time (s)", "Max expected (m/s)",
               "Max actual (m/s)", "Tracking RMS (m/s)", "Closest USVs (m)", "At start (m)",
-              "Obstacle clearance (m)", "Paper"]
-    lines = [[_fmt(r["safe_distance_m"], 0), r["method"], r["inter_vessel_rule"],
+              "Obstacle clearance (m)", "Formation RMS in transit (m)", "Paper"]
+    lines = [[_fmt(r["safe_distance_m"], 0), r.get("reading", READINGS[0]), r["method"],
+              r["inter_vessel_rule"],
               _fmt(r["voyage_time_s"], 0), _fmt(r["max_expected_speed_mps"], 3),
               _fmt(r["max_actual_speed_mps"], 3), _fmt(r["speed_tracking_rms_mps"], 3),
               _fmt(r["min_inter_vessel_distance_m"], 2),
               _fmt(r["initial_min_inter_vessel_distance_m"], 2),
-              _fmt(r["min_obstacle_clearance_m"], 2), r["paper_statement"] or ""] for r in rows]
+              _fmt(r["min_obstacle_clearance_m"], 2), _fmt(r.get("formation_transit_rms_m"), 1),
+              r["paper_statement"] or ""] for r in rows]
     text = ("Nominal-model runs (IV.D): five Dolphin-I USVs under PID heading and speed "
             "control.\n\n" + _markdown(header, lines))
     (out / "nominal.md").write_text(text, encoding="utf-8")
@@ -256,6 +316,9 @@ def run_experiment(exp: Experiment, out: Path) -> tuple[dict, Metrics]:
         every = max(1, round(every_s / log.dt))
         snapshots = f"formation every {every_s:g} s"
         row = nominal_row(scenario, m, log)
+    if exp.reading != READINGS[0]:
+        name += f", {exp.reading} reading"
+    if exp.group == "nominal":
         save(plot_separation(log, safe_distance=float(safe),
                              title=f"Distance to the nearest USV, {name}"),
              str(out / f"separation-{exp.label}.png"))

@@ -19,12 +19,14 @@ for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
 from musv.tasks.avoidance import INTER_VESSEL_RULES, CollisionAvoidance, avoids  # noqa: E402
+from musv.tasks.barycentre import BarycentreFormation  # noqa: E402
 from musv.tasks.formation import CooperativeFormation, formation_centre  # noqa: E402
 from musv.tasks.target import TargetReaching  # noqa: E402
 
 __all__ = [
     "INTER_VESSEL_RULES",
     "TASK_TYPES",
+    "BarycentreFormation",
     "CollisionAvoidance",
     "ConstantGain",
     "CooperativeFormation",

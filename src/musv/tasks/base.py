@@ -186,6 +186,10 @@ class Task(ABC):
     prepare: ClassVar[Any] = no_prepare
     #: Compiled ``reach(data, b) -> float`` [m].
     reach: ClassVar[Any] = no_reach
+    #: Whether the task couples the vessels: its Jacobian is the whole fleet's
+    #: (the barycentre), not each vessel's own, so its ``task_function`` cannot
+    #: be written per vessel and :func:`musv.testing.check_task` does not apply.
+    coupled: ClassVar[bool] = False
     #: Gain law in use (constant for NSB, adaptive for ANSB).
     gain_law: GainLaw
 

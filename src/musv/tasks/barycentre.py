@@ -1,0 +1,237 @@
+"""Barycentre and formation shape: the fleet-level formation tasks of the classic NSB.
+
+Arrichiello, Chiaverini and Fossen (2006) and Antonelli, Arrichiello and
+Chiaverini move a formation with two tasks of the whole fleet instead of the
+paper's per-vessel target reaching and formation (eqs. 9-11, 15-17). With
+``p`` the fleet's stacked positions (2N) and ``c = (1/N) sum_i p_i``:
+
+* the **barycentre**, ``sigma_b = c`` (2), ``J_b = (1/N) [I I ... I]``
+  (2 x 2N), desired value the target ``p_t``; ``J_b^+ = [I; I; ...; I]``,
+  so eq. 8 gives every vessel the same velocity,
+  ``v_b = lambda_b (p_t - c)``;
+* the **formation shape**, ``sigma_f = [p_1 - c; ...; p_N - c]`` (2N),
+  ``J_f = (I_N - 11^T / N) (x) I_2``, desired value the slot offsets
+  ``delta_f,d`` (which average to zero); ``J_f`` is an orthogonal projector,
+  ``J_f^+ = J_f``, so eq. 8 gives ``v_f,i = w_i - mean_j w_j`` with
+  ``w_i = lambda_i e_i`` and ``e_i = c + delta_f,d,i - p_i``: each vessel's
+  slot error under its gain, with the fleet mean removed.
+
+The two are orthogonal: ``J_b J_f^+ = 0`` (the shape moves no centre) and
+``J_f J_b^+ = 0`` (the centre moves no shape), so the null space of the shape,
+``N_f = I - J_f^+ J_f``, is the fleet's common motion, where ``v_b`` lies:
+``N_f v_b = v_b``, and the shape then converges at its own gain while the
+centre moves. Fused shape first (NSB, eq. 4), the plan is ``v_f + v_b``.
+
+Gains (both gain laws): NSB, constants, ``lambda_b`` = the target-reaching
+``lambda_c`` and ``lambda_i`` = the formation ``lambda_f`` (IV.A); ANSB, eq. 10
+on the centre's distance, ``lambda_b = V / sqrt(D^2 + r_c^2)`` with
+``D = |p_t - c|`` and ``V`` the fleet's slowest ``v_max``, and eq. 16 on each
+slot error, ``lambda_i = v_max,i / sqrt(|e_i|^2 + r_f^2)``. The parameters
+are those of ``[guidance.target_reaching]`` and ``[guidance.formation]``: the
+same mission under the other reading of the tasks.
+
+The speed bound (ANSB) is shared as a priority choice, shape first: the shape
+takes what it needs of each vessel's ``v_max`` and the barycentre gets one
+factor for the whole fleet, ``s = min_i max{s in [0, 1] : |v_f,i + s v_b| <=
+v_max,i}`` (0 if some vessel's shape alone takes its whole ``v_max``), so
+that the centre moves as one body and the shape is not
+distorted by vessels slowed at different rates. The engine's own bound
+(:mod:`musv.nsb.speed_bound`) still applies to each vessel after the levels
+above (collision avoidance), so ``|v_i| <= v_max`` holds for every vessel.
+
+In the engine the fleet-level maths is done once per fleet and step
+(``prepare``); ``level`` stacks each vessel's two rows: the shape with a zero
+Jacobian row, since its null space is the common motion and leaves the vessel
+free for the barycentre, then the barycentre with ``J = I``, which leaves
+nothing below. With collision avoidance above, whose null spaces are each
+vessel's own, this is the successive NSB of the whole fleet exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from musv.compiled import kernel
+from musv.geometry import FloatArray
+from musv.nsb.speed_bound import bound_factor
+from musv.nsb.stack import FLEET, VESSEL, record_level, stack_one
+from musv.tasks.base import STACKED, Limits, Task
+from musv.tasks.formation import CooperativeFormation
+from musv.tasks.gains import GainLaw, SoftSaturationGain, gain_value, method_gain
+from musv.tasks.target import TargetReaching
+
+if TYPE_CHECKING:
+    from musv.scenario.schema import Scenario
+
+
+class BarycentreData(NamedTuple):
+    """What the compiled barycentre and shape tasks read, for B fleets of N vessels.
+
+    Attributes:
+        offsets: (B, N, 2) [m] slot offsets ``delta_f,d`` (mean zero).
+        target: (B, 2) [m] the target ``p_t`` of the centre.
+        v_max: (B, N) [m/s] each vessel's maximum speed (the gains and the budget).
+        gains: (B, 4) the barycentre's gain law ``(code, parameter)``, then the shape's.
+        bounded: (B,) 1.0 where the fleet factor shares the speed bound (ANSB).
+        centre: (B, 2) [m] ``c`` now; centre_velocity: (B, 2) [m/s] ``v_b``
+            (eq. 8, before the bound); fleet_factor: (B,) its factor ``s``;
+            shape_velocity: (B, N, 2) [m/s] ``v_f,i``. Written by ``prepare``.
+    """
+
+    offsets: np.ndarray
+    target: np.ndarray
+    v_max: np.ndarray
+    gains: np.ndarray
+    bounded: np.ndarray
+    centre: np.ndarray
+    centre_velocity: np.ndarray
+    fleet_factor: np.ndarray
+    shape_velocity: np.ndarray
+
+
+@kernel
+def barycentre_prepare(data, b, world):
+    """The fleet-level maths of fleet ``b``: ``c``, ``v_b``, every ``v_f,i`` and the fleet factor."""
+    pos = world.pos
+    n = pos.shape[1]
+    cx, cy = 0.0, 0.0
+    for i in range(n):
+        cx += pos[b, i, 0]
+        cy += pos[b, i, 1]
+    cx, cy = cx / n, cy / n
+    data.centre[b, 0], data.centre[b, 1] = cx, cy
+    slowest = data.v_max[b, 0]
+    for i in range(n):
+        slowest = min(slowest, data.v_max[b, i])
+    # The barycentre, eq. 8 with J_b^+ = [I ... I]^T: the same velocity for every vessel.
+    dx, dy = data.target[b, 0] - cx, data.target[b, 1] - cy
+    lam = gain_value(int(data.gains[b, 0]), data.gains[b, 1], math.sqrt(dx * dx + dy * dy), math.nan, slowest)
+    bx, by = lam * dx, lam * dy
+    data.centre_velocity[b, 0], data.centre_velocity[b, 1] = bx, by
+    # The shape, eq. 8 with J_f^+ = J_f: each slot error under its gain, less the fleet mean.
+    code, parameter = int(data.gains[b, 2]), data.gains[b, 3]
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        ex = cx + data.offsets[b, i, 0] - pos[b, i, 0]
+        ey = cy + data.offsets[b, i, 1] - pos[b, i, 1]
+        lam = gain_value(code, parameter, math.sqrt(ex * ex + ey * ey), math.nan, data.v_max[b, i])
+        data.shape_velocity[b, i, 0], data.shape_velocity[b, i, 1] = lam * ex, lam * ey
+        mx += lam * ex
+        my += lam * ey
+    mx, my = mx / n, my / n
+    factor = 1.0
+    for i in range(n):
+        fx, fy = data.shape_velocity[b, i, 0] - mx, data.shape_velocity[b, i, 1] - my
+        data.shape_velocity[b, i, 0], data.shape_velocity[b, i, 1] = fx, fy
+        if data.bounded[b] != 0.0:
+            # Shape first in each vessel's budget; one barycentre factor for the fleet.
+            vm = data.v_max[b, i]
+            share = bound_factor(fx, fy, bx, by, vm) if fx * fx + fy * fy < vm * vm else 0.0
+            factor = min(factor, share)
+    data.fleet_factor[b] = factor
+
+
+@kernel(_nrt=False)
+def barycentre_level(data, dense, slot, block):  # noqa: ARG001 - the interface's signature
+    """Stack each vessel's shape row (zero Jacobian) and barycentre row (``J = I``)."""
+    state = block.state
+    index = block.index_rows
+    projection = block.projection
+    keep_records = block.record
+    records = block.rec
+    for k in range(block.w):
+        fb, i = index[FLEET + k], index[VESSEL + k]
+        vx, vy = data.shape_velocity[fb, i, 0], data.shape_velocity[fb, i, 1]
+        gx, gy, s = stack_one(state, k, 0.0, 0.0, 0.0, 0.0, vx, vy, projection)
+        if keep_records:
+            record_level(k, index, records, dense, vx, vy, gx, gy, s)
+        f = data.fleet_factor[fb]
+        vx, vy = data.centre_velocity[fb, 0], data.centre_velocity[fb, 1]
+        gx, gy, s = stack_one(state, k, 1.0, 0.0, 0.0, 1.0, f * vx, f * vy, projection)
+        if keep_records:
+            record_level(k, index, records, dense + 1, vx, vy, gx, gy, f * s)
+    return STACKED
+
+
+@dataclass(frozen=True)
+class BarycentreFormation(Task):
+    """Move the fleet's centre to the target while its shape converges to the slots.
+
+    Attributes:
+        offsets: (N, 2) [m] slot offsets ``delta_f,d`` in the inertial frame (mean zero).
+        target: (2,) [m] the target of the centre.
+        v_max: (N,) [m/s] each vessel's maximum speed.
+        gain_law: the barycentre's: constant ``lambda_c`` (NSB) or eq. 10 with ``r_c`` (ANSB).
+        shape_law: the shape's: constant ``lambda_f`` (NSB) or eq. 16 with ``r_f`` (ANSB).
+        bounded: whether the fleet factor shares the speed bound (the scenario's bound).
+    """
+
+    kind = "barycentre_formation"
+    Data = BarycentreData
+    level = barycentre_level
+    prepare = barycentre_prepare
+    coupled = True
+
+    @dataclass(frozen=True)
+    class Params:
+        """``[guidance.barycentre_formation]``: none of its own.
+
+        The gains are those of ``[guidance.target_reaching]`` (the barycentre)
+        and ``[guidance.formation]`` (the shape).
+        """
+
+    offsets: FloatArray
+    target: FloatArray
+    v_max: FloatArray
+    gain_law: GainLaw
+    shape_law: GainLaw
+    bounded: bool
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, params: BarycentreFormation.Params) -> BarycentreFormation:
+        """The scenario's slots and target, with the gains of its target reaching and formation."""
+        spec = scenario.guidance
+        target = spec.params.get("target_reaching") or TargetReaching.Params()
+        shape = spec.params.get("formation") or CooperativeFormation.Params()
+        return cls(offsets=scenario.slot_offsets(), target=np.asarray(scenario.target, dtype=float),
+                   v_max=scenario.v_max(),
+                   gain_law=method_gain(spec.method, target.gain_per_s,
+                                        SoftSaturationGain(target.regulation_radius_m)),
+                   shape_law=method_gain(spec.method, shape.gain_per_s,
+                                         SoftSaturationGain(shape.threshold_m)),
+                   bounded=spec.bounded)
+
+    @classmethod
+    def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> BarycentreData:
+        """Each fleet's slots, target, limits and gain laws; the rest is written by ``prepare``."""
+        nb = len(tasks)
+        data = BarycentreData(offsets=np.zeros((nb, n_vessels, 2)), target=np.zeros((nb, 2)),
+                              v_max=np.zeros((nb, n_vessels)), gains=np.zeros((nb, 4)), bounded=np.zeros(nb),
+                              centre=np.zeros((nb, 2)), centre_velocity=np.zeros((nb, 2)),
+                              fleet_factor=np.ones(nb), shape_velocity=np.zeros((nb, n_vessels, 2)))
+        for b, task in enumerate(tasks):
+            if not isinstance(task, BarycentreFormation):
+                raise TypeError(f"fleet {b}: expected a BarycentreFormation, got {type(task).__name__}")
+            data.offsets[b], data.target[b], data.v_max[b] = task.offsets, task.target, task.v_max
+            data.gains[b] = (task.gain_law.code, task.gain_law.parameter, task.shape_law.code,
+                             task.shape_law.parameter)
+            data.bounded[b] = 1.0 if task.bounded else 0.0
+        return data
+
+    @property
+    def n_instances(self) -> int:
+        """Two rows per vessel: the shape, then the barycentre."""
+        return 2
+
+    def max_levels(self, limits: Limits) -> int:
+        """Both act on every vessel."""
+        return 2
+
+    def labels(self) -> tuple[str, ...]:
+        """The shape's level, then the barycentre's."""
+        return ("formation_shape", "barycentre")
