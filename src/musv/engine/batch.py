@@ -14,17 +14,21 @@ benchmark pack thousands.
 from __future__ import annotations
 
 import functools
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
-from numba.np.ufunc import parallel as numba_parallel
 
 from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
-from musv.engine.plan import keep_out_of_cache, plan_batch_serial, plan_share, prepare_share
+from musv.engine.plan import (
+    keep_out_of_cache,
+    plan_batch_serial,
+    plan_share,
+    prepare_share,
+    prepare_small_share,
+)
+from musv.engine.threads import ThreadTeam, in_threads, thread_count
 from musv.geometry import FloatArray
 from musv.neighbours import FRAME_SIZE, table_size
 from musv.nsb.fusion import PROJECTIONS
@@ -245,7 +249,9 @@ class Workspace:
     afresh, which for a large fleet costs more than the planning itself
     (fresh pages are zeroed by the kernel on first touch). With one, the plan
     returned is overwritten by the next call and the memory by the call after
-    it (two memories alternate), so a caller keeps only what it copies.
+    it (two memories alternate), so a caller keeps only what it copies. A
+    large batch's workspace also keeps the worker threads that plan it
+    (:class:`musv.engine.threads.ThreadTeam`), started on its first call.
     """
 
     def __init__(self, batch: Batch) -> None:
@@ -267,6 +273,13 @@ class Workspace:
         # The compiled entry of each planner function once Numba's dispatcher has
         # typed a call (see entry()).
         self._entries: dict[Any, Any] = {}
+        self._team: ThreadTeam | None = None
+
+    def team(self, threads: int) -> ThreadTeam:
+        """Worker threads for a large batch's calls, kept between them (:mod:`musv.engine.threads`)."""
+        if self._team is None or self._team.size != threads:
+            self._team = ThreadTeam(threads)
+        return self._team
 
     def entry(self, function: Any, memory: Memory, *args: Any) -> Any:
         """``function`` (a compiled planner function), or its compiled entry for ``args``.
@@ -295,7 +308,7 @@ class Workspace:
     def __getstate__(self) -> dict:
         """What a copy or a pickle keeps: all but the compiled entries (found again on use)."""
         state = dict(self.__dict__)
-        state["_entries"] = {}
+        state["_entries"], state["_team"] = {}, None
         return state
 
     def next_memory(self, memory: Memory) -> Memory:
@@ -355,10 +368,13 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
         args: tuple = (w, batch.stack, ws.grid, memory, new, out, diag)
         (ws.entry(plan_batch_serial, memory, *args) if fast else plan_batch_serial)(*args)
     else:
+        # A workspace's calls keep their threads; a one-off call starts its own.
+        run = ws.team(threads).run if workspace is not None else functools.partial(in_threads, threads)
         args = (0, threads, w, batch.stack, ws.grid)
-        in_threads(threads, ws.entry(prepare_share, memory, *args) if fast else prepare_share, *args[2:])
+        prepare = prepare_share if ws.grid.start.shape[1] > 2 else prepare_small_share  # a grid or none
+        run(ws.entry(prepare, memory, *args) if fast else prepare, *args[2:])
         args = (0, threads, 8 * threads, w, batch.stack, ws.grid, memory, new, out, diag)
-        in_threads(threads, ws.entry(plan_share, memory, *args) if fast else plan_share, *args[2:])
+        run(ws.entry(plan_share, memory, *args) if fast else plan_share, *args[2:])
     if diagnostics:
         return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out, diag.task,
                     diag.contrib, diag.active, diag.scale), new
@@ -372,48 +388,6 @@ def threads_for(n_vessels: int) -> int:
     every core by default).
     """
     return 1 if n_vessels <= PARALLEL_ABOVE else thread_count()
-
-
-def thread_count() -> int:
-    """Threads for a large batch.
-
-    ``numba.set_num_threads``'s setting once Numba's threading layer is
-    running (setting it starts the layer), else ``NUMBA_NUM_THREADS`` (every
-    core by default), read without starting the layer (which
-    ``numba.get_num_threads`` would: a process that never plans a large batch
-    stays free to fork).
-    """
-    if getattr(numba_parallel, "_is_initialized", False):
-        return max(1, numba.get_num_threads())
-    return max(1, int(vars(numba.config)["NUMBA_NUM_THREADS"]))
-
-
-def in_threads(threads: int, share: Any, *args: Any) -> None:
-    """``share(t, threads, *args)`` for ``t`` in ``0 .. threads - 1``, each in its own thread.
-
-    The compiled shares release the GIL; the calling thread runs the first.
-    The first error raised in any thread is raised again here once all have
-    finished.
-    """
-    if threads == 1:
-        share(0, 1, *args)
-        return
-    errors: list[BaseException] = []
-
-    def run(t: int) -> None:
-        try:
-            share(t, threads, *args)
-        except BaseException as error:  # re-raised in the caller
-            errors.append(error)
-
-    others = [threading.Thread(target=run, args=(t,)) for t in range(1, threads)]
-    for thread in others:
-        thread.start()
-    run(0)
-    for thread in others:
-        thread.join()
-    if errors:
-        raise errors[0]
 
 
 def _kinds(arrays: tuple[np.ndarray, ...]) -> tuple:

@@ -290,6 +290,18 @@ def prepare_fleet(b, world, stack, grid):
 
 
 @kernel(inline="always")
+def prepare_small_fleet(b, world, stack, grid):
+    """:func:`prepare_fleet` for a fleet too small for a grid, with nothing that allocates.
+
+    So that it can be compiled without Numba's runtime (:func:`prepare_small_share`).
+    """
+    grid.frame[b, BUILT] = 0.0
+    for i in range(grid.n_cand.shape[1]):
+        grid.n_cand[b, i] = -1
+    prepare(stack.behaviours, b, world)
+
+
+@kernel(inline="always")
 def scratch(n_levels: int, max_neighbours: int) -> tuple:
     """One thread's work for :func:`plan_range`: a block's rows, level records and neighbour lists.
 
@@ -328,9 +340,30 @@ def plan_share(first, stride, chunks, world, stack, grid, memory_in, memory_out,
 
 @kernel(nogil=True)
 def prepare_share(first, stride, world, stack, grid):
-    """One thread's share of :func:`prepare_fleet`: fleets ``first, first + stride, ...``."""
-    for b in range(first, world.pos.shape[0], stride):
+    """One thread's share of :func:`prepare_fleet`: thread ``first`` of ``stride``, a run of fleets.
+
+    A run, not every ``stride``-th fleet: neighbouring fleets' grids and
+    behaviour data share cache lines, which two threads writing in turn
+    would pass back and forth (1000 five-vessel fleets prepared in 193 µs on
+    two threads that way, against 129 µs on one).
+    """
+    n_batch = world.pos.shape[0]
+    for b in range(first * n_batch // stride, (first + 1) * n_batch // stride):
         prepare_fleet(b, world, stack, grid)
+
+
+@kernel(nogil=True, _nrt=False)
+def prepare_small_share(first, stride, world, stack, grid):
+    """:func:`prepare_share` for fleets too small for a grid (a batch of small fleets).
+
+    Without Numba's runtime: two threads counting references to the same
+    arrays up and down, fleet after fleet, would contend for them (1000
+    five-vessel fleets prepared in 130-150 µs on one thread with the
+    counting, slower still on two; 20 µs on one without).
+    """
+    n_batch = world.pos.shape[0]
+    for b in range(first * n_batch // stride, (first + 1) * n_batch // stride):
+        prepare_small_fleet(b, world, stack, grid)
 
 
 @kernel
@@ -367,8 +400,8 @@ def plan_fleet(world, stack, grid, memory_in, diag):
 #: The package's compiled functions whose argument types may hold a behaviour's Data
 #: or a stack's tuple of them (the behaviours' default ``prepare`` and ``reach`` take
 #: any Data); :mod:`musv.sim.loop` adds its own.
-STACK_TYPED: list = [plan_range, plan_share, prepare_share, plan_batch_serial, plan_fleet, no_prepare,
-                     no_reach]
+STACK_TYPED: list = [plan_range, plan_share, prepare_share, prepare_small_share, plan_batch_serial,
+                     plan_fleet, no_prepare, no_reach]
 
 
 def keep_out_of_cache() -> None:

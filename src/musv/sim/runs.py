@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from musv.engine.batch import in_threads, thread_count
+from musv.engine.threads import in_threads, thread_count
 from musv.geometry import FloatArray
 from musv.scenario.schema import Scenario
 from musv.sim.loop import (

@@ -94,7 +94,7 @@ class BarycentreData(NamedTuple):
     shape_velocity: np.ndarray
 
 
-@kernel
+@kernel(_nrt=False)
 def barycentre_prepare(data, b, world):
     """The fleet-level maths of fleet ``b``: ``c``, ``v_b``, every ``v_f,i`` and the fleet factor."""
     pos = world.pos

@@ -115,12 +115,12 @@ def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1:
     return pinv_apply_2x2(j00, j01, j10, j11, r0, r1, RANK_TOL)
 
 
-@kernel
+@kernel(_nrt=False)
 def no_prepare(data, b, world):  # noqa: ARG001 - the interface's signature
     """The default ``prepare``: nothing to do per fleet."""
 
 
-@kernel
+@kernel(_nrt=False)
 def no_reach(data, b):  # noqa: ARG001 - the interface's signature
     """The default ``reach``: the behaviour needs no other vessels."""
     return 0.0

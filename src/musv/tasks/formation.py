@@ -85,7 +85,7 @@ class FormationData(NamedTuple):
     centre: np.ndarray
 
 
-@kernel
+@kernel(_nrt=False)
 def formation_prepare(data, b, world):
     """The centre ``c`` of fleet ``b``, the mean of its positions, read once for the step."""
     pos = world.pos
