@@ -15,12 +15,18 @@ Use it bare (``@kernel``) or with more options (``@kernel(parallel=True)``,
 ``@kernel(inline="always")``).
 
 ``@kernel(_nrt=False)`` (Numba's flag for compiling without its runtime) marks
-the planner's per-block functions: ``plan_range`` and each behaviour's
-``level``. They allocate nothing and return no array, and without the
-runtime Numba emits no reference counting: it otherwise counts a reference up
-and down for every array it takes out of a named group, a third of a small
-fleet's step (one 5-vessel plan measured 4.2 µs with it, 2.6 µs without). A
-function so marked that allocated an array would not compile.
+the planner's per-block functions, ``plan_range``, the behaviours' dispatch
+(``level``, ``prepare``, ``reach``: ``jit_options`` of their overloads) and
+the package's behaviours' own, and the preparation of a batch of small
+fleets. They allocate nothing and return no array, and without the runtime
+Numba emits no reference counting: it otherwise counts a reference up and
+down for every array it takes out of a named group, a third of a small
+fleet's step (one 5-vessel plan measured 4.2 µs with it, 2.6 µs without),
+and two threads counting references to the same arrays slow each other (a
+batch of 1000 five-vessel fleets planned on two threads in 605-620 µs with it
+in the dispatch, 335-400 µs without). The functions they call are compiled
+without the runtime too, so none of them may allocate an array (that fails to
+compile).
 """
 
 from __future__ import annotations

@@ -173,19 +173,19 @@ def _unrolled(name: str, arguments: str, first: str, body: str, last: str, behav
     return namespace[name]
 
 
-@overload(level)
+@overload(level, jit_options={"_nrt": False})
 def _level(behaviours, which, dense, slot, block):
     return _unrolled("level", "which, dense, slot, block", "code = -1",
                      "code = f{k}(behaviours[{k}], dense, slot, block) if which == {k} else code",
                      "return code", behaviours)
 
 
-@overload(reach)
+@overload(reach, jit_options={"_nrt": False})
 def _reach(behaviours, b):
     return _unrolled("reach", "b", "r = 0.0", "r = max(r, f{k}(behaviours[{k}], b))", "return r", behaviours)
 
 
-@overload(prepare)
+@overload(prepare, jit_options={"_nrt": False})
 def _prepare(behaviours, b, world):
     return _unrolled("prepare", "b, world", "pass", "f{k}(behaviours[{k}], b, world)", "return None",
                      behaviours)

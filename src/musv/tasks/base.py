@@ -47,6 +47,12 @@ The engine (:mod:`musv.engine`) is generic over the registered behaviours: it
 calls these through :func:`behaviour_level`, :func:`behaviour_prepare` and
 :func:`behaviour_reach`, which Numba resolves by the type of ``Data``.
 
+The three run without Numba's runtime (no reference counting:
+``musv/compiled.py``), so they must not allocate arrays: keep scratch in the
+block's rows or in the ``Data``. A ``level`` that allocates fails to compile,
+with Numba's "No implementation of function level ..." and, further down its
+message, "Only accept returning of array passed into the function as argument".
+
 A behaviour may also give its task function in NumPy, :meth:`Task.task_function`
 (``sigma``, ``J``, ``sigma_d`` and which instances act, as a
 :class:`TaskFunction`): written from the behaviour's equations, not from its
@@ -301,7 +307,7 @@ def behaviour_reach(data, b):
     return DATA_TYPES[type(data)].reach(data, b)
 
 
-@overload(behaviour_level)
+@overload(behaviour_level, jit_options={"_nrt": False})
 def _level(data, dense, slot, block):
     level = behaviour_of(data).level
 
@@ -310,7 +316,7 @@ def _level(data, dense, slot, block):
     return impl
 
 
-@overload(behaviour_prepare)
+@overload(behaviour_prepare, jit_options={"_nrt": False})
 def _prepare(data, b, world):
     prepare = behaviour_of(data).prepare
 
@@ -319,7 +325,7 @@ def _prepare(data, b, world):
     return impl
 
 
-@overload(behaviour_reach)
+@overload(behaviour_reach, jit_options={"_nrt": False})
 def _reach(data, b):
     reach = behaviour_of(data).reach
 
