@@ -140,7 +140,13 @@ class SimLog:
                   "arrived", "active_levels"]
         # Each (step, vessel)'s active levels, as text: one string per distinct pattern.
         active = self.active.reshape(n_steps * n_vessels, -1)
-        if active.shape[0] and active.shape[1]:
+        if active.shape[0] and 0 < active.shape[1] <= 62:
+            # Each row as the bits of one integer: np.unique of integers hashes, where
+            # np.unique(axis=0) sorts the rows (0.7 s for a nominal run's 256 000).
+            bits = np.arange(active.shape[1], dtype=np.int64)
+            codes, which = np.unique(active.astype(np.int64) @ (np.int64(1) << bits), return_inverse=True)
+            patterns = ((codes[:, None] >> bits) & 1).astype(bool)
+        elif active.shape[0] and active.shape[1]:
             patterns, which = np.unique(active, axis=0, return_inverse=True)
         else:  # no steps, or no level columns
             patterns, which = np.zeros((1, active.shape[1]), dtype=bool), np.zeros(active.shape[0], dtype=int)
