@@ -38,6 +38,9 @@ from numba import njit
 
 #: The options of every compiled function (see the module docstring).
 OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
+#: ``jit_options`` of an ``overload`` compiled without Numba's runtime (the module
+#: docstring); typed ``Any`` since Numba's stubs do not list this private flag.
+NO_RUNTIME: Any = {"_nrt": False}
 
 
 def kernel(function: Callable[..., Any] | None = None, **options: Any) -> Any:

@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from musv.scenario import load_scenario
 
     s = load_scenario(args.scenario)
+    reading = "" if s.guidance.task_set == "per-vessel" else f" (task set {s.guidance.task_set})"
     print(f"{args.scenario}: ok: {s.name}, {s.n_vessels} vessels, {len(s.obstacles)} obstacles, "
-          f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.priority)}")
+          f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.stack)}{reading}")
     return 0

@@ -46,7 +46,7 @@ import numpy as np
 from numba.core.caching import NullCache
 from numba.core.extending import overload
 
-from musv.compiled import kernel
+from musv.compiled import NO_RUNTIME, kernel
 from musv.engine.groups import Block, Memory, Output
 from musv.geometry import atan2
 from musv.neighbours import BUILT, build_grid, obstacle_candidates
@@ -173,19 +173,19 @@ def _unrolled(name: str, arguments: str, first: str, body: str, last: str, behav
     return namespace[name]
 
 
-@overload(level, jit_options={"_nrt": False})
+@overload(level, jit_options=NO_RUNTIME)
 def _level(behaviours, which, dense, slot, block):
     return _unrolled("level", "which, dense, slot, block", "code = -1",
                      "code = f{k}(behaviours[{k}], dense, slot, block) if which == {k} else code",
                      "return code", behaviours)
 
 
-@overload(reach, jit_options={"_nrt": False})
+@overload(reach, jit_options=NO_RUNTIME)
 def _reach(behaviours, b):
     return _unrolled("reach", "b", "r = 0.0", "r = max(r, f{k}(behaviours[{k}], b))", "return r", behaviours)
 
 
-@overload(prepare, jit_options={"_nrt": False})
+@overload(prepare, jit_options=NO_RUNTIME)
 def _prepare(behaviours, b, world):
     return _unrolled("prepare", "b, world", "pass", "f{k}(behaviours[{k}], b, world)", "return None",
                      behaviours)

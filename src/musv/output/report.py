@@ -51,6 +51,12 @@ METRIC_LABELS = {
     "final_formation_error_m": "Largest formation error at the end",
     "formation_iae_m_s": "Formation error IAE (integral of the fleet mean)",
     "formation_itae_m_s2": "Formation error ITAE (time-weighted)",
+    "time_to_form_s": "Time to form (formation error RMS at most 2 m)",
+    "transit_start_s": "Transit starts (formed, or 120 s at the latest)",
+    "transit_end_s": "Transit ends (the centre 50 m from the target)",
+    "formation_transit_rms_m": "Formation error in transit, RMS",
+    "formation_transit_along_rms_m": "Formation error in transit along the course, RMS",
+    "formation_transit_across_rms_m": "Formation error in transit across the course, RMS",
     "steps": "Logged samples",
 }
 
@@ -188,7 +194,9 @@ def _scenario_section(scenario: Scenario, log: SimLog) -> str:
         ("File", scenario.source or "(built in code)"),
         ("Guidance method", f"{g.method.upper()}"
          + (" (adaptive gains, speed bound)" if g.method == "ansb" else " (constant gains)")),
-        ("Priority, highest first", " > ".join(g.priority)),
+        ("Priority, highest first", " > ".join(g.stack)),
+        ("Formation tasks", "the fleet's barycentre and shape (task_set = \"barycentre\")"
+         if g.task_set == "barycentre" else "per vessel, as in the paper"),
         ("Projection", g.projection),
         ("Speed bound |v| ≤ v_max", "on" if g.bounded else "off"),
         ("Vessel model", sim.model + (" (eq. 6 under the PID autopilot of eq. 18)"

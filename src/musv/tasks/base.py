@@ -73,7 +73,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numba.core.extending import overload
 
-from musv.compiled import kernel
+from musv.compiled import NO_RUNTIME, kernel
 from musv.nsb.pinv import RANK_TOL, pinv_apply_2x2
 from musv.tasks.gains import GainLaw
 
@@ -307,7 +307,7 @@ def behaviour_reach(data, b):
     return DATA_TYPES[type(data)].reach(data, b)
 
 
-@overload(behaviour_level, jit_options={"_nrt": False})
+@overload(behaviour_level, jit_options=NO_RUNTIME)
 def _level(data, dense, slot, block):
     level = behaviour_of(data).level
 
@@ -316,7 +316,7 @@ def _level(data, dense, slot, block):
     return impl
 
 
-@overload(behaviour_prepare, jit_options={"_nrt": False})
+@overload(behaviour_prepare, jit_options=NO_RUNTIME)
 def _prepare(data, b, world):
     prepare = behaviour_of(data).prepare
 
@@ -325,7 +325,7 @@ def _prepare(data, b, world):
     return impl
 
 
-@overload(behaviour_reach, jit_options={"_nrt": False})
+@overload(behaviour_reach, jit_options=NO_RUNTIME)
 def _reach(data, b):
     reach = behaviour_of(data).reach
 
