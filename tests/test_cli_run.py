@@ -24,4 +24,23 @@ def test_run_writes_log_metrics_and_figures(tmp_path, paper_dir, capsys):
 
 def test_validate(paper_dir, capsys):
     assert main(["validate", str(paper_dir / "condition1.toml")]) == 0
-    assert "5 vessels" in capsys.readouterr().out
+    assert "5 vessels, 1 obstacle, " in capsys.readouterr().out
+
+
+def test_validate_checks_every_file_and_says_which_failed(paper_dir, tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[mission]\ntarget_m = [1]\n", encoding="utf-8")
+    files = [str(paper_dir / "condition1.toml"), str(bad), str(paper_dir / "condition2.toml")]
+    assert main(["validate", *files]) == 2
+    captured = capsys.readouterr()
+    assert captured.out.count(": ok: ") == 2
+    assert f"{bad}: mission.target_m" in captured.err and "Traceback" not in captured.err
+
+
+def test_run_refuses_an_out_that_is_a_file_before_it_runs(paper_dir, tmp_path, capsys):
+    taken = tmp_path / "results.txt"
+    taken.write_text("not a folder", encoding="utf-8")
+    assert main(["run", str(paper_dir / "condition1.toml"), "--out", str(taken), "--no-animation"]) == 2
+    err = capsys.readouterr().err
+    assert "is a file, not a folder" in err and "Traceback" not in err
+    assert taken.read_text(encoding="utf-8") == "not a folder"

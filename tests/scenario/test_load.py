@@ -91,6 +91,9 @@ BAD = [
     ("vessel[1].nomoto.voltage_max_V", "forward speed",
      GOOD + "[vessel.nomoto]\nk3 = -5.0\nvoltage_max_V = 1.0\n"),
     ("guidance.task_set", "one of 'per-vessel', 'barycentre'", GOOD + '[guidance]\ntask_set = "centre"\n'),
+    ("vessel[1].name", "vessel[0]'s name too",
+     GOOD.replace("position_m = [0.0, 0.0]", 'position_m = [0.0, 0.0]\nname = "A"')
+     .replace("position_m = [0.0, 10.0]", 'position_m = [0.0, 10.0]\nname = "A"')),
     ("guidance.task_set", "which has neither",
      GOOD + '[guidance]\ntask_set = "barycentre"\npriority = ["collision_avoidance"]\n'),
 ]
@@ -147,3 +150,18 @@ def test_a_scenario_changed_in_code_can_be_checked(paper_dir):
     moved = replace(s, obstacles=(replace(s.obstacles[0], centre=(1.0, -10.0)),))
     with pytest.raises(ScenarioError, match="starts inside obstacles"):
         check_scenario(moved)
+
+
+@pytest.mark.parametrize(("content", "fragment"), [
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "is not UTF-8 text (byte 0 on line 1 is 0x89)"),
+    ("[mission]\ntarget_m = [1, 2]\n".encode("utf-16"), "UTF-16"),
+    (b"\xef\xbb\xbf" + GOOD.encode(), "byte-order mark"),
+    (GOOD.encode() + b"# caf\xe9\n", "is not UTF-8 text"),
+])
+def test_a_file_that_is_not_utf8_is_refused_with_a_reason(tmp_path, content, fragment):
+    path = tmp_path / "odd.toml"
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.field == "(file)"
+    assert fragment in str(info.value) and str(path) in str(info.value)

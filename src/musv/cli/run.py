@@ -87,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the run folder, print the main metrics; 130 when interrupted."""
     import musv.simulate
+    from musv.exceptions import MusvError
     from musv.output.run_folder import write_run_folder
     from musv.scenario import load_scenario
 
@@ -95,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.with_method(args.method)
     method = scenario.guidance.method
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-{method}"
+    if out.exists() and not out.is_dir():
+        # Said before the run, not after it (the folder is written at the end).
+        raise MusvError(f"--out {out}: is a file, not a folder; give a folder for the run's results")
     progress = Progress(f"{scenario.name} ({method.upper()})")
     log = musv.simulate.simulate(scenario, progress=progress)
     progress.close()

@@ -1,4 +1,4 @@
-"""``musv validate SCENARIO``: check a scenario file without running it.
+"""``musv validate SCENARIO...``: check scenario files without running them.
 
 Light to import (the ``musv`` parser imports it): the loader is imported inside :func:`run`.
 """
@@ -15,19 +15,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser: the subcommand's parser (filled in place).
     """
     parser.description = (
-        "Read and check a scenario file as musv run would, without simulating: every key and "
+        "Read and check scenario files as musv run would, without simulating: every key and "
         "value, and the checks across fields (starts outside the obstacles, every leg reachable). A "
-        "mistake is reported in one line naming the file, the field and what was expected (exit "
-        "status 2); a good file gets one line saying what it holds. See docs/scenario-format.md.")
-    parser.add_argument("scenario", help="scenario file (TOML)")
+        "mistake is reported in one line naming the file, the field and what was expected; a good "
+        "file gets one line saying what it holds. Every file is checked; the exit status is 2 if "
+        "any had a mistake. See docs/scenario-format.md.")
+    parser.add_argument("scenario", nargs="+", help="scenario files (TOML)")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Load the scenario and print one line about it; 0 (a malformed file raises, status 2)."""
+    """Load each scenario and print one line about it; 0, or 2 if any file had a mistake."""
+    import sys
+
+    from musv.exceptions import ScenarioError
     from musv.scenario import load_scenario
 
-    s = load_scenario(args.scenario)
-    reading = "" if s.guidance.task_set == "per-vessel" else f" (task set {s.guidance.task_set})"
-    print(f"{args.scenario}: ok: {s.name}, {s.n_vessels} vessels, {len(s.obstacles)} obstacles, "
-          f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.stack)}{reading}")
-    return 0
+    status = 0
+    for path in args.scenario:
+        try:
+            s = load_scenario(path)
+        except ScenarioError as exc:
+            print(f"musv: error: {exc}", file=sys.stderr)
+            status = 2
+            continue
+        reading = "" if s.guidance.task_set == "per-vessel" else f" (task set {s.guidance.task_set})"
+        obstacles = f"{len(s.obstacles)} obstacle{'' if len(s.obstacles) == 1 else 's'}"
+        print(f"{path}: ok: {s.name}, {s.n_vessels} vessel{'' if s.n_vessels == 1 else 's'}, {obstacles}, "
+              f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.stack)}{reading}")
+    return status

@@ -227,11 +227,24 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError("(file)", "no such file", source=source) from None
     except OSError as exc:
         raise ScenarioError("(file)", f"cannot be read: {exc.strerror}", source=source) from None
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ScenarioError("(file)", "is UTF-16 (it starts with a UTF-16 byte-order mark); TOML files are "
+                            "UTF-8: save it as UTF-8", source=source)
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raise ScenarioError("(file)", "starts with a UTF-8 byte-order mark, which TOML does not allow: "
+                            "save it as UTF-8 without a BOM", source=source)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ScenarioError("(file)", f"is not UTF-8 text (byte {exc.start} on line {line} is "
+                            f"0x{raw[exc.start]:02x}); a scenario file is TOML, UTF-8 text",
+                            source=source) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -584,13 +597,20 @@ def _reference(r: _Reader) -> dict[str, float | str]:
 def check_scenario(s: Scenario) -> None:
     """Checks across fields, for a loaded scenario or one built or changed in code.
 
-    Starts outside obstacles, every leg reachable, a defined course, and the
-    formation offsets (re-centred with a warning).
+    Vessel names of their own, starts outside obstacles, every leg reachable,
+    a defined course, and the formation offsets (re-centred with a warning).
 
     Raises:
         ScenarioError: naming the field (and ``s.source`` when it came from a file).
     """
     source = s.source
+    seen: dict[str, int] = {}
+    for i, vessel in enumerate(s.vessels):
+        if vessel.name in seen:
+            # The logs, the report and a live session tell the vessels apart by name.
+            raise ScenarioError(f"vessel[{i}].name", f"{vessel.name!r} is vessel[{seen[vessel.name]}]'s "
+                                "name too; each vessel needs a name of its own", source=source)
+        seen[vessel.name] = i
     if s.obstacles:
         dist, _, _ = boundary(s.obstacles, s.initial_positions(), 0.0)
         for i, k in zip(*np.nonzero(dist <= 0.0), strict=True):
