@@ -44,3 +44,15 @@ def test_run_refuses_an_out_that_is_a_file_before_it_runs(paper_dir, tmp_path, c
     err = capsys.readouterr().err
     assert "is a file, not a folder" in err and "Traceback" not in err
     assert taken.read_text(encoding="utf-8") == "not a folder"
+
+
+def test_a_run_that_reaches_its_time_limit_exits_3_and_says_so(paper_dir, tmp_path, capsys):
+    text = (paper_dir / "condition2.toml").read_text(encoding="utf-8")
+    short = tmp_path / "short.toml"
+    assert "max_time_s = 20000.0" in text
+    short.write_text(text.replace("max_time_s = 20000.0", "max_time_s = 30.0", 1), encoding="utf-8")
+    assert main(["run", str(short), "--out", str(tmp_path / "run"), "--no-animation"]) == 3
+    captured = capsys.readouterr()
+    assert "time limit (30 s) before every vessel arrived" in captured.err
+    assert "sailing time          n/a (not every vessel arrived)" in captured.out
+    assert (tmp_path / "run" / "metrics.json").is_file()

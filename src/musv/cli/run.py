@@ -74,7 +74,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "write a run folder: log.csv and log.npz (one row per step and vessel), metrics.json, the "
         "figures as PNG and SVG, animation.gif (and .mp4 with ffmpeg) and report.html, one "
         "self-contained page. Ctrl-C stops the simulation and still writes everything for the part "
-        "that was sailed. See docs/outputs.md.")
+        "that was sailed. Exit status: 0 when every vessel arrived, 3 when the run reached its "
+        "time limit first, 130 when interrupted, 2 for a mistake in the input. See docs/outputs.md.")
     parser.add_argument("scenario", help="scenario file (TOML)")
     parser.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
     parser.add_argument("--out", help="output folder (default results/<name>-<method>/)")
@@ -107,12 +108,14 @@ def run(args: argparse.Namespace) -> int:
         state = "interrupted" if log.interrupted else ("arrived" if log.completed else "time limit")
         pair = m.min_inter_vessel_pair
         print(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
-        print(f"  sailing time          {m.sailing_time_s:.0f} s")
+        print(f"  sailing time          {_value(m.sailing_time_s, 0, 's', 'not every vessel arrived')}")
         print(f"  max expected speed    {m.max_expected_speed_mps:.3f} m/s")
-        print(f"  closest vessels       {m.min_inter_vessel_distance_m:.2f} m "
-              f"(USV{pair[0] if pair else '-'}-USV{pair[1] if pair else '-'})")
-        print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
-        print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
+        names = log.vessel_names
+        who = f" ({names[pair[0] - 1]}-{names[pair[1] - 1]})" if pair else ""
+        print(f"  closest vessels       {_value(m.min_inter_vessel_distance_m, 2, 'm', 'one vessel')}{who}")
+        print(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
+        print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
+              f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
 
     command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
                         "--out", shlex.quote(str(out)),
@@ -121,4 +124,15 @@ def run(args: argparse.Namespace) -> int:
     write_run_folder(log, scenario, out, animation=not args.no_animation, parquet=args.parquet,
                      command=command, on_record=summary, say=print)
     print(f"results in {out}/")
-    return 130 if log.interrupted else 0
+    if log.interrupted:
+        return 130
+    if not log.completed:
+        print(f"musv: warning: the run reached its time limit ({scenario.simulation.max_time:g} s) "
+              "before every vessel arrived (exit status 3)", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _value(x: float, digits: int, unit: str, undefined: str) -> str:
+    """``x`` with its unit, or why it has no value (NaN)."""
+    return f"{x:.{digits}f} {unit}" if x == x else f"n/a ({undefined})"

@@ -369,7 +369,8 @@ def reproduce(
         _write_summary(out, kin, nom, complete=len(results) == len(jobs))
         report(f"[{len(results)}/{len(jobs)}] {jobs[index].label}: sailing time "
                f"{_fmt(m.sailing_time_s, 0)} s, max expected speed {m.max_expected_speed_mps:.2f} "
-               f"m/s, closest USVs {m.min_inter_vessel_distance_m:.2f} m ({elapsed:.1f} s)")
+               f"m/s, closest USVs {m.min_inter_vessel_distance_m:.2f} m; run and figures took "
+               f"{elapsed:.1f} s")
 
     _write_summary(out, [], [], complete=False)
     report(f"running {len(jobs)} experiments on {workers} process(es) ...")
