@@ -24,7 +24,7 @@ down for every array it takes out of a named group, a third of a small
 fleet's step (one 5-vessel plan measured 4.2 µs with it, 2.6 µs without),
 and two threads counting references to the same arrays slow each other (a
 batch of 1000 five-vessel fleets planned on two threads in 605-620 µs with it
-in the dispatch, 335-400 µs without). The functions they call are compiled
+in the dispatch, 335-400 µs without: ``benchmarks/batch_phases.py``). The functions they call are compiled
 without the runtime too, so none of them may allocate an array (that fails to
 compile).
 """
