@@ -69,3 +69,15 @@ def test_interrupted_run_keeps_a_readable_partial_record(tmp_path, paper_dir, mo
     assert steps >= 3 * 64 and metrics["steps"] == steps
     rows = (out / "log.csv").read_text().splitlines()
     assert len(rows) == 1 + steps * 5  # header + the steps x 5 vessels
+
+
+def test_a_log_with_two_samples_at_one_instant_has_its_transit_metrics():
+    """A live session's log may repeat a timestamp: the course over ground must not divide by zero."""
+    s = make_scenario([(0.0, -5.0), (0.0, 5.0), (-5.0, 0.0)], target=(300.0, 0.0))
+    log = simulate(s)
+    time = log.time.copy()
+    time[10::10] = time[9:-1:10]  # every tenth sample at its predecessor's instant
+    m, repeated = compute_metrics(log), compute_metrics(replace(log, time=time))
+    assert np.isfinite(repeated.formation_transit_rms_m)
+    assert repeated.formation_transit_across_rms_m == pytest.approx(m.formation_transit_across_rms_m,
+                                                                    abs=0.05)

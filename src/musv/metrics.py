@@ -192,7 +192,14 @@ def course_frame(log: SimLog) -> FloatArray:
     Where the centre is (nearly) still, the bearing from it to the target.
     """
     centre = log.positions.mean(axis=1)
-    velocity = np.gradient(centre, log.time, axis=0) if len(log.time) > 1 else np.zeros_like(centre)
+    velocity = np.zeros_like(centre)
+    if len(log.time) > 1:
+        # Each sample's velocity: the mean of the segments that meet there. A live
+        # session's log may hold two samples at one instant: such a segment counts 0.
+        dt = np.diff(log.time)
+        seg = np.diff(centre, axis=0) / np.where(dt > 0, dt, np.inf)[:, None]
+        velocity[0], velocity[-1] = seg[0], seg[-1]
+        velocity[1:-1] = 0.5 * (seg[:-1] + seg[1:])
     speed = np.linalg.norm(velocity, axis=-1, keepdims=True)
     to_target = log.target - centre
     fallback = to_target / np.maximum(np.linalg.norm(to_target, axis=-1, keepdims=True), 1e-12)
