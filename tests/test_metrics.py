@@ -81,3 +81,28 @@ def test_a_log_with_two_samples_at_one_instant_has_its_transit_metrics():
     assert np.isfinite(repeated.formation_transit_rms_m)
     assert repeated.formation_transit_across_rms_m == pytest.approx(m.formation_transit_across_rms_m,
                                                                     abs=0.05)
+
+
+def test_sigterm_keeps_a_readable_partial_record_as_ctrl_c_does(tmp_path, paper_dir, monkeypatch):
+    """SIGTERM (``timeout``, a batch scheduler) during the run: the same partial folder, status 143."""
+    import os
+    import signal
+
+    reached = []
+    real = simulate
+    before = signal.getsignal(signal.SIGTERM)
+
+    def terminate_after_three(scenario, *, progress=None):
+        def progress_then_term(t, t_max):
+            reached.append(t)
+            if len(reached) == 3:
+                os.kill(os.getpid(), signal.SIGTERM)  # delivered to this, the main, thread
+        return real(scenario, progress=progress_then_term)
+
+    monkeypatch.setattr("musv.simulate.simulate", terminate_after_three)
+    out = tmp_path / "partial"
+    assert main(["run", str(paper_dir / "condition2.toml"), "--out", str(out), "--no-animation"]) == 143
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["interrupted"] and not metrics["completed"]
+    assert metrics["steps"] >= 3 * 64
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is put back

@@ -3,7 +3,9 @@
 The rest: ``sweep``, ``priority``, ``vessel-sim`` and ``live``. Thin: it parses
 arguments, calls the library and prints. A user's mistake (a malformed
 scenario, a missing file) is reported in one line naming the file and the
-field, with exit status 2 and no traceback.
+field, with exit status 2 and no traceback. SIGTERM (from ``timeout`` or a
+batch scheduler) stops a command as Ctrl-C does, keeping what was done, with
+exit status 143.
 
 Each subcommand is one module of this package (:data:`COMMANDS`) with
 ``add_arguments(parser)`` and ``run(args) -> int``. Building the parser imports
@@ -17,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 import warnings
 
 from musv import __version__
@@ -61,13 +65,29 @@ def main(argv: list[str] | None = None) -> int:
         label = "warning" if issubclass(category, MusvWarning) else category.__name__
         print(f"musv: {label}: {message}", file=sys.stderr)
 
+    terminated: list[int] = []
+
+    def terminate(signum: int, frame: object) -> None:
+        # What Ctrl-C raises: the command stops where it is and keeps what was done.
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    # A signal handler can only be set from the main thread (a test may call main from another).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminate) if main_thread else None
     with warnings.catch_warnings():
         warnings.showwarning = show
         try:
-            return int(args.func(args))
+            status = int(args.func(args))
         except MusvError as exc:
             print(f"musv: error: {exc}", file=sys.stderr)
-            return 2
+            status = 2
         except KeyboardInterrupt:
-            print("musv: interrupted; results written so far are kept", file=sys.stderr)
-            return 130
+            print(f"musv: {'terminated' if terminated else 'interrupted'}; results written so far are "
+                  "kept", file=sys.stderr)
+            status = 130
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGTERM, previous)
+    # 128 + SIGTERM for a stop by SIGTERM, as a shell reports it.
+    return 128 + signal.SIGTERM if terminated and status == 130 else status

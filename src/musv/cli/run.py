@@ -75,7 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "figures as PNG and SVG, animation.gif (and .mp4 with ffmpeg) and report.html, one "
         "self-contained page. Ctrl-C stops the simulation and still writes everything for the part "
         "that was sailed. Exit status: 0 when every vessel arrived, 3 when the run reached its "
-        "time limit first, 130 when interrupted, 2 for a mistake in the input. See docs/outputs.md.")
+        "time limit first, 130 when interrupted by Ctrl-C, 143 by SIGTERM (the folder is written for "
+        "the part sailed), 2 for a mistake in the input. See docs/outputs.md.")
     parser.add_argument("scenario", help="scenario file (TOML)")
     parser.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
     parser.add_argument("--out", help="output folder (default results/<name>-<method>/)")
