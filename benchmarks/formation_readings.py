@@ -45,7 +45,7 @@ def runs() -> list[tuple[str, Scenario]]:
     for path in sorted(bundled_scenarios("examples").glob("*.toml")):
         s = load_scenario(path)
         for reading in READINGS:
-            out.append((f"gallery {path.stem}", replace(s, guidance=replace(s.guidance, task_set=reading))))
+            out.append((f"gallery {path.stem}", read_as(s, reading)[0]))
     return out
 
 

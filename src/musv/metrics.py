@@ -164,7 +164,12 @@ def time_to_form(log: SimLog) -> float:
 
     Formed: the RMS over the vessels of their formation errors at most :data:`FORMED_RMS_M`.
     """
-    rms = np.sqrt(np.mean(formation_errors(log) ** 2, axis=1))
+    return _formed_at(log, formation_errors(log))
+
+
+def _formed_at(log: SimLog, errors: FloatArray) -> float:
+    """:func:`time_to_form` from the (T, N) formation errors."""
+    rms = np.sqrt(np.mean(errors ** 2, axis=1))
     formed = np.flatnonzero(rms <= FORMED_RMS_M)
     return float(log.time[formed[0]]) if formed.size else math.nan
 
@@ -178,7 +183,11 @@ def transit(log: SimLog) -> tuple[float, float]:
     within :data:`APPROACH_DISTANCE_M` of the final target (else the end of
     the run). Empty (``end <= start``) for a run that starts near its target.
     """
-    formed = time_to_form(log)
+    return _transit(log, time_to_form(log))
+
+
+def _transit(log: SimLog, formed: float) -> tuple[float, float]:
+    """:func:`transit` from the time the formation formed."""
     start = min(SETTLING_TIME_S, formed) if math.isfinite(formed) else SETTLING_TIME_S
     centre = log.positions.mean(axis=1)
     near = np.flatnonzero(np.linalg.norm(centre - log.target, axis=-1) <= APPROACH_DISTANCE_M)
@@ -213,11 +222,17 @@ def transit_formation_errors(log: SimLog) -> tuple[float, float, float]:
         ``(whole, along, across)``: of the error, and of its components along
         and across the course (:func:`course_frame`); NaN for an empty transit.
     """
-    start, end = transit(log)
+    vectors = formation_error_vectors(log)
+    start, end = _transit(log, _formed_at(log, np.linalg.norm(vectors, axis=-1)))
+    return _transit_rms(log, vectors, start, end)
+
+
+def _transit_rms(log: SimLog, vectors: FloatArray, start: float, end: float) -> tuple[float, float, float]:
+    """:func:`transit_formation_errors` from the (T, N, 2) error vectors and the transit."""
     inside = (log.time >= start) & (log.time < end)
     if not inside.any():
         return math.nan, math.nan, math.nan
-    e = formation_error_vectors(log)[inside]  # (T', N, 2)
+    e = vectors[inside]  # (T', N, 2)
     along_unit = course_frame(log)[inside][:, None, :]
     along = np.sum(e * along_unit, axis=-1)
     across = along_unit[..., 0] * e[..., 1] - along_unit[..., 1] * e[..., 0]
@@ -280,15 +295,18 @@ def compute_metrics(log: SimLog) -> Metrics:
     speed = log.speed
     arrivals = log.arrival_times()
     sailing = float(np.max(arrivals)) if np.all(np.isfinite(arrivals)) else math.nan
-    ferr = formation_errors(log)
+    # The formation's errors once, for every figure made of them.
+    vectors = formation_error_vectors(log)
+    ferr = np.linalg.norm(vectors, axis=-1)
+    formed = _formed_at(log, ferr)
+    start, end = _transit(log, formed)
+    in_transit, along, across = _transit_rms(log, vectors, start, end)
     dist, dist_t, pair = _closest_pair(log)
     clear, clear_t, clear_v, clear_o = _closest_obstacle(log)
     steps = np.linalg.norm(np.diff(log.positions, axis=0), axis=-1)
     unbounded = np.linalg.norm(log.unbounded_velocity, axis=-1)
     saturated = np.any(unbounded > log.v_max[None, :] + SPEED_TOL, axis=1)
     mean_error = ferr.mean(axis=1)
-    start, end = transit(log)
-    in_transit, along, across = transit_formation_errors(log)
     if log.model == "kinematic":
         turn = np.abs(np.angle(np.exp(1j * np.diff(log.actual_heading, axis=0)))) / log.dt
         peak_rate = turn.max(axis=0) if turn.size else np.zeros(log.positions.shape[1])
@@ -326,7 +344,7 @@ def compute_metrics(log: SimLog) -> Metrics:
         formation_iae_m_s=float(mean_error.sum() * log.dt),
         formation_itae_m_s2=float(np.sum(log.time * mean_error) * log.dt),
         final_formation_error_m=float(ferr[-1].max()),
-        time_to_form_s=time_to_form(log),
+        time_to_form_s=formed,
         transit_start_s=start,
         transit_end_s=end,
         formation_transit_rms_m=in_transit,

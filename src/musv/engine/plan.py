@@ -268,6 +268,20 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
 
 
 @kernel(inline="always")
+def prepare_small_fleet(b, world, stack, grid):
+    """:func:`prepare_fleet` for a fleet too small for a grid, with nothing that allocates.
+
+    Every obstacle is each vessel's candidate, then each behaviour's own
+    ``prepare``. Without an allocation it can be compiled without Numba's
+    runtime (:func:`prepare_small_share`).
+    """
+    grid.frame[b, BUILT] = 0.0
+    for i in range(grid.n_cand.shape[1]):
+        grid.n_cand[b, i] = -1
+    prepare(stack.behaviours, b, world)
+
+
+@kernel(inline="always")
 def prepare_fleet(b, world, stack, grid):
     """Per-fleet work before fleet ``b``'s vessels are planned.
 
@@ -283,22 +297,9 @@ def prepare_fleet(b, world, stack, grid):
         build_grid(world.pos[b], side, grid.start[b], grid.order[b], grid.frame[b])
         obstacle_candidates(world.pos[b], world.shapes, world.circles[b], world.poly[b], world.poly_index,
                             side, grid.start[b], grid.order[b], grid.frame[b], grid.cand[b], grid.n_cand[b])
+        prepare(behaviours, b, world)
     else:
-        grid.frame[b, BUILT] = 0.0
-        grid.n_cand[b, :] = -1
-    prepare(behaviours, b, world)
-
-
-@kernel(inline="always")
-def prepare_small_fleet(b, world, stack, grid):
-    """:func:`prepare_fleet` for a fleet too small for a grid, with nothing that allocates.
-
-    So that it can be compiled without Numba's runtime (:func:`prepare_small_share`).
-    """
-    grid.frame[b, BUILT] = 0.0
-    for i in range(grid.n_cand.shape[1]):
-        grid.n_cand[b, i] = -1
-    prepare(stack.behaviours, b, world)
+        prepare_small_fleet(b, world, stack, grid)
 
 
 @kernel(inline="always")

@@ -98,7 +98,8 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
 
 STACK_TYPED.append(plan_step)
 
-_FLOAT = types.Array(types.float64, 1, "A")
+#: Numba's type of a float vector of any strides (the state and memory a call passes).
+_VECTOR = types.Array(types.float64, 1, "A")
 
 
 class FleetPlanner:
@@ -182,7 +183,7 @@ class FleetPlanner:
     def _compile(self) -> Any:
         """The compiled entry of :func:`plan_step` for this state and arrays of any strides."""
         table = types.Array(types.float64, 2, "A")
-        signature = (plan_step.typeof_pyval(self._state), table, _FLOAT, _FLOAT, types.float64, _FLOAT,
+        signature = (plan_step.typeof_pyval(self._state), table, _VECTOR, _VECTOR, types.float64, _VECTOR,
                      types.Array(types.int64, 2, "A"), table)
         plan_step.compile(signature)  # compiles, or loads from the cache, once
         return plan_step.get_overload(signature)

@@ -94,9 +94,9 @@ class Experiment:
 
 def read_as(scenario: Scenario, reading: str) -> tuple[Scenario, str]:
     """``scenario`` under ``reading``, and the suffix of its label (none for the paper's)."""
-    if reading == READINGS[0]:
-        return scenario, ""
-    return replace(scenario, guidance=replace(scenario.guidance, task_set=reading)), f"-{reading}"
+    if scenario.guidance.task_set != reading:
+        scenario = replace(scenario, guidance=replace(scenario.guidance, task_set=reading))
+    return scenario, "" if reading == READINGS[0] else f"-{reading}"
 
 
 GROUPS = ("kinematic", "nominal")

@@ -61,7 +61,7 @@ from musv.geometry import FloatArray
 from musv.nsb.speed_bound import bound_factor
 from musv.nsb.stack import FLEET, VESSEL, record_level, stack_one
 from musv.tasks.base import STACKED, Limits, Task
-from musv.tasks.formation import CooperativeFormation
+from musv.tasks.formation import CooperativeFormation, fleet_centre
 from musv.tasks.gains import GainLaw, SoftSaturationGain, gain_value, method_gain
 from musv.tasks.target import TargetReaching
 
@@ -99,11 +99,7 @@ def barycentre_prepare(data, b, world):
     """The fleet-level maths of fleet ``b``: ``c``, ``v_b``, every ``v_f,i`` and the fleet factor."""
     pos = world.pos
     n = pos.shape[1]
-    cx, cy = 0.0, 0.0
-    for i in range(n):
-        cx += pos[b, i, 0]
-        cy += pos[b, i, 1]
-    cx, cy = cx / n, cy / n
+    cx, cy = fleet_centre(pos, b)
     data.centre[b, 0], data.centre[b, 1] = cx, cy
     slowest = data.v_max[b, 0]
     for i in range(n):

@@ -85,16 +85,21 @@ class FormationData(NamedTuple):
     centre: np.ndarray
 
 
-@kernel(_nrt=False)
-def formation_prepare(data, b, world):
-    """The centre ``c`` of fleet ``b``, the mean of its positions, read once for the step."""
-    pos = world.pos
+@kernel(inline="always")
+def fleet_centre(pos, b):
+    """``(cx, cy)`` [m] the centre ``c`` of fleet ``b`` of ``pos`` (B, N, 2): the mean of its positions."""
     n = pos.shape[1]
     sx, sy = 0.0, 0.0
     for i in range(n):
         sx += pos[b, i, 0]
         sy += pos[b, i, 1]
-    data.centre[b, 0], data.centre[b, 1] = sx / n, sy / n
+    return sx / n, sy / n
+
+
+@kernel(_nrt=False)
+def formation_prepare(data, b, world):
+    """The centre ``c`` of fleet ``b``, the mean of its positions, read once for the step."""
+    data.centre[b, 0], data.centre[b, 1] = fleet_centre(world.pos, b)
 
 
 @kernel(_nrt=False)
