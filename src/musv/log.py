@@ -64,6 +64,12 @@ class SimLog:
         v_max: (N,) [m/s]; slot_offsets: (N, 2) [m].
         completed: every vessel arrived before ``max_time``.
         interrupted: the run was stopped by the user; the log holds what was done.
+        formation_offsets: (T, N, 2) [m] each vessel's formation slot as the
+            guidance set it at each step (a formation that turns with its
+            path), NaN where it set none (the leg's ``leg_offsets`` hold);
+            None: not recorded.
+        path_points: (P, 2) [m] the vertices of the path the fleet's centre
+            followed (``[mission.path]``), None without one.
     """
 
     scenario: str
@@ -99,6 +105,8 @@ class SimLog:
     completed: bool
     interrupted: bool = False
     meta: dict[str, Any] = field(default_factory=dict)
+    formation_offsets: FloatArray | None = None
+    path_points: FloatArray | None = None
 
     @property
     def n_steps(self) -> int:

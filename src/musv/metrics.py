@@ -151,6 +151,9 @@ def formation_error_vectors(log: SimLog) -> FloatArray:
     """(T, N, 2) [m] each vessel's desired formation point ``c + delta_f,d`` less its position."""
     centre = log.positions.mean(axis=1, keepdims=True)
     offsets = log.leg_offsets[log.leg]  # (T, N, 2): the formation of the leg being sailed
+    if log.formation_offsets is not None:
+        # Where the guidance set the slots itself (a frame turning with its path), those.
+        offsets = np.where(np.isnan(log.formation_offsets), offsets, log.formation_offsets)
     return centre + offsets - log.positions
 
 
@@ -181,7 +184,10 @@ def transit(log: SimLog) -> tuple[float, float]:
     :data:`SETTLING_TIME_S` if that is sooner (or it never forms), and ends when
     the approach to the target begins: the first time the fleet's centre is
     within :data:`APPROACH_DISTANCE_M` of the final target (else the end of
-    the run). Empty (``end <= start``) for a run that starts near its target.
+    the run); for a run that starts that near its target (a loop back to
+    its start), the first time it comes back within it after being farther.
+    Empty (``end <= start``) for a run that never leaves its target's
+    neighbourhood.
     """
     return _transit(log, time_to_form(log))
 
@@ -190,8 +196,12 @@ def _transit(log: SimLog, formed: float) -> tuple[float, float]:
     """:func:`transit` from the time the formation formed."""
     start = min(SETTLING_TIME_S, formed) if math.isfinite(formed) else SETTLING_TIME_S
     centre = log.positions.mean(axis=1)
-    near = np.flatnonzero(np.linalg.norm(centre - log.target, axis=-1) <= APPROACH_DISTANCE_M)
-    end = float(log.time[near[0]]) if near.size else float(log.time[-1])
+    near = np.linalg.norm(centre - log.target, axis=-1) <= APPROACH_DISTANCE_M
+    # A fleet that starts near its target (a loop back to its start) approaches
+    # it once it has been away.
+    away = np.flatnonzero(~near)
+    come = np.flatnonzero(near[away[0]:]) + away[0] if away.size else np.flatnonzero(near)
+    end = float(log.time[come[0]]) if come.size else float(log.time[-1])
     return float(start), end
 
 

@@ -65,7 +65,7 @@ _RECORDED = {"time": "time", "positions": "positions", "velocity": "velocity",
              "contribution": "contrib", "active": "active", "arrived": "arrived",
              "actual_heading": "actual_heading", "actual_speed": "actual_speed", "yaw_rate": "yaw_rate",
              "command": "command", "obstacle_distance": "obstacle_distance",
-             "obstacle_centres": "obstacle_centres", "leg": "leg"}
+             "obstacle_centres": "obstacle_centres", "leg": "leg", "formation_offsets": "formation"}
 
 
 def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLog:
@@ -96,7 +96,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     n, m = scenario.n_vessels, len(scenario.obstacles)
     # Chunks of steps: from FIRST_CHUNK steps, doubled while a chunk takes less than
     # CHUNK_SECONDS, up to CHUNK_ENTRIES log entries.
-    largest = max(1, CHUNK_ENTRIES // (n * (16 + m + 5 * loop.levels) + 2 * m + 4))
+    largest = max(1, CHUNK_ENTRIES // (n * (18 + m + 5 * loop.levels) + 2 * m + 4))
     chunk = min(FIRST_CHUNK, largest)
     # The log's chunks, each (its first step, its columns), appended whole (one list
     # append, so that a Ctrl-C leaves either all of a chunk's columns or none).
@@ -159,6 +159,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         dt=dt,
         completed=bool(arrays["arrived"][-1].all()) if n else False,
         interrupted=interrupted,
+        path_points=None if scenario.path is None else scenario.path.table().points.copy(),
         **arrays,
     )
 

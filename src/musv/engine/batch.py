@@ -131,7 +131,10 @@ class Batch:
             raise ValueError("every fleet of a batch must have obstacles of the same shapes")
         stack = Stack(behaviours=behaviours,
                       order=np.array([canonical.index(k) for k in kinds], dtype=np.int64),
-                      dense=dense, slot=slot, projection=PROJECTIONS.index(projection),
+                      dense=dense, slot=slot,
+                      first_slot=np.array([slot[kinds.index(k)] if k in kinds else 0 for k in canonical],
+                                          dtype=np.int64),
+                      projection=PROJECTIONS.index(projection),
                       bounded=bool(bounded), hold_speed=float(hold_speed),
                       max_levels=max(1, sum(t.max_levels(limits) for t in first)),
                       max_neighbours=int(max_neighbours), v_max=vm)
@@ -264,7 +267,8 @@ class Workspace:
                          cand=np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32),
                          n_cand=np.zeros((b, n), dtype=np.int32))
         self.output = Output(velocity=np.zeros((b, n, 2)), heading=np.zeros((b, n)), speed=np.zeros((b, n)),
-                             unbounded=np.zeros((b, n, 2)), left_out=np.zeros((b, n), dtype=np.int64))
+                             unbounded=np.zeros((b, n, 2)), left_out=np.zeros((b, n), dtype=np.int64),
+                             formation=np.full((b, n, 2), np.nan))
         # Zero-level diagnostics: what the planner gets when none are asked for.
         self.no_diagnostics = Diagnostics(np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
                                           np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
@@ -370,7 +374,7 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
     else:
         # A workspace's calls keep their threads; a one-off call starts its own.
         run = ws.team(threads).run if workspace is not None else functools.partial(in_threads, threads)
-        args = (0, threads, w, batch.stack, ws.grid)
+        args = (0, threads, w, batch.stack, ws.grid, memory, new, out)
         prepare = prepare_share if ws.grid.start.shape[1] > 2 else prepare_small_share  # a grid or none
         run(ws.entry(prepare, memory, *args) if fast else prepare, *args[2:])
         args = (0, threads, 8 * threads, w, batch.stack, ws.grid, memory, new, out, diag)

@@ -107,6 +107,10 @@ class Output(NamedTuple):
         speed: (B, N) [m/s] ``|velocity|``.
         unbounded: (B, N, 2) [m/s] the fused velocity before the speed bound.
         left_out: (B, N) instances left out for want of slots.
+        formation: (B, N, 2) [m] each vessel's formation slot (its desired
+            offset from the fleet's centre) this step, where a behaviour sets it
+            (the barycentre's frame turns on a path); NaN where none does.
+            (B, 0, 2) where nobody reads it (one fleet's step from Python).
     """
 
     velocity: np.ndarray
@@ -114,6 +118,7 @@ class Output(NamedTuple):
     speed: np.ndarray
     unbounded: np.ndarray
     left_out: np.ndarray
+    formation: np.ndarray
 
 
 class Diagnostics(NamedTuple):
@@ -139,6 +144,7 @@ class Stack(NamedTuple):
         behaviours: each behaviour's ``Data`` (:mod:`musv.tasks.base`), in registry order.
         order: (T,) which of ``behaviours`` each level is, highest priority first.
         dense: (T,) each level's first dense column; slot: (T,) its first memory slot.
+        first_slot: (len(behaviours),) each behaviour's first memory slot (its ``prepare``'s).
         projection: the projection's code (:data:`musv.nsb.fusion.PROJECTIONS`).
         bounded: enforce the ANSB speed bound.
         hold_speed: [m/s] plans slower than this hold the last heading (eq. 7).
@@ -151,6 +157,7 @@ class Stack(NamedTuple):
     order: np.ndarray
     dense: np.ndarray
     slot: np.ndarray
+    first_slot: np.ndarray
     projection: int
     bounded: bool
     hold_speed: float

@@ -151,10 +151,10 @@ def reach(behaviours, b):
     return max(behaviour_reach(data, b) for data in behaviours)
 
 
-def prepare(behaviours, b, world):
-    """Every behaviour's ``prepare`` for fleet ``b``."""
-    for data in behaviours:
-        behaviour_prepare(data, b, world)
+def prepare(behaviours, b, world, memory_in, memory_out, out, first_slot):
+    """Every behaviour's ``prepare`` for fleet ``b`` (``first_slot``: each one's first memory slot)."""
+    for k, data in enumerate(behaviours):
+        behaviour_prepare(data, b, world, memory_in, memory_out, out, first_slot[k])
 
 
 def _unrolled(name: str, arguments: str, first: str, body: str, last: str, behaviours: Any) -> Any:
@@ -186,9 +186,10 @@ def _reach(behaviours, b):
 
 
 @overload(prepare, jit_options=NO_RUNTIME)
-def _prepare(behaviours, b, world):
-    return _unrolled("prepare", "b, world", "pass", "f{k}(behaviours[{k}], b, world)", "return None",
-                     behaviours)
+def _prepare(behaviours, b, world, memory_in, memory_out, out, first_slot):
+    return _unrolled("prepare", "b, world, memory_in, memory_out, out, first_slot", "pass",
+                     "f{k}(behaviours[{k}], b, world, memory_in, memory_out, out, first_slot[{k}])",
+                     "return None", behaviours)
 
 
 @kernel(_nrt=False)
@@ -268,7 +269,7 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
 
 
 @kernel(inline="always")
-def prepare_small_fleet(b, world, stack, grid):
+def prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out):
     """:func:`prepare_fleet` for a fleet too small for a grid, with nothing that allocates.
 
     Every obstacle is each vessel's candidate, then each behaviour's own
@@ -278,16 +279,16 @@ def prepare_small_fleet(b, world, stack, grid):
     grid.frame[b, BUILT] = 0.0
     for i in range(grid.n_cand.shape[1]):
         grid.n_cand[b, i] = -1
-    prepare(stack.behaviours, b, world)
+    prepare(stack.behaviours, b, world, memory_in, memory_out, out, stack.first_slot)
 
 
 @kernel(inline="always")
-def prepare_fleet(b, world, stack, grid):
+def prepare_fleet(b, world, stack, grid, memory_in, memory_out, out):
     """Per-fleet work before fleet ``b``'s vessels are planned.
 
     The neighbour grid and each vessel's candidate obstacles (every obstacle
     without a grid), then each behaviour's own ``prepare`` (the formation
-    centre, say).
+    centre, say), with the step's memories and outputs.
     """
     behaviours = stack.behaviours
     # A small fleet has no grid (a dense loop finds its neighbours): no reach to ask for.
@@ -297,9 +298,9 @@ def prepare_fleet(b, world, stack, grid):
         build_grid(world.pos[b], side, grid.start[b], grid.order[b], grid.frame[b])
         obstacle_candidates(world.pos[b], world.shapes, world.circles[b], world.poly[b], world.poly_index,
                             side, grid.start[b], grid.order[b], grid.frame[b], grid.cand[b], grid.n_cand[b])
-        prepare(behaviours, b, world)
+        prepare(behaviours, b, world, memory_in, memory_out, out, stack.first_slot)
     else:
-        prepare_small_fleet(b, world, stack, grid)
+        prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out)
 
 
 @kernel(inline="always")
@@ -340,7 +341,7 @@ def plan_share(first, stride, chunks, world, stack, grid, memory_in, memory_out,
 
 
 @kernel(nogil=True)
-def prepare_share(first, stride, world, stack, grid):
+def prepare_share(first, stride, world, stack, grid, memory_in, memory_out, out):
     """One thread's share of :func:`prepare_fleet`: thread ``first`` of ``stride``, a run of fleets.
 
     A run, not every ``stride``-th fleet: neighbouring fleets' grids and
@@ -350,11 +351,11 @@ def prepare_share(first, stride, world, stack, grid):
     """
     n_batch = world.pos.shape[0]
     for b in range(first * n_batch // stride, (first + 1) * n_batch // stride):
-        prepare_fleet(b, world, stack, grid)
+        prepare_fleet(b, world, stack, grid, memory_in, memory_out, out)
 
 
 @kernel(nogil=True, _nrt=False)
-def prepare_small_share(first, stride, world, stack, grid):
+def prepare_small_share(first, stride, world, stack, grid, memory_in, memory_out, out):
     """:func:`prepare_share` for fleets too small for a grid (a batch of small fleets).
 
     Without Numba's runtime: two threads counting references to the same
@@ -364,14 +365,14 @@ def prepare_small_share(first, stride, world, stack, grid):
     """
     n_batch = world.pos.shape[0]
     for b in range(first * n_batch // stride, (first + 1) * n_batch // stride):
-        prepare_small_fleet(b, world, stack, grid)
+        prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out)
 
 
 @kernel
 def plan_batch_serial(world, stack, grid, memory_in, memory_out, out, diag):
     """Plan every vessel of every fleet on one thread (:func:`plan_range`)."""
     for b in range(world.pos.shape[0]):
-        prepare_fleet(b, world, stack, grid)
+        prepare_fleet(b, world, stack, grid, memory_in, memory_out, out)
     work = scratch(stack.max_levels, stack.max_neighbours)
     # np.int64, not the literal 0: Numba would compile plan_range once more
     # for a literal first argument, apart from the other callers' int64.
@@ -391,7 +392,7 @@ def plan_fleet(world, stack, grid, memory_in, diag):
     """
     n, k = world.pos.shape[1], memory_in.instance.shape[2]
     out = Output(np.empty((1, n, 2)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n, 2)),
-                 np.empty((1, n), dtype=np.int64))
+                 np.empty((1, n), dtype=np.int64), np.empty((1, 0, 2)))
     new = Memory(np.empty((1, n)), np.full((1, n, k), -1, dtype=np.int64), np.full((1, n, k), np.nan))
     plan_batch_serial(world, stack, grid, memory_in, new, out, diag)
     return (out.velocity, out.heading, out.speed, out.unbounded, out.left_out, new.heading, new.instance,

@@ -91,7 +91,7 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
                 world.circles[0, q, 0], world.circles[0, q, 1], world.obs_vel[0, q, 0], \
                     world.obs_vel[0, q, 1] = circle_at(state.motion, 0, q, time)
     stack, grid = state.stack, state.grid
-    prepare_fleet(0, world, stack, grid)
+    prepare_fleet(0, world, stack, grid, memory_in, memory_out, state.out)
     plan_range(np.int64(0), positions.shape[0], world, stack, grid, memory_in, memory_out, state.out,
                state.diag, state.work)
 

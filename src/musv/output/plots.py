@@ -79,13 +79,17 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
         draw_obstacle(ax, o, log.obstacle_centres[:, k])
     for k, wp in enumerate(log.waypoints[:-1]):
         ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
+    if log.path_points is not None:
+        ax.plot(log.path_points[:, 0], log.path_points[:, 1], "--", color="0.45", lw=0.9, zorder=1,
+                label="centre's path")
     ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
     # Frame the fleet's paths, the target and the fixed obstacles; a moving
     # obstacle's track may run far beyond and is left to be clipped.
     fixed = [np.asarray(o["vertices"], dtype=float) if o["shape"] == "polygon" else
              np.asarray(o["centre"], dtype=float) + o["radius"] * np.array([[-1, -1], [1, 1]])
              for o in log.obstacle_specs if not spec_moves(o)]
-    extent = np.vstack([p.reshape(-1, 2), log.waypoints, *fixed])
+    extent = np.vstack([p.reshape(-1, 2), log.waypoints, *fixed,
+                        *(() if log.path_points is None else (log.path_points,))])
     lo, hi = extent.min(axis=0), extent.max(axis=0)
     pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
     ax.set_xlim(lo[0] - pad, hi[0] + pad)

@@ -32,6 +32,7 @@ from musv.scenario.schema import (
     LIVE_POSITIONS,
     LIVE_THRUST_MAPS,
     METHODS,
+    PATH_KINDS,
     PER_VESSEL_FORMATION,
     TASK_SETS,
     FormationSpec,
@@ -40,6 +41,7 @@ from musv.scenario.schema import (
     LiveSpec,
     Method,
     ObstacleSpec,
+    PathSpec,
     Scenario,
     SimulationSpec,
     VesselSpec,
@@ -272,7 +274,15 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
 
     sim = _simulation(root.sub("simulation"))
     mission = root.sub("mission", required=True)
-    target = mission.point("target_m")
+    path = None
+    if mission.has("path"):
+        if mission.has("target_m"):
+            raise mission.error("target_m", "a path ends where it ends: give mission.target_m or "
+                                "[mission.path], not both")
+        path = _path(mission.sub("path"))
+        target = (math.nan, math.nan)  # where the path ends, once the fleet is read
+    else:
+        target = mission.point("target_m")
     n_vessels = len(root.table.get("vessel", [])) if isinstance(root.table.get("vessel"), list) else 0
     legs = tuple(_leg(leg, n_vessels) for leg in mission.tables("leg"))
     mission.finish()
@@ -294,10 +304,13 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     live = _live(root.sub("live"), len(vessels))
     root.finish(TOP_LEVEL)
 
+    if path is not None:
+        end = path.table().at(path.progress(np.array([v.position for v in vessels]).mean(axis=0))[1])[0]
+        target = (float(end[0]), float(end[1]))
     scenario = Scenario(
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
         guidance=guidance, simulation=sim, environment=environment, legs=legs,
-        description=description, source=source, reference=reference, live=live,
+        description=description, source=source, reference=reference, live=live, path=path,
     )
     check_scenario(scenario)
     return scenario
@@ -417,6 +430,42 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
     r.finish(("shape", "influence_radius_m", "radius_m", "centre_m", "velocity_mps", "track"))
     return ObstacleSpec(centre=centre, radius=radius, influence_radius=influence,
                         velocity=velocity, track=track)
+
+
+def _path(r: _Reader) -> PathSpec:
+    """``[mission.path]``: a polyline or an ellipse for the fleet's centre (:class:`PathSpec`)."""
+    kind = r.text("kind", choices=PATH_KINDS)
+    lookahead = r.number("lookahead_m", 10.0, low=0.0, low_open=True)
+    speed = r.number("speed_mps", low=0.0, low_open=True) if r.has("speed_mps") else None
+    r.used.add("speed_mps")
+    if kind == "polyline":
+        points = _points(r, "points_m", 2, 2, "at least two points [[x, y], ...] in metres")
+        closed = r.flag("closed", False)
+        spec = PathSpec(kind=kind, points=tuple((x, y) for x, y in points), closed=closed,
+                        turn_radius=r.number("turn_radius_m", 20.0, low=0.0),
+                        laps=r.integer("laps", 1) if closed else 1, lookahead=lookahead, speed=speed)
+        if not closed and r.has("laps"):
+            raise r.error("laps", "an open polyline is sailed once; laps are for a closed path "
+                          "(closed = true)")
+        r.finish(("kind", "lookahead_m", "speed_mps", "points_m", "closed", "turn_radius_m", "laps"))
+        where = "points_m"
+    else:
+        axes = r.point("semi_axes_m")
+        if min(axes) <= 0:
+            raise r.error("semi_axes_m", "expected two positive semi-axes [a, b] in metres, got "
+                          f"{list(axes)}")
+        spec = PathSpec(kind=kind, centre=r.point("centre_m"), semi_axes=axes,
+                        orientation=math.radians(r.number("orientation_deg", 0.0)),
+                        start=math.radians(r.number("start_deg", 0.0)), clockwise=r.flag("clockwise", True),
+                        laps=r.integer("laps", 1), lookahead=lookahead, speed=speed)
+        r.finish(("kind", "lookahead_m", "speed_mps", "centre_m", "semi_axes_m", "orientation_deg",
+                  "start_deg", "clockwise", "laps"))
+        where = "semi_axes_m"
+    try:
+        spec.table()
+    except ValueError as exc:
+        raise r.error(where, str(exc)) from None
+    return spec
 
 
 def _leg(r: _Reader, n_vessels: int) -> LegSpec:
@@ -627,7 +676,19 @@ def check_scenario(s: Scenario) -> None:
             field = "mission.target_m" if leg == len(s.legs) else f"mission.leg[{leg}].waypoint_m"
             raise ScenarioError(field, f"inside obstacles[{fixed[j]}]: this leg can never be "
                                 "completed", source=source)
-    if s.formation.orientation is None and math.dist(
+    if s.path is not None:
+        if s.guidance.task_set != "barycentre":
+            raise ScenarioError("guidance.task_set", "a path is followed by the fleet's centre: it needs "
+                                '"barycentre" (the per-vessel reading has no centre to steer), got '
+                                f"{s.guidance.task_set!r}", source=source)
+        if s.legs:
+            raise ScenarioError("mission.leg", "a path takes the place of the legs: give "
+                                "[mission.path] or [[mission.leg]], not both", source=source)
+        end = s.path.table().at(s.path_progress()[1])[0]
+        if not np.allclose(end, s.target, atol=1e-6):
+            raise ScenarioError("mission.target_m", f"the target {s.target} is not where the path ends "
+                                f"({end[0]:.3f}, {end[1]:.3f}) for this fleet's start", source=source)
+    elif s.formation.orientation is None and math.dist(
         tuple(s.initial_positions().mean(axis=0)), s.target
     ) < 1e-9:
         raise ScenarioError("mission.target_m", "the target is the fleet's start centre, so the "

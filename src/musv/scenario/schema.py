@@ -7,6 +7,7 @@ Units are SI and angles radians here; the TOML file uses ``*_m``, ``*_s``,
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -18,6 +19,7 @@ from musv.dynamics.nomoto import NomotoParams
 from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
 from musv.obstacles import Obstacle as ObstacleSpec
+from musv.paths import PathTable, ellipse, path_nearest, polyline
 
 Method = Literal["ansb", "nsb"]
 METHODS: tuple[str, ...] = ("ansb", "nsb")
@@ -78,6 +80,76 @@ class LegSpec:
     waypoint: tuple[float, float]
     arrival_radius: float = 10.0
     formation: FormationSpec | None = None
+
+
+#: The kinds of ``[path]``.
+PATH_KINDS = ("polyline", "ellipse")
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """``[path]``: a path for the fleet's centre instead of a target (:mod:`musv.paths`).
+
+    The centre follows it by line-of-sight guidance (:mod:`musv.tasks.barycentre`);
+    the mission's target is where it ends.
+
+    Attributes:
+        kind: ``"polyline"`` or ``"ellipse"``.
+        points: a polyline's points [m].
+        closed: a polyline that joins its last point to its first.
+        turn_radius: [m] the radius of the arcs that round a polyline's corners.
+        centre: an ellipse's centre [m]; semi_axes: its ``(a, b)`` [m].
+        orientation: [rad] the heading of the ellipse's ``a`` axis.
+        start: [rad] the ellipse's parameter at the path's first point.
+        clockwise: the ellipse's sense of travel, seen from above.
+        laps: how often the centre sails round a closed path, from where it
+            joins it (the point nearest the fleet's initial centre) back to there.
+        lookahead: ``Delta`` [m] of the line-of-sight guidance.
+        speed: [m/s] the centre's speed along the path; ``None``: the fleet's
+            slowest ``v_max``.
+    """
+
+    kind: str
+    points: tuple[tuple[float, float], ...] = ()
+    closed: bool = False
+    turn_radius: float = 20.0
+    centre: tuple[float, float] = (0.0, 0.0)
+    semi_axes: tuple[float, float] = (1.0, 1.0)
+    orientation: float = 0.0
+    start: float = 0.0
+    clockwise: bool = True
+    laps: int = 1
+    lookahead: float = 10.0
+    speed: float | None = None
+
+    @property
+    def is_closed(self) -> bool:
+        """Whether the path is a loop (an ellipse, a closed polyline)."""
+        return self.kind == "ellipse" or self.closed
+
+    def table(self) -> PathTable:
+        """The sampled path (:class:`musv.paths.PathTable`)."""
+        return _path_table(self)
+
+    def progress(self, centre: FloatArray) -> tuple[float, float]:
+        """``(start, end)`` [m] the arc lengths where a fleet centred at ``centre`` joins the path and ends.
+
+        It joins at the point nearest ``centre`` (2,); an open path ends at its
+        end, a closed one ``laps`` lengths on from the join.
+        """
+        table = self.table()
+        start = float(path_nearest(table.points, table.s, len(table.s), table.closed, float(centre[0]),
+                                   float(centre[1]), 0.0, table.length))
+        return start, (start + self.laps * table.length if self.is_closed else table.length)
+
+
+@functools.lru_cache(maxsize=64)
+def _path_table(spec: PathSpec) -> PathTable:
+    """:meth:`PathSpec.table`, sampled once per spec."""
+    if spec.kind == "ellipse":
+        return ellipse(np.asarray(spec.centre, dtype=float), spec.semi_axes, orientation=spec.orientation,
+                       start=spec.start, clockwise=spec.clockwise)
+    return polyline(np.asarray(spec.points, dtype=float), turn_radius=spec.turn_radius, closed=spec.closed)
 
 
 #: The readings of the formation (``[guidance] task_set``).
@@ -242,6 +314,7 @@ class Scenario:
     source: str | None = None
     reference: Mapping[str, float | str] = field(default_factory=dict)
     live: LiveSpec = LiveSpec()
+    path: PathSpec | None = None
 
     @property
     def n_vessels(self) -> int:
@@ -266,9 +339,55 @@ class Scenario:
         return float(heading_of(np.asarray(self.target) - centre))
 
     def formation_orientation(self) -> float:
-        """[rad] heading of the formation frame (along the course unless fixed)."""
+        """[rad] heading of the formation frame at the target (along the course unless fixed).
+
+        On a path, along the path's tangent where it ends.
+        """
         f = self.formation
-        return self.course() if f.orientation is None else f.orientation
+        if f.orientation is not None:
+            return f.orientation
+        if self.path is not None:
+            return self.path.table().at(self.path_progress()[1])[1]
+        return self.course()
+
+    def path_progress(self) -> tuple[float, float]:
+        """``(start, end)`` [m] the arc lengths where the fleet joins its path and where it ends.
+
+        It joins where the path is nearest its initial centre
+        (:meth:`PathSpec.progress`); the mission's target is the path's point at ``end``.
+        """
+        if self.path is None:
+            raise ValueError(f"scenario {self.name!r} has no path")
+        return self.path.progress(self.initial_positions().mean(axis=0))
+
+    def formation_turns(self) -> bool:
+        """Whether the formation frame turns with the path's tangent (a path, no fixed orientation)."""
+        return self.path is not None and self.formation.orientation is None
+
+    def formation_body(self) -> FloatArray:
+        """(N, 2) [m] each vessel's slot in the formation's own frame (x along its heading).
+
+        For a formation that turns with a path, the slots are assigned where
+        the fleet joins the path, in the frame of its tangent there.
+        """
+        if not self.formation_turns():
+            return to_inertial(self.slot_offsets(), -self.formation_orientation())
+        assert self.path is not None
+        table = self.path.table()
+        here = table.at(self.path_progress()[0])[1]
+        body = self._shape_offsets()
+        if self.formation.assignment == "optimal":
+            body = to_inertial(assign_slots(self.initial_positions(), to_inertial(body, here)), -here)
+        return body
+
+    def _shape_offsets(self) -> FloatArray:
+        """(N, 2) [m] the formation's slots in its own frame, centred, before any assignment."""
+        f = self.formation
+        if f.shape == "custom":
+            return centred(np.asarray(f.offsets, dtype=float))
+        # A shape is defined up to a translation: centre it without a warning.
+        body = SHAPES[f.shape](self.n_vessels, f.size)
+        return body - body.mean(axis=0)
 
     @property
     def n_legs(self) -> int:
@@ -300,12 +419,9 @@ class Scenario:
         if self.legs:
             return self.leg_scenario(len(self.legs)).slot_offsets()
         f = self.formation
-        if f.shape == "custom":
-            body = centred(np.asarray(f.offsets, dtype=float))
-        else:
-            # A shape is defined up to a translation: centre it without a warning.
-            body = SHAPES[f.shape](self.n_vessels, f.size)
-            body = body - body.mean(axis=0)
+        if self.formation_turns():
+            return to_inertial(self.formation_body(), self.formation_orientation())
+        body = self._shape_offsets()
         offsets = to_inertial(body, self.formation_orientation())
         if f.assignment == "optimal":
             offsets = assign_slots(self.initial_positions(), offsets)

@@ -208,6 +208,7 @@ class Record(NamedTuple):
     obstacle_distance: np.ndarray
     obstacle_centres: np.ndarray
     leg: np.ndarray
+    formation: np.ndarray
     rows: np.ndarray
     leg_number: int
 
@@ -356,11 +357,12 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
         # 3. The plan, every guidance_every steps; the memory alternates between two buffers.
         leg_done = False
         if k % course.guidance_every == 0:
-            prepare_fleet(b, world, stack, grid)
             if sailing.plans[b] % 2 == 0:
+                prepare_fleet(b, world, stack, grid, planner.memory_a, planner.memory_b, out)
                 plan_range(b * n, (b + 1) * n, world, stack, grid, planner.memory_a, planner.memory_b, out,
                            diag, work)
             else:
+                prepare_fleet(b, world, stack, grid, planner.memory_b, planner.memory_a, out)
                 plan_range(b * n, (b + 1) * n, world, stack, grid, planner.memory_b, planner.memory_a, out,
                            diag, work)
             sailing.plans[b] += 1
@@ -467,7 +469,10 @@ def _sample(b, k, t, planner, course, sailing, summary):
         if speed[b, i] > v_max[b, i] + speed_tol:
             ints[EXCEEDED] = 1
             ints[VIOLATIONS] += 1
-        fx, fy = px - cx - course.slots[b, i, 0], py - cy - course.slots[b, i, 1]
+        ox, oy = planner.out.formation[b, i, 0], planner.out.formation[b, i, 1]
+        if math.isnan(ox):  # no behaviour set this step's slot: the leg's
+            ox, oy = course.slots[b, i, 0], course.slots[b, i, 1]
+        fx, fy = px - cx - ox, py - cy - oy
         floats[FORMATION_SUM] += fx * fx + fy * fy
         worst2 = max(worst2, fx * fx + fy * fy)
         for q in range(m):
@@ -511,6 +516,7 @@ def _log_row(record, b, t, planner, sailing, yaw):
         record.velocity[r, i, 0], record.velocity[r, i, 1] = out.velocity[b, i, 0], out.velocity[b, i, 1]
         record.unbounded[r, i, 0], record.unbounded[r, i, 1] = out.unbounded[b, i, 0], out.unbounded[b, i, 1]
         record.heading[r, i] = heading[i]
+        record.formation[r, i, 0], record.formation[r, i, 1] = out.formation[b, i, 0], out.formation[b, i, 1]
         for lv in range(levels):
             record.task[r, i, lv, 0] = diag.task[b, i, lv, 0]
             record.task[r, i, lv, 1] = diag.task[b, i, lv, 1]

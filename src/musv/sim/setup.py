@@ -116,7 +116,8 @@ class Loop:
                       arrived=e((rows, n), dtype=np.bool_), actual_heading=e((rows, n)),
                       actual_speed=e((rows, n)), yaw_rate=e((rows, n)), command=e((rows, n, 2)),
                       obstacle_distance=e((rows, n, m)), obstacle_centres=e((rows, m, 2)),
-                      leg=e(rows, dtype=np.int64), rows=np.zeros(1, dtype=np.int64), leg_number=int(leg))
+                      leg=e(rows, dtype=np.int64), formation=e((rows, n, 2)),
+                      rows=np.zeros(1, dtype=np.int64), leg_number=int(leg))
 
 
 def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None = None, *,

@@ -39,6 +39,24 @@ distorted by vessels slowed at different rates. The engine's own bound
 (:mod:`musv.nsb.speed_bound`) still applies to each vessel after the levels
 above (collision avoidance), so ``|v_i| <= v_max`` holds for every vessel.
 
+On a path (``[path]``, :mod:`musv.paths`) the barycentre follows it by
+line-of-sight guidance instead of sailing straight to the target: with ``s*``
+the path's point nearest the centre (searched from the last step's, a window
+of one lookahead ahead: the progress is kept in the memory, in the fleet's
+first vessel's slot), ``gamma_p`` the tangent and ``e`` the cross-track error
+there, ``v_b = U (cos chi_d, sin chi_d)`` with ``chi_d = gamma_p -
+atan(e / Delta)`` and ``U`` the path's speed. Within one lookahead of the
+path's end the centre makes for the end under the barycentre's own gain law,
+``min(U, lambda_b D)``. The formation frame turns with the tangent: the slots
+are ``delta_f,d,i = R(gamma_p) delta_i`` (``delta_i`` in the formation's own
+frame), so there is no step turn anywhere, and their own motion is fed
+forward (eq. 8's ``sigma_dot_d``): ``omega R' delta_i = omega (-delta_y,
+delta_x)`` with the turn rate ``omega = kappa s_dot`` and ``s_dot = (v_b .
+t) / (1 - kappa e)`` the centre's progress along the path. That motion comes
+with the centre's, so it is part of the barycentre's row and shares its fleet
+factor: a fleet slowed by the bound turns its frame more slowly too, and the
+slot error stays that of the shape's own dynamics, ``e_dot_i = -lambda_i e_i``.
+
 In the engine the fleet-level maths is done once per fleet and step
 (``prepare``); ``level`` stacks each vessel's two rows: the shape with a zero
 Jacobian row, since its null space is the common motion and leaves the vessel
@@ -60,6 +78,7 @@ from musv.compiled import kernel
 from musv.geometry import FloatArray
 from musv.nsb.speed_bound import bound_factor
 from musv.nsb.stack import FLEET, VESSEL, record_level, stack_one
+from musv.paths import PathTable, path_at, path_nearest
 from musv.tasks.base import STACKED, Limits, Task
 from musv.tasks.formation import CooperativeFormation, fleet_centre
 from musv.tasks.gains import GainLaw, SoftSaturationGain, gain_value, method_gain
@@ -69,33 +88,102 @@ if TYPE_CHECKING:
     from musv.scenario.schema import Scenario
 
 
+#: Columns of :attr:`BarycentreData.path`.
+(PATH_COUNT, PATH_CLOSED, PATH_END, PATH_LOOKAHEAD, PATH_SPEED, PATH_TURNS) = range(6)
+N_PATH = 6
+
+
 class BarycentreData(NamedTuple):
     """What the compiled barycentre and shape tasks read, for B fleets of N vessels.
 
     Attributes:
-        offsets: (B, N, 2) [m] slot offsets ``delta_f,d`` (mean zero).
+        offsets: (B, N, 2) [m] slot offsets ``delta_f,d`` now (mean zero); on a
+            path whose frame turns, written by ``prepare`` from ``body``.
+        body: (B, N, 2) [m] the slots in the formation's own frame.
         target: (B, 2) [m] the target ``p_t`` of the centre.
         v_max: (B, N) [m/s] each vessel's maximum speed (the gains and the budget).
         gains: (B, 4) the barycentre's gain law ``(code, parameter)``, then the shape's.
         bounded: (B,) 1.0 where the fleet factor shares the speed bound (ANSB).
+        path: (B, N_PATH) each fleet's path (``PATH_*`` columns): its table's
+            vertex count (0: no path), closed (1.0), the progress [m] at which
+            it ends, the lookahead ``Delta`` [m], the speed ``U`` [m/s], and
+            whether the formation frame turns with it (1.0).
+        path_points, path_s, path_gamma: (B, M, 2), (B, M), (B, M) each fleet's
+            path table (:class:`musv.paths.PathTable`), padded to the longest.
         centre: (B, 2) [m] ``c`` now; centre_velocity: (B, 2) [m/s] ``v_b``
-            (eq. 8, before the bound); fleet_factor: (B,) its factor ``s``;
-            shape_velocity: (B, N, 2) [m/s] ``v_f,i``. Written by ``prepare``.
+            (eq. 8, or the path's LOS, before the bound); turn_rate: (B,)
+            [rad/s] ``omega`` of the formation frame; fleet_factor: (B,) the
+            barycentre's factor ``s``; shape_velocity: (B, N, 2) [m/s]
+            ``v_f,i``. Written by ``prepare``.
     """
 
     offsets: np.ndarray
+    body: np.ndarray
     target: np.ndarray
     v_max: np.ndarray
     gains: np.ndarray
     bounded: np.ndarray
+    path: np.ndarray
+    path_points: np.ndarray
+    path_s: np.ndarray
+    path_gamma: np.ndarray
     centre: np.ndarray
     centre_velocity: np.ndarray
+    turn_rate: np.ndarray
     fleet_factor: np.ndarray
     shape_velocity: np.ndarray
 
 
+@kernel(inline="always")
+def _approach(data, b, cx, cy, slowest, cap):
+    """``v_b`` toward the target under the barycentre's gain law (eq. 8 or 10), at most ``cap`` [m/s]."""
+    dx, dy = data.target[b, 0] - cx, data.target[b, 1] - cy
+    d = math.sqrt(dx * dx + dy * dy)
+    lam = gain_value(int(data.gains[b, 0]), data.gains[b, 1], d, math.nan, slowest)
+    if lam * d > cap:
+        lam = cap / d
+    return lam * dx, lam * dy
+
+
+@kernel(inline="always")
+def _follow_path(data, b, cx, cy, slowest, memory_in, memory_out, slot):
+    """Fleet ``b``'s ``v_b`` on its path (LOS) and its frame's turn rate; the slots turned.
+
+    The progress along the path is carried in the memory slot ``slot`` of the
+    fleet's first vessel (NaN at first: the nearest point of the whole path).
+    """
+    par = data.path[b]
+    count, closed, end = int(par[PATH_COUNT]), par[PATH_CLOSED] != 0.0, par[PATH_END]
+    delta, speed = par[PATH_LOOKAHEAD], par[PATH_SPEED]
+    points, s_table, gamma = data.path_points[b], data.path_s[b], data.path_gamma[b]
+    last = memory_in.onset[b, 0, slot] if memory_in.instance[b, 0, slot] >= 0 else math.nan
+    if math.isnan(last):
+        s = path_nearest(points, s_table, count, closed, cx, cy, 0.0, s_table[count - 1])
+    else:
+        last = min(last, end)
+        s = path_nearest(points, s_table, count, closed, cx, cy, last, min(last + delta, end))
+    memory_out.instance[b, 0, slot], memory_out.onset[b, 0, slot] = 0, s
+    xp, yp, g, kappa = path_at(points, s_table, gamma, count, closed, s)
+    cg, sg = math.cos(g), math.sin(g)
+    if par[PATH_TURNS] != 0.0:
+        for i in range(data.body.shape[1]):
+            ox, oy = data.body[b, i, 0], data.body[b, i, 1]
+            data.offsets[b, i, 0], data.offsets[b, i, 1] = cg * ox - sg * oy, sg * ox + cg * oy
+    # The cross-track error, positive to starboard of the path.
+    e = -(cx - xp) * sg + (cy - yp) * cg
+    if s + delta < end:
+        chi = g - math.atan(e / delta)  # LOS
+        bx, by = speed * math.cos(chi), speed * math.sin(chi)
+    else:
+        bx, by = _approach(data, b, cx, cy, slowest, speed)
+    turn = 0.0
+    if par[PATH_TURNS] != 0.0:
+        turn = kappa * (bx * cg + by * sg) / max(1.0 - kappa * e, 0.5)
+    return bx, by, turn
+
+
 @kernel(_nrt=False)
-def barycentre_prepare(data, b, world):
+def barycentre_prepare(data, b, world, memory_in, memory_out, out, slot):
     """The fleet-level maths of fleet ``b``: ``c``, ``v_b``, every ``v_f,i`` and the fleet factor."""
     pos = world.pos
     n = pos.shape[1]
@@ -105,10 +193,13 @@ def barycentre_prepare(data, b, world):
     for i in range(n):
         slowest = min(slowest, data.v_max[b, i])
     # The barycentre, eq. 8 with J_b^+ = [I ... I]^T: the same velocity for every vessel.
-    dx, dy = data.target[b, 0] - cx, data.target[b, 1] - cy
-    lam = gain_value(int(data.gains[b, 0]), data.gains[b, 1], math.sqrt(dx * dx + dy * dy), math.nan, slowest)
-    bx, by = lam * dx, lam * dy
+    turn = 0.0
+    if data.path[b, PATH_COUNT] > 0.0:
+        bx, by, turn = _follow_path(data, b, cx, cy, slowest, memory_in, memory_out, slot)
+    else:
+        bx, by = _approach(data, b, cx, cy, slowest, math.inf)
     data.centre_velocity[b, 0], data.centre_velocity[b, 1] = bx, by
+    data.turn_rate[b] = turn
     # The shape, eq. 8 with J_f^+ = J_f: each slot error under its gain, less the fleet mean.
     code, parameter = int(data.gains[b, 2]), data.gains[b, 3]
     mx, my = 0.0, 0.0
@@ -127,9 +218,14 @@ def barycentre_prepare(data, b, world):
         if data.bounded[b] != 0.0:
             # Shape first in each vessel's budget; one barycentre factor for the fleet.
             vm = data.v_max[b, i]
-            share = bound_factor(fx, fy, bx, by, vm) if fx * fx + fy * fy < vm * vm else 0.0
+            ux = bx - turn * data.offsets[b, i, 1]
+            uy = by + turn * data.offsets[b, i, 0]
+            share = bound_factor(fx, fy, ux, uy, vm) if fx * fx + fy * fy < vm * vm else 0.0
             factor = min(factor, share)
     data.fleet_factor[b] = factor
+    if out.formation.shape[1] > 0:
+        for i in range(n):
+            out.formation[b, i, 0], out.formation[b, i, 1] = data.offsets[b, i, 0], data.offsets[b, i, 1]
 
 
 @kernel(_nrt=False)
@@ -146,8 +242,10 @@ def barycentre_level(data, dense, slot, block):  # noqa: ARG001 - the interface'
         gx, gy, s = stack_one(state, k, 0.0, 0.0, 0.0, 0.0, vx, vy, projection)
         if keep_records:
             record_level(k, index, records, dense, vx, vy, gx, gy, s)
-        f = data.fleet_factor[fb]
-        vx, vy = data.centre_velocity[fb, 0], data.centre_velocity[fb, 1]
+        f, turn = data.fleet_factor[fb], data.turn_rate[fb]
+        # The centre's motion, and the slot's own as the frame turns with it (omega R' delta_i).
+        vx = data.centre_velocity[fb, 0] - turn * data.offsets[fb, i, 1]
+        vy = data.centre_velocity[fb, 1] + turn * data.offsets[fb, i, 0]
         gx, gy, s = stack_one(state, k, 1.0, 0.0, 0.0, 1.0, f * vx, f * vy, projection)
         if keep_records:
             record_level(k, index, records, dense + 1, vx, vy, gx, gy, f * s)
@@ -165,6 +263,11 @@ class BarycentreFormation(Task):
         gain_law: the barycentre's: constant ``lambda_c`` (NSB) or eq. 10 with ``r_c`` (ANSB).
         shape_law: the shape's: constant ``lambda_f`` (NSB) or eq. 16 with ``r_f`` (ANSB).
         bounded: whether the fleet factor shares the speed bound (the scenario's bound).
+        path: the centre's path (None: it makes for ``target``).
+        lookahead: ``Delta`` [m] of the path's LOS guidance; speed: ``U`` [m/s] along it.
+        end_progress: [m] the arc length at which the path ends (laps included).
+        body: (N, 2) [m] the slots in the formation's own frame, when the
+            frame turns with the path (None: ``offsets`` hold still).
     """
 
     kind = "barycentre_formation"
@@ -187,6 +290,11 @@ class BarycentreFormation(Task):
     gain_law: GainLaw
     shape_law: GainLaw
     bounded: bool
+    path: PathTable | None = None
+    lookahead: float = 10.0
+    speed: float = 1.0
+    end_progress: float = 0.0
+    body: FloatArray | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: BarycentreFormation.Params) -> BarycentreFormation:
@@ -194,26 +302,48 @@ class BarycentreFormation(Task):
         spec = scenario.guidance
         target = spec.params.get("target_reaching") or TargetReaching.Params()
         shape = spec.params.get("formation") or CooperativeFormation.Params()
+        path = scenario.path
+        follow: dict = {}
+        if path is not None:
+            follow = {"path": path.table(), "lookahead": path.lookahead,
+                      "end_progress": scenario.path_progress()[1],
+                      "speed": float(scenario.v_max().min()) if path.speed is None else path.speed,
+                      "body": scenario.formation_body() if scenario.formation_turns() else None}
         return cls(offsets=scenario.slot_offsets(), target=np.asarray(scenario.target, dtype=float),
                    v_max=scenario.v_max(),
                    gain_law=method_gain(spec.method, target.gain_per_s,
                                         SoftSaturationGain(target.regulation_radius_m)),
                    shape_law=method_gain(spec.method, shape.gain_per_s,
                                          SoftSaturationGain(shape.threshold_m)),
-                   bounded=spec.bounded)
+                   bounded=spec.bounded, **follow)
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> BarycentreData:
         """Each fleet's slots, target, limits and gain laws; the rest is written by ``prepare``."""
         nb = len(tasks)
-        data = BarycentreData(offsets=np.zeros((nb, n_vessels, 2)), target=np.zeros((nb, 2)),
-                              v_max=np.zeros((nb, n_vessels)), gains=np.zeros((nb, 4)), bounded=np.zeros(nb),
-                              centre=np.zeros((nb, 2)), centre_velocity=np.zeros((nb, 2)),
-                              fleet_factor=np.ones(nb), shape_velocity=np.zeros((nb, n_vessels, 2)))
-        for b, task in enumerate(tasks):
-            if not isinstance(task, BarycentreFormation):
-                raise TypeError(f"fleet {b}: expected a BarycentreFormation, got {type(task).__name__}")
+        if any(not isinstance(task, BarycentreFormation) for task in tasks):
+            b = next(b for b, task in enumerate(tasks) if not isinstance(task, BarycentreFormation))
+            raise TypeError(f"fleet {b}: expected a BarycentreFormation, got {type(tasks[b]).__name__}")
+        fleets = [task for task in tasks if isinstance(task, BarycentreFormation)]
+        if len({task.path is None for task in fleets}) > 1:
+            raise ValueError("every fleet of a batch follows a path, or none does (their memories differ)")
+        m = max((len(task.path.s) for task in fleets if task.path is not None), default=0)
+        z = np.zeros
+        data = BarycentreData(offsets=z((nb, n_vessels, 2)), body=z((nb, n_vessels, 2)), target=z((nb, 2)),
+                              v_max=z((nb, n_vessels)), gains=z((nb, 4)), bounded=z(nb), path=z((nb, N_PATH)),
+                              path_points=z((nb, m, 2)), path_s=z((nb, m)), path_gamma=z((nb, m)),
+                              centre=z((nb, 2)), centre_velocity=z((nb, 2)), turn_rate=z(nb),
+                              fleet_factor=np.ones(nb), shape_velocity=z((nb, n_vessels, 2)))
+        for b, task in enumerate(fleets):
             data.offsets[b], data.target[b], data.v_max[b] = task.offsets, task.target, task.v_max
+            if task.path is not None:
+                table, k = task.path, len(task.path.s)
+                data.path_points[b, :k], data.path_s[b, :k], data.path_gamma[b, :k] = (table.points, table.s,
+                                                                                       table.gamma)
+                data.path[b] = (k, float(table.closed), task.end_progress, task.lookahead, task.speed,
+                                float(task.body is not None))
+                if task.body is not None:
+                    data.body[b] = task.body
             data.gains[b] = (task.gain_law.code, task.gain_law.parameter, task.shape_law.code,
                              task.shape_law.parameter)
             data.bounded[b] = 1.0 if task.bounded else 0.0
@@ -227,6 +357,10 @@ class BarycentreFormation(Task):
     def max_levels(self, limits: Limits) -> int:
         """Both act on every vessel."""
         return 2
+
+    def n_slots(self, limits: Limits) -> int:
+        """On a path, one: the progress along it [m] (kept in the fleet's first vessel's slot)."""
+        return 0 if self.path is None else 1
 
     def labels(self) -> tuple[str, ...]:
         """The shape's level, then the barycentre's."""

@@ -35,9 +35,14 @@ A behaviour is one subclass of :class:`Task` in one module, which declares:
       returns :data:`STACKED`. ``dense`` is the behaviour's first column in
       the dense diagnostics, ``slot`` its first slot in the memory carried
       between steps (:attr:`Task.n_slots`);
-  ``prepare(data, b, world)``
+  ``prepare(data, b, world, memory_in, memory_out, out, slot)``
       per-fleet work before fleet ``b``'s vessels are planned (optional;
-      :func:`no_prepare` by default);
+      :func:`no_prepare` by default). A fleet-level behaviour keeps what it
+      carries between steps in its memory slots of the fleet's first vessel,
+      from ``slot`` on (the progress along a path); one that sets each
+      vessel's formation slot for the step writes it to ``out.formation``
+      when that has vessels (the log and the metrics measure the formation
+      error against it);
   ``reach(data, b) -> float``
       the distance [m] within which a vessel of fleet ``b`` needs the other
       vessels (optional, 0 by default); the engine's neighbour grid is sized
@@ -122,7 +127,7 @@ def task_velocity(j00: float, j01: float, j10: float, j11: float, e0: float, e1:
 
 
 @kernel(_nrt=False)
-def no_prepare(data, b, world):  # noqa: ARG001 - the interface's signature
+def no_prepare(data, b, world, memory_in, memory_out, out, slot):  # noqa: ARG001 - the interface's signature
     """The default ``prepare``: nothing to do per fleet."""
 
 
@@ -188,7 +193,7 @@ class Task(ABC):
     Data: ClassVar[type]
     #: Compiled ``level(data, dense, slot, block) -> int`` (see the module docstring).
     level: ClassVar[Any]
-    #: Compiled ``prepare(data, b, world)``.
+    #: Compiled ``prepare(data, b, world, memory_in, memory_out, out, slot)``.
     prepare: ClassVar[Any] = no_prepare
     #: Compiled ``reach(data, b) -> float`` [m].
     reach: ClassVar[Any] = no_reach
@@ -297,9 +302,9 @@ def behaviour_level(data, dense, slot, block):
     return DATA_TYPES[type(data)].level(data, dense, slot, block)
 
 
-def behaviour_prepare(data, b, world):
+def behaviour_prepare(data, b, world, memory_in, memory_out, out, slot):
     """``prepare`` of the behaviour whose ``Data`` is ``data``."""
-    DATA_TYPES[type(data)].prepare(data, b, world)
+    DATA_TYPES[type(data)].prepare(data, b, world, memory_in, memory_out, out, slot)
 
 
 def behaviour_reach(data, b):
@@ -317,11 +322,11 @@ def _level(data, dense, slot, block):
 
 
 @overload(behaviour_prepare, jit_options=NO_RUNTIME)
-def _prepare(data, b, world):
+def _prepare(data, b, world, memory_in, memory_out, out, slot):
     prepare = behaviour_of(data).prepare
 
-    def impl(data, b, world):
-        prepare(data, b, world)
+    def impl(data, b, world, memory_in, memory_out, out, slot):
+        prepare(data, b, world, memory_in, memory_out, out, slot)
     return impl
 
 

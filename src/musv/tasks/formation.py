@@ -97,7 +97,7 @@ def fleet_centre(pos, b):
 
 
 @kernel(_nrt=False)
-def formation_prepare(data, b, world):
+def formation_prepare(data, b, world, memory_in, memory_out, out, slot):  # noqa: ARG001 - the interface's
     """The centre ``c`` of fleet ``b``, the mean of its positions, read once for the step."""
     data.centre[b, 0], data.centre[b, 1] = fleet_centre(world.pos, b)
 
