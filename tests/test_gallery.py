@@ -20,7 +20,7 @@ from musv.scenario import load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "scenarios" / "examples"
 GALLERY = ("harbour-entrance", "crossing-vessel", "survey-wedge", "reconfigure-gap",
-           "current-transit", "heterogeneous-fleet")
+           "current-transit", "heterogeneous-fleet", "survey-path")
 TOLERANCE_M = 1.0
 
 

@@ -36,6 +36,7 @@ STAGES: dict[str, int] = {
     "musv.disturbances": 1,
     "musv.fleet": 1,
     "musv.neighbours": 1,
+    "musv.paths": 1,
     "musv.dynamics": 1,
     "musv.control": 1,
     "musv.scenario.schema": 1,

@@ -125,7 +125,12 @@ def test_the_barycentre_reading_holds_the_formation_in_transit(results, nominal)
     _, rows = results
     _, nominal_rows = nominal
     for c in (1, 2, 3):
-        assert rows[(BARYCENTRE, "ANSB", c)]["formation_transit_rms_m"] <= 5.0
+        row = rows[(BARYCENTRE, "ANSB", c)]
+        assert row["formation_transit_rms_m"] <= 5.0
+        # The rest of the issue's criterion: v_max held, no two vessels within 2 m, none in an obstacle.
+        assert row["max_expected_speed_mps"] <= 1.5 + 1e-9 and row["speed_bound_violations"] == 0
+        assert row["min_inter_vessel_distance_m"] >= 2.0
+        assert row["min_obstacle_clearance_m"] >= 0.0
     for safe in (2, 10):
         assert nominal_rows[(BARYCENTRE, "ANSB", safe)]["formation_transit_rms_m"] <= 5.0
         # The voyage still at least 3x faster than NSB's (issue 15).

@@ -64,10 +64,10 @@ class SimLog:
         v_max: (N,) [m/s]; slot_offsets: (N, 2) [m].
         completed: every vessel arrived before ``max_time``.
         interrupted: the run was stopped by the user; the log holds what was done.
-        formation_offsets: (T, N, 2) [m] each vessel's formation slot as the
-            guidance set it at each step (a formation that turns with its
-            path), NaN where it set none (the leg's ``leg_offsets`` hold);
-            None: not recorded.
+        formation_offsets: (T, N, 2) [m] each vessel's formation slot at each
+            step, which the formation error is measured against: as the
+            guidance set it (a formation that turns with its path), else the
+            leg's (``leg_offsets``); None: not recorded (then the leg's).
         path_points: (P, 2) [m] the vertices of the path the fleet's centre
             followed (``[mission.path]``), None without one.
     """

@@ -141,6 +141,11 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     arrays = {key: np.concatenate([columns[key] for _, columns in parts]) if parts else empty[key]
               for key in _RECORDED}
     n = len(arrays["time"])
+    leg_offsets = np.stack([scenario.leg_scenario(k).slot_offsets() for k in range(scenario.n_legs)])
+    # The slots the formation was measured against: the guidance's own where it set
+    # them (a frame turning with its path), else the leg's.
+    unset = np.isnan(arrays["formation_offsets"])
+    arrays["formation_offsets"][unset] = leg_offsets[arrays["leg"]][unset]
     return SimLog(
         scenario=scenario.name,
         method=scenario.guidance.method,
@@ -150,8 +155,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         command_names=loop.command_names,
         goals=goals,
         waypoints=scenario.waypoints(),
-        leg_offsets=np.stack([scenario.leg_scenario(k).slot_offsets()
-                              for k in range(scenario.n_legs)]),
+        leg_offsets=leg_offsets,
         target=np.asarray(scenario.target, dtype=float),
         obstacle_specs=tuple(dataclasses.asdict(o) for o in scenario.obstacles),
         v_max=scenario.v_max(),

@@ -40,6 +40,12 @@ def run(args: argparse.Namespace) -> int:
             continue
         reading = "" if s.guidance.task_set == "per-vessel" else f" (task set {s.guidance.task_set})"
         obstacles = f"{len(s.obstacles)} obstacle{'' if len(s.obstacles) == 1 else 's'}"
-        print(f"{path}: ok: {s.name}, {s.n_vessels} vessel{'' if s.n_vessels == 1 else 's'}, {obstacles}, "
-              f"method {s.guidance.method.upper()}, priority {' > '.join(s.guidance.stack)}{reading}")
+        route = ""
+        if s.path is not None:
+            start, end = s.path_progress()
+            laps = f", {s.path.laps} lap{'' if s.path.laps == 1 else 's'}" if s.path.is_closed else ""
+            route = f", path: {s.path.kind}, {end - start:.0f} m to sail{laps}"
+        vessels = f"{s.n_vessels} vessel{'' if s.n_vessels == 1 else 's'}"
+        print(f"{path}: ok: {s.name}, {vessels}, {obstacles}{route}, method {s.guidance.method.upper()}, "
+              f"priority {' > '.join(s.guidance.stack)}{reading}")
     return status
