@@ -29,6 +29,18 @@ SETTLING_TIME_S = 120.0
 #: Transit ends, and the approach begins, when the fleet's centre first comes
 #: this close to the final target [m] (beyond the ANSB regulation radius r_c = 40 m).
 APPROACH_DISTANCE_M = 50.0
+#: Whether a boat can follow its commands: a heading command that jumps by more
+#: than this between two samples [deg], a rudder that swings from beyond
+#: +RUDDER_REVERSAL_DEG to beyond -RUDDER_REVERSAL_DEG or back [deg].
+HEADING_JUMP_DEG = 30.0
+RUDDER_REVERSAL_DEG = 5.0
+#: The watchdog: a vessel that has not arrived is held at ``t`` when over the
+#: last HOLD_WINDOW_S it moved less than HOLD_MOVE_M net and came closer to its
+#: goal by less than HOLD_PROGRESS of the distance.
+HOLD_WINDOW_S = 60.0
+HOLD_MOVE_M = 2.0
+HOLD_PROGRESS = 0.01
+
 
 
 @dataclass(frozen=True)
@@ -70,6 +82,17 @@ class Metrics:
         rudder_effort_deg2_s: per vessel, integral of the squared rudder angle
             (Nomoto model; empty for the kinematic model).
         voltage_effort_v2_s: per vessel, integral of the squared propeller voltage.
+        avoidance_switches: per vessel, how often an avoidance level switched
+            on or off between samples (empty without the levels in the log).
+        heading_jumps: per vessel, expected headings (eq. 7) that jumped by
+            more than :data:`HEADING_JUMP_DEG` from the sample before.
+        rudder_reversals_per_100s: per vessel, rudder swings from beyond
+            +-:data:`RUDDER_REVERSAL_DEG` to beyond the other side, per 100 s
+            of the run (Nomoto model; empty without rudder commands).
+        time_held_s: per vessel, the time the watchdog found it held short of
+            its goal (:func:`holds`).
+        holds: each hold: the vessel (1-based), its name, since and until
+            when [s], and where (``x_m``, ``y_m``).
     """
 
     scenario: str
@@ -105,6 +128,11 @@ class Metrics:
     peak_heading_rate_dps: list[float]
     rudder_effort_deg2_s: list[float]
     voltage_effort_v2_s: list[float]
+    avoidance_switches: list[int]
+    heading_jumps: list[int]
+    rudder_reversals_per_100s: list[float]
+    time_held_s: list[float]
+    holds: list[dict]
 
     def to_dict(self) -> dict:
         """Plain dict with NaN written as ``None`` (valid JSON)."""
@@ -250,6 +278,92 @@ def _transit_rms(log: SimLog, vectors: FloatArray, start: float, end: float) -> 
     return rms(np.linalg.norm(e, axis=-1)), rms(along), rms(across)
 
 
+def avoidance_levels(log: SimLog) -> np.ndarray:
+    """(L,) which of the log's levels are collision avoidance's (``avoid_*``)."""
+    return np.array([label.startswith("avoid_") for label in log.labels], dtype=bool)
+
+
+def avoidance_switches(log: SimLog) -> list[int]:
+    """Per vessel, how often one of its avoidance levels switched on or off between samples.
+
+    Empty when the log keeps no levels (a large fleet's).
+    """
+    if log.active.ndim < 3 or log.active.shape[-1] == 0:
+        return []
+    active = log.active[:, :, avoidance_levels(log)]  # (T, N, A)
+    return [int(x) for x in np.sum(active[1:] != active[:-1], axis=(0, 2))]
+
+
+def heading_jumps(log: SimLog, threshold_deg: float = HEADING_JUMP_DEG) -> list[int]:
+    """Per vessel, the expected headings (eq. 7) that jumped by more than ``threshold_deg`` from the last."""
+    turn = np.abs(np.angle(np.exp(1j * np.diff(log.heading, axis=0))))
+    return [int(x) for x in np.sum(turn > math.radians(threshold_deg), axis=0)]
+
+
+def rudder_reversals(log: SimLog, threshold_deg: float = RUDDER_REVERSAL_DEG) -> list[int]:
+    """Per vessel, how often the rudder went from beyond ``+threshold`` to beyond ``-threshold`` or back.
+
+    Empty for a log without rudder commands (the kinematic model, a live session).
+    """
+    if "rudder" not in log.command_names:
+        return []
+    rudder = log.command[:, :, list(log.command_names).index("rudder")]
+    limit = math.radians(threshold_deg)
+    side = np.where(rudder > limit, 1, np.where(rudder < -limit, -1, 0))
+    out = []
+    for s in side.T:
+        beyond = s[s != 0]  # the sides it was beyond the threshold on, in order
+        out.append(int(np.sum(beyond[1:] != beyond[:-1])))
+    return out
+
+
+def holds(log: SimLog) -> list[dict]:
+    """Every time a vessel was held short of its goal, by the watchdog's rule (:data:`HOLD_WINDOW_S`).
+
+    A vessel that has not arrived is held at a sample when, over the
+    :data:`HOLD_WINDOW_S` before it, it moved less than :data:`HOLD_MOVE_M`
+    net and came closer to its goal by less than :data:`HOLD_PROGRESS` of its
+    distance: stopped, or shuttling on the spot (a vessel that sails round an
+    obstacle, or creeps to its goal under NSB's small gain, is not held).
+
+    Returns:
+        One dict per hold, in time order: ``vessel`` (1-based), ``name``,
+        ``since_s`` (the window's start at its first held sample), ``until_s``
+        (its last held sample), ``x_m`` and ``y_m`` (where it was held: the
+        mean position over the hold).
+    """
+    t, p = log.time, log.positions
+    if log.n_steps < 2:
+        return []
+    back = np.searchsorted(t, t - HOLD_WINDOW_S, side="left")  # each sample's window start
+    full = t - t[back] >= HOLD_WINDOW_S - 0.5 * log.dt  # a whole window behind it
+    distance = np.linalg.norm(p - log.goals[None], axis=-1)  # (T, N)
+    moved = np.linalg.norm(p - p[back], axis=-1)
+    closer = distance[back] - distance
+    held = (full[:, None] & ~log.arrived & (moved < HOLD_MOVE_M)
+            & (closer < HOLD_PROGRESS * distance[back]))
+    out = []
+    for i in range(p.shape[1]):
+        edges = np.diff(np.concatenate([[0], held[:, i].astype(np.int8), [0]]))
+        spans: list[list[int]] = []  # [first sample, end sample) of each hold, its window included
+        for first, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            if spans and back[first] <= spans[-1][1] - 1:
+                spans[-1][1] = int(end)  # held again within its own last window: the same hold
+            else:
+                spans.append([int(back[first]), int(end)])
+        for lo, hi in spans:
+            where = p[lo:hi, i].mean(axis=0)
+            out.append({"vessel": i + 1, "name": log.vessel_names[i], "since_s": float(t[lo]),
+                        "until_s": float(t[hi - 1]), "x_m": float(where[0]), "y_m": float(where[1])})
+    return sorted(out, key=lambda h: (h["since_s"], h["vessel"]))
+
+
+def hold_text(hold: dict) -> str:
+    """One hold (:func:`holds`) in words: "USV1 held near (120.0, 35.2) m from t = 300 s to 900 s"."""
+    return (f"{hold['name']} held near ({hold['x_m']:.1f}, {hold['y_m']:.1f}) m from t = "
+            f"{hold['since_s']:.0f} s to {hold['until_s']:.0f} s")
+
+
 def inter_vessel_distances(log: SimLog) -> FloatArray:
     """(T, N, N) [m] distances between vessels at the logged samples."""
     p = log.positions
@@ -317,6 +431,8 @@ def compute_metrics(log: SimLog) -> Metrics:
     unbounded = np.linalg.norm(log.unbounded_velocity, axis=-1)
     saturated = np.any(unbounded > log.v_max[None, :] + SPEED_TOL, axis=1)
     mean_error = ferr.mean(axis=1)
+    held = holds(log)
+    duration = float(log.time[-1] - log.time[0]) if log.n_steps else 0.0
     if log.model == "kinematic":
         turn = np.abs(np.angle(np.exp(1j * np.diff(log.actual_heading, axis=0)))) / log.dt
         peak_rate = turn.max(axis=0) if turn.size else np.zeros(log.positions.shape[1])
@@ -364,4 +480,10 @@ def compute_metrics(log: SimLog) -> Metrics:
         peak_heading_rate_dps=[float(np.degrees(r)) for r in peak_rate],
         rudder_effort_deg2_s=[float(x) for x in rudder],
         voltage_effort_v2_s=[float(x) for x in voltage],
+        avoidance_switches=avoidance_switches(log),
+        heading_jumps=heading_jumps(log),
+        rudder_reversals_per_100s=[100.0 * r / max(duration, log.dt) for r in rudder_reversals(log)],
+        time_held_s=[float(sum(h["until_s"] - h["since_s"] for h in held if h["vessel"] == i + 1))
+                     for i in range(log.positions.shape[1])],
+        holds=held,
     )

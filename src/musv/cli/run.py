@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, write the run folder, print the main metrics; 130 when interrupted."""
     import musv.simulate
     from musv.exceptions import MusvError
+    from musv.metrics import hold_text
     from musv.output.run_folder import write_run_folder
     from musv.scenario import load_scenario
 
@@ -117,7 +118,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
         print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
               f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
+        held.extend(m.holds)
 
+    held: list[dict] = []
     command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
                         "--out", shlex.quote(str(out)),
                         *(["--parquet"] if args.parquet else []),
@@ -125,11 +128,18 @@ def run(args: argparse.Namespace) -> int:
     write_run_folder(log, scenario, out, animation=not args.no_animation, parquet=args.parquet,
                      command=command, on_record=summary, say=print)
     print(f"results in {out}/")
+    for hold in held:  # the watchdog's finds (musv.metrics.holds)
+        print(f"musv: warning: {hold_text(hold)}", file=sys.stderr)
     if log.interrupted:
         return 130
     if not log.completed:
+        end = float(log.time[-1])
+        stuck = sorted({h["name"] for h in held if h["until_s"] >= end - log.dt})
+        one = len(stuck) == 1
+        why = (f": {', '.join(stuck)} {'was' if one else 'were'} held short of "
+               f"{'its goal' if one else 'their goals'} (above)") if stuck else ""
         print(f"musv: warning: the run reached its time limit ({scenario.simulation.max_time:g} s) "
-              "before every vessel arrived (exit status 3)", file=sys.stderr)
+              f"before every vessel arrived{why} (exit status 3)", file=sys.stderr)
         return 3
     return 0
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from musv import __version__
 from musv.log import SimLog
-from musv.metrics import Metrics
+from musv.metrics import Metrics, hold_text, holds
 from musv.output.figures import RunFigure
 from musv.scenario import Scenario
 
@@ -67,12 +67,16 @@ VESSEL_METRIC_LABELS = {
     "peak_heading_rate_dps": "peak turn rate",
     "rudder_effort_deg2_s": "rudder effort ∫δ²dt",
     "voltage_effort_v2_s": "voltage effort ∫u²dt",
+    "avoidance_switches": "avoidance on/off switches",
+    "heading_jumps": "heading-command jumps > 30°",
+    "rudder_reversals_per_100s": "rudder reversals beyond ±5° per 100 s",
+    "time_held_s": "time held",
 }
 
 #: Metric fields described inside another row (the time and who of a closest approach).
 _DETAIL_FIELDS = {"min_inter_vessel_time_s", "min_inter_vessel_pair", "min_obstacle_clearance_time_s",
                   "min_obstacle_clearance_vessel", "min_obstacle_clearance_obstacle",
-                  "scenario", "method", "completed", "interrupted"}
+                  "scenario", "method", "completed", "interrupted", "holds"}
 
 _CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1d232a;
@@ -181,9 +185,11 @@ def _status(log: SimLog, scenario: Scenario) -> str:
     if log.completed:
         return (f'<p class="status ok"><strong>Arrived:</strong> every vessel reached its goal; '
                 f"the run ended at t = {end:.0f} s.</p>")
+    held = [h for h in holds(log) if h["until_s"] >= end - log.dt]
+    why = (" Held at the end: " + "; ".join(_esc(hold_text(h)) for h in held) + ".") if held else ""
     return (f'<p class="status warn"><strong>Time limit:</strong> the run stopped at '
             f"t = {end:.0f} s (max_time_s = {scenario.simulation.max_time:g} s) with {arrived} of "
-            f"{n} vessels at their goals.</p>")
+            f"{n} vessels at their goals.{why}</p>")
 
 
 def _scenario_section(scenario: Scenario, log: SimLog) -> str:
@@ -324,6 +330,11 @@ def _metrics_section(metrics: Metrics, log: SimLog) -> str:
                  for i, name in enumerate(log.vessel_names)]
         parts += ["<h3>Per vessel</h3>",
                   _table(header, vrows, row_headers=True, numeric=[False] + [True] * len(cols))]
+    if metrics.holds:
+        parts += ["<h3>Vessels held</h3>",
+                  "<p>The watchdog's finds: a vessel short of its goal that over a minute moved less "
+                  "than 2 m and came no closer to its goal (stopped, or shuttling on the spot).</p>",
+                  "<ul>" + "".join(f"<li>{_esc(hold_text(h))}</li>" for h in metrics.holds) + "</ul>"]
     return "\n".join(parts)
 
 
