@@ -42,7 +42,8 @@ class GuidanceMemory:
             remembers, in its own slots (collision avoidance's: obstacle ``k``
             as ``k``, vessel ``j`` as ``M + j``; -1: an empty slot).
         onset: (N, K) their onset errors ``d - D_a0`` (eq. 13), taken when
-            each became active.
+            each became active. (The barycentre on a path keeps its progress
+            along the path [m] in its slot of the first vessel, instance 0.)
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
         leg: the mission leg being sailed (0 first; the last leg is the target).
     """

@@ -33,7 +33,14 @@ from matplotlib.patches import Circle  # noqa: E402
 from musv.exceptions import MusvWarning  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.obstacles import spec_moves  # noqa: E402
-from musv.output.plots import COLOURS, draw_obstacle, formation_order, vessel_label  # noqa: E402
+from musv.output.plots import (  # noqa: E402
+    COLOURS,
+    draw_obstacle,
+    formation_order,
+    label_axes,
+    on_page,
+    vessel_label,
+)
 
 #: Default number of frames at most: with 12 frames a second, a ten-second clip.
 MAX_FRAMES = 120
@@ -79,8 +86,10 @@ def frame_indices(n_steps: int, max_frames: int = MAX_FRAMES) -> np.ndarray:
 
 
 def _extent(log: SimLog) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Axis limits holding the tracks, goals, waypoints, target and obstacles, with a margin."""
+    """Axis limits (x, y of the world) holding the tracks, goals, waypoints, target and obstacles."""
     pts = [log.positions.reshape(-1, 2), log.goals, log.waypoints, log.target[None, :]]
+    if log.path_points is not None:
+        pts.append(log.path_points)
     for k, o in enumerate(log.obstacle_specs):
         if o["shape"] == "polygon":
             margin = float(o["influence_radius"])
@@ -157,8 +166,8 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
                     fps: int = FPS) -> tuple[Figure, FuncAnimation, int]:
     """The figure and ``FuncAnimation`` of ``log`` (not yet saved), and its frame count.
 
-    Axes as in :func:`musv.output.plots.plot_paths` (``x`` right, ``y`` up, equal
-    scale). Each frame draws every vessel's track so far, its position, the
+    Drawn as a chart, as :func:`musv.output.plots.plot_paths` (north, ``x``,
+    up; east, ``y``, right; equal scale). Each frame draws every vessel's track so far, its position, the
     outline (dotted) of the formation of the mission leg being sailed, moving
     obstacles where they are, and the time.
     """
@@ -166,12 +175,11 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
     fig, ax = plt.subplots(figsize=FRAME_SIZE, dpi=FRAME_DPI, layout="constrained")
     fig.set_facecolor("white")  # opaque: frames go to RGB, where a transparent background turns black
     (x0, x1), (y0, y1) = _extent(log)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
+    ax.set_xlim(y0, y1)  # east across the page, north up it
+    ax.set_ylim(x0, x1)
     # "box": the limits above are kept and the axes box takes the aspect.
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    label_axes(ax, "chart")
     ax.grid(True, lw=0.3)
     # Fixed obstacles are drawn once, as in the tracks figure; a moving circle
     # gets its own patches, moved every frame.
@@ -181,17 +189,21 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
             draw_obstacle(ax, o, log.obstacle_centres[:, k])
             continue
         r, d = float(o["radius"]), float(o["radius"]) + float(o["influence_radius"])
-        c = tuple(log.obstacle_centres[0, k])
+        c = tuple(on_page(log.obstacle_centres[0, k]))
         body = ax.add_patch(Circle(c, r, color="0.35", alpha=0.6, zorder=0))
         ring = ax.add_patch(Circle(c, d, fill=False, ls="--", color="0.35", lw=0.8, zorder=0))
         movers.append((k, body, ring))
     moving_patches = [a for _, body, ring in movers for a in (body, ring)]
-    ax.plot(log.goals[:, 0], log.goals[:, 1], "x", color="0.4", ms=5, label="goals", zorder=1)
-    if len(log.waypoints) > 1:  # the last "waypoint" is the target itself
-        ax.plot(log.waypoints[:-1, 0], log.waypoints[:-1, 1], "D", color="red", ms=5,
-                label="waypoints", zorder=4)
-    ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
-    p = log.positions
+    goals, waypoints = on_page(log.goals), on_page(log.waypoints)
+    ax.plot(goals[:, 0], goals[:, 1], "x", color="0.4", ms=5, label="goals", zorder=1)
+    if len(waypoints) > 1:  # the last "waypoint" is the target itself
+        ax.plot(waypoints[:-1, 0], waypoints[:-1, 1], "D", color="red", ms=5, label="waypoints", zorder=4)
+    if log.path_points is not None:
+        path = on_page(log.path_points)
+        ax.plot(path[:, 0], path[:, 1], "--", color="0.45", lw=0.9, zorder=1, label="centre's path")
+    ax.plot(*on_page(log.target), "*", color="red", ms=12, label="target", zorder=4)
+    p = on_page(log.positions)
+    centres = on_page(log.obstacle_centres)
     # One outline per mission leg: each leg may sail its own formation.
     loops = [np.append(order, order[0]) for order in map(formation_order, log.leg_offsets)]
     outline, = ax.plot([], [], ":", color="black", lw=0.9, zorder=2, label="formation")
@@ -218,8 +230,8 @@ def build_animation(log: SimLog, *, max_frames: int = MAX_FRAMES,
         if len(loop) > 2:  # an outline needs at least two vessels
             outline.set_data(p[k, loop, 0], p[k, loop, 1])
         for m, body, ring in movers:
-            body.set_center(tuple(log.obstacle_centres[k, m]))
-            ring.set_center(tuple(log.obstacle_centres[k, m]))
+            body.set_center(tuple(centres[k, m]))
+            ring.set_center(tuple(centres[k, m]))
         arrived = int(log.arrived[k].sum())
         clock.set_text(f"t = {log.time[k]:.0f} s   arrived {arrived}/{len(log.vessel_names)}")
         return [*tracks, *marks, outline, clock, *moving_patches]

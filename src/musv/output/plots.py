@@ -1,12 +1,23 @@
 """Figures in the style of the paper: planned paths with formation snapshots, and speeds.
 
-Axes follow the paper's figures: ``x`` to the right, ``y`` up, equal scale
-(``y`` is to starboard of the initial course, so the picture is the fleet seen
-from below; the numbers read as in the paper). Every function takes an
-optional ``ax`` and returns the matplotlib ``Figure``; nothing is shown.
+Tracks are drawn in one of two views (:data:`VIEWS`), equal scale:
+
+* ``"chart"``, as a navigator's chart: ``x`` (north, or forward along the
+  initial course) up and ``y`` (east, or to starboard) to the right, so that
+  a heading turns clockwise on the page as on the water. ``musv run``'s
+  figures and animation use it.
+* ``"paper"``, as the paper's figures: ``x`` to the right and ``y`` up, so
+  that the numbers read as in the paper. Starboard is then up the page: the
+  picture is a chart seen from below (mirrored), and the axes say so. The
+  reproduction's figures (``musv reproduce``) use it.
+
+Every function takes an optional ``ax`` and returns the matplotlib
+``Figure``; nothing is shown.
 """
 
 from __future__ import annotations
+
+import math
 
 import matplotlib
 
@@ -29,6 +40,26 @@ COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
 NAMED_UP_TO = 12
 #: Formation snapshots in the paper's path figures: every 200 (NSB) or 20 (ANSB) iterations.
 SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
+#: How tracks are drawn (the module docstring): a chart, or the paper's axes.
+VIEWS = ("chart", "paper")
+#: Each view's axis labels, (horizontal, vertical): they name the frame.
+VIEW_LABELS = {"chart": ("east, y (to starboard) [m]", "north, x (forward) [m]"),
+               "paper": ("x (forward, north) [m]", "y, to starboard [m] (chart mirrored)")}
+
+
+def on_page(points: np.ndarray, view: str = "chart") -> np.ndarray:
+    """``points`` (..., 2) ``(x, y)`` [m] as (horizontal, vertical) page coordinates of ``view``."""
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    points = np.asarray(points, dtype=float)
+    return points[..., ::-1] if view == "chart" else points
+
+
+def label_axes(ax: Axes, view: str = "chart") -> None:
+    """The axis labels of ``view``, which name the frame."""
+    horizontal, vertical = VIEW_LABELS[view]
+    ax.set_xlabel(horizontal)
+    ax.set_ylabel(vertical)
 
 
 def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:
@@ -45,6 +76,19 @@ def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:
     return f"{name} {what}".strip()
 
 
+def page_size(width: float, height: float) -> tuple[float, float]:
+    """A figure size [in] for a chart ``width`` x ``height`` [m] at equal scale, with its legend beside.
+
+    The chart's box takes about 40 square inches in the chart's own
+    proportions (each side 2.5-10 in), so a long narrow track is not drawn in
+    a wide figure that is mostly blank.
+    """
+    aspect = max(width, 1e-9) / max(height, 1e-9)
+    box_w = min(max(math.sqrt(40.0 * aspect), 2.5), 10.0)
+    box_h = min(max(math.sqrt(40.0 / aspect), 2.5), 10.0)
+    return box_w + 2.6, box_h + 1.1
+
+
 def _axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
     if ax is not None:
         return ax.figure, ax
@@ -58,72 +102,78 @@ def formation_order(slot_offsets: np.ndarray) -> np.ndarray:
 
 
 def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None,
-               title: str | None = None) -> Figure:
+               title: str | None = None, view: str = "chart") -> Figure:
     """Planned paths, the formation every ``formation_every`` samples, obstacles and target.
 
     As Figs. 7, 9, 11, 13, 15 and 17 of the paper: each vessel's path in
     colour, the formation as a dotted black polygon at regular intervals, the
-    obstacle (filled) with its safe distance (dashed), and the target.
+    obstacle (filled) with its safe distance (dashed), and the target; drawn
+    in ``view`` (:data:`VIEWS`).
     """
-    fig, ax = _axes(ax, (8.0, 5.5))
-    p = log.positions
+    p = on_page(log.positions, view)
+    path = None if log.path_points is None else on_page(log.path_points, view)
+    # Frame the fleet's paths, the target and the fixed obstacles; a moving
+    # obstacle's track may run far beyond and is left to be clipped.
+    box = np.array([[-1.0, -1.0], [1.0, 1.0]])
+    fixed = [on_page(np.asarray(o["vertices"], dtype=float), view) if o["shape"] == "polygon" else
+             on_page(np.asarray(o["centre"], dtype=float), view) + o["radius"] * box
+             for o in log.obstacle_specs if not spec_moves(o)]
+    extent = np.vstack([p.reshape(-1, 2), on_page(log.waypoints, view), *fixed,
+                        *(() if path is None else (path,))])
+    lo, hi = extent.min(axis=0), extent.max(axis=0)
+    pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
+    lo, hi = lo - pad, hi + pad
+    fig, ax = _axes(ax, page_size(*(hi - lo)))
     loops = [np.append(o, o[0]) for o in (formation_order(off) for off in log.leg_offsets)]
     for k in [*range(0, log.n_steps, max(1, formation_every)), log.n_steps - 1]:
         loop = loops[int(log.leg[k])]  # the outline of the leg's own formation
-        ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1)
+        ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1,
+                label="formation" if k == 0 else None)
     for i in range(len(log.vessel_names)):
         c = COLOURS[i % len(COLOURS)]
         ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=vessel_label(log, i), zorder=2)
         ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
     for k, o in enumerate(log.obstacle_specs):
-        draw_obstacle(ax, o, log.obstacle_centres[:, k])
-    for k, wp in enumerate(log.waypoints[:-1]):
+        draw_obstacle(ax, o, log.obstacle_centres[:, k], view)
+    for k, wp in enumerate(on_page(log.waypoints[:-1], view)):
         ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
-    if log.path_points is not None:
-        ax.plot(log.path_points[:, 0], log.path_points[:, 1], "--", color="0.45", lw=0.9, zorder=1,
-                label="centre's path")
-    ax.plot(*log.target, "*", color="red", ms=12, label="target", zorder=4)
-    # Frame the fleet's paths, the target and the fixed obstacles; a moving
-    # obstacle's track may run far beyond and is left to be clipped.
-    fixed = [np.asarray(o["vertices"], dtype=float) if o["shape"] == "polygon" else
-             np.asarray(o["centre"], dtype=float) + o["radius"] * np.array([[-1, -1], [1, 1]])
-             for o in log.obstacle_specs if not spec_moves(o)]
-    extent = np.vstack([p.reshape(-1, 2), log.waypoints, *fixed,
-                        *(() if log.path_points is None else (log.path_points,))])
-    lo, hi = extent.min(axis=0), extent.max(axis=0)
-    pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    if path is not None:
+        ax.plot(path[:, 0], path[:, 1], "--", color="0.45", lw=0.9, zorder=1, label="centre's path")
+    ax.plot(*on_page(log.target, view), "*", color="red", ms=12, label="target", zorder=4)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    label_axes(ax, view)
     ax.grid(True, lw=0.3)
-    ax.legend(loc="best", fontsize=8)
+    # Beside the chart, where it hides no track and no start.
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     every = f"formation every {formation_every} iterations"
     ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})",
                  fontsize=10)
     return fig
 
 
-def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray) -> None:
+def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "chart") -> None:
     """An obstacle (filled) and its influence margin (dashed); a moving one's track too.
 
     Args:
         ax: the axes to draw on.
         obstacle: the fields of :class:`musv.obstacles.Obstacle`.
         centres: (T, 2) [m] its centre at each logged sample.
+        view: one of :data:`VIEWS`.
     """
     margin = obstacle["influence_radius"]
     if obstacle["shape"] == "polygon":
         from shapely import Polygon as ShapelyPolygon
 
         outline = np.asarray(obstacle["vertices"], dtype=float)
-        ax.add_patch(MplPolygon(outline, closed=True, color="0.35", alpha=0.6, zorder=0))
+        ax.add_patch(MplPolygon(on_page(outline, view), closed=True, color="0.35", alpha=0.6, zorder=0))
         if margin > 0:
-            ring = np.asarray(ShapelyPolygon(outline).buffer(margin).exterior.coords)
+            ring = on_page(np.asarray(ShapelyPolygon(outline).buffer(margin).exterior.coords), view)
             ax.plot(ring[:, 0], ring[:, 1], "--", color="0.35", lw=0.8, zorder=0)
         return
     r = obstacle["radius"]
+    centres = on_page(centres, view)
     if spec_moves(obstacle):
         ax.plot(centres[:, 0], centres[:, 1], ":", color="0.35", lw=1.0, zorder=0)
         ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))

@@ -88,7 +88,7 @@ PATH_KINDS = ("polyline", "ellipse")
 
 @dataclass(frozen=True)
 class PathSpec:
-    """``[path]``: a path for the fleet's centre instead of a target (:mod:`musv.paths`).
+    """``[mission.path]``: a path for the fleet's centre instead of a target (:mod:`musv.paths`).
 
     The centre follows it by line-of-sight guidance (:mod:`musv.tasks.barycentre`);
     the mission's target is where it ends.

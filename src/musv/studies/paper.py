@@ -322,7 +322,7 @@ def run_experiment(exp: Experiment, out: Path) -> tuple[dict, Metrics]:
         save(plot_separation(log, safe_distance=float(safe),
                              title=f"Distance to the nearest USV, {name}"),
              str(out / f"separation-{exp.label}.png"))
-    save(plot_paths(log, formation_every=every,
+    save(plot_paths(log, formation_every=every, view="paper",
                     title=f"Paths, {name}; {snapshots} (cf. paper Fig. {path_fig})"),
          str(out / f"fig{path_fig:02d}-paths-{exp.label}.png"))
     save(plot_speed(log, title=f"Speed of USV 1, {name} (cf. paper Fig. {speed_fig})"),

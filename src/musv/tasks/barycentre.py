@@ -39,7 +39,7 @@ distorted by vessels slowed at different rates. The engine's own bound
 (:mod:`musv.nsb.speed_bound`) still applies to each vessel after the levels
 above (collision avoidance), so ``|v_i| <= v_max`` holds for every vessel.
 
-On a path (``[path]``, :mod:`musv.paths`) the barycentre follows it by
+On a path (``[mission.path]``, :mod:`musv.paths`) the barycentre follows it by
 line-of-sight guidance instead of sailing straight to the target: with ``s*``
 the path's point nearest the centre (searched from the last step's, a window
 of one lookahead ahead: the progress is kept in the memory, in the fleet's
