@@ -44,13 +44,18 @@ def test_the_paper_view_keeps_the_papers_axes_and_says_so(east_log):
     assert np.ptp(track.get_ydata()) > 100.0  # y (east) up the page
 
 
-@pytest.mark.filterwarnings("ignore:Animation was deleted without rendering")
-def test_the_animation_is_a_chart_too(east_log):
-    fig, _, _ = build_animation(east_log, max_frames=5)
+def test_the_animation_is_a_chart_too(east_log, tmp_path):
+    from matplotlib.animation import PillowWriter
+
+    fig, anim, _ = build_animation(east_log, max_frames=2)
     ax = fig.axes[0]
     assert (ax.get_xlabel(), ax.get_ylabel()) == VIEW_LABELS["chart"]
     lo, hi = ax.get_xlim()
     assert lo < 0.0 and hi > 120.0  # east across the page
+    anim.save(tmp_path / "a.gif", writer=PillowWriter(fps=2))
+    # The vessel's mark in the last frame: east of its start, across the page.
+    mark = next(line for line in ax.get_lines() if line.get_label() == "USV1")
+    assert mark.get_xdata()[0] > 100.0
 
 
 def test_on_page_swaps_for_a_chart_only():
@@ -59,3 +64,22 @@ def test_on_page_swaps_for_a_chart_only():
     np.testing.assert_array_equal(on_page(p, "paper"), p)
     with pytest.raises(ValueError, match="view"):
         on_page(p, "mercator")
+
+
+def test_no_line_hides_another(east_log):
+    """The expected speed is drawn over the (wider, paler) actual speed; two vessels nearest
+    each other, whose separation curves are one, are drawn in two widths."""
+    from dataclasses import replace
+
+    from musv.output.plots import plot_separation, plot_speed
+
+    nomoto = replace(east_log, model="nomoto", actual_speed=east_log.speed * 0.98)
+    lines = {line.get_label(): line for line in plot_speed(nomoto).axes[0].get_lines()}
+    expected, actual = lines["expected speed"], lines["actual speed"]
+    assert expected.get_zorder() > actual.get_zorder()
+    assert actual.get_linewidth() > expected.get_linewidth()
+    s = make_scenario([[0.0, 0.0], [0.0, 10.0]], target=(100.0, 0.0), method="ansb", size=10.0, safe=1.0)
+    two = simulate(s)
+    curves = [line for line in plot_separation(two).axes[0].get_lines() if line.get_label().startswith("USV")]
+    np.testing.assert_array_equal(curves[0].get_ydata(), curves[1].get_ydata())  # one curve, two vessels
+    assert curves[0].get_linewidth() > curves[1].get_linewidth()  # the later one drawn thinner, over it

@@ -190,12 +190,13 @@ def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,
     vessel dynamics the actual speed is drawn too (Figs. 21, 23, 25, 27).
     """
     fig, ax = _axes(ax, (7.0, 3.6))
-    ax.plot(log.time, log.speed[:, vessel], "-", color="tab:blue", lw=1.2, label="expected speed")
     top = float(log.speed[:, vessel].max())
     if log.model != "kinematic":  # Figs. 21, 23, 25, 27: expected against actual
-        ax.plot(log.time, log.actual_speed[:, vessel], "-", color="tab:green", lw=0.9,
-                label="actual speed")
+        # Wide and pale beneath, so that the expected speed drawn over it stays in sight.
+        ax.plot(log.time, log.actual_speed[:, vessel], "-", color="tab:green", lw=2.4, alpha=0.55,
+                label="actual speed", zorder=2)
         top = max(top, float(log.actual_speed[:, vessel].max()))
+    ax.plot(log.time, log.speed[:, vessel], "-", color="tab:blue", lw=1.0, label="expected speed", zorder=3)
     ax.axhline(log.v_max[vessel], ls="--", color="red", lw=1.0, label="maximum speed")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("speed [m/s]")
@@ -219,7 +220,10 @@ def plot_separation(log: SimLog, *, safe_distance: float | None = None, ax: Axes
     d[:, np.arange(n), np.arange(n)] = np.inf
     nearest = d.min(axis=2)
     for i in range(n):
-        ax.plot(log.time, nearest[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=1.0,
+        # Two vessels nearest each other share one curve: each later one is drawn
+        # thinner over the one before, so that both stay in sight.
+        width = 1.0 + 0.45 * (n - 1 - i) if n <= NAMED_UP_TO else 1.0
+        ax.plot(log.time, nearest[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=width,
                 label=vessel_label(log, i))
     if safe_distance is not None:
         ax.axhline(safe_distance, ls="--", color="red", lw=1.0, label="safe distance")
