@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from musv import __version__
 from musv.log import SimLog
 from musv.metrics import Metrics, hold_text, holds
 from musv.output.figures import RunFigure
@@ -393,7 +392,7 @@ def render_report(log: SimLog, metrics: Metrics, scenario: Scenario, figures: Se
     if files:
         body += ["<h3>Files in the run folder</h3>",
                  "<p>" + ", ".join(f"<code>{_esc(name)}</code>" for name in files) + "</p>"]
-    body.append(f"<footer>Made by musv {_esc(__version__)}.</footer>")
+    body.append(f"<footer>{_esc(made_by(scenario))}</footer>")
     return "\n".join([
         "<!DOCTYPE html>",
         '<html lang="en">',
@@ -409,6 +408,16 @@ def render_report(log: SimLog, metrics: Metrics, scenario: Scenario, figures: Se
         "</html>",
         "",
     ])
+
+
+def made_by(scenario: Scenario) -> str:
+    """The footer: the musv that made the report, when, and the scenario file's digest."""
+    from musv.output.provenance import provenance
+
+    p = provenance(scenario)
+    return (f"Made by musv {p['musv_version']} (revision {p['musv_revision']}) on {p['made_utc']}, "
+            f"Python {p['python']}, NumPy {p['numpy']}, Numba {p['numba']}; scenario "
+            f"{p['scenario_file']}, SHA-256 {p['scenario_sha256'][:16]}.")
 
 
 def write_report(log: SimLog, metrics: Metrics, scenario: Scenario, out_dir: str | Path,

@@ -29,6 +29,7 @@ matplotlib is imported only when a figure or the animation is drawn.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -101,15 +102,24 @@ def save_log(log: SimLog, out: str | Path) -> None:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def write_metrics(log: SimLog, out: str | Path) -> Metrics:
-    """Compute the run's metrics and write ``metrics.json`` into ``out`` (replaced whole)."""
+def write_metrics(log: SimLog, out: str | Path, scenario: Scenario | None = None) -> Metrics:
+    """Compute the run's metrics and write ``metrics.json`` into ``out`` (replaced whole).
+
+    With the ``scenario``, the file also holds the run's ``"provenance"``
+    (:func:`musv.output.provenance.provenance`).
+    """
     from musv.metrics import compute_metrics
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(log)
     scratch = out / f".{METRICS_NAME}.tmp"
-    metrics.save(scratch)
+    record = metrics.to_dict()
+    if scenario is not None:
+        from musv.output.provenance import provenance
+
+        record["provenance"] = provenance(scenario)
+    scratch.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     os.replace(scratch, out / METRICS_NAME)
     return metrics
 
@@ -171,7 +181,7 @@ def write_run_folder(
     out = Path(out)
     if not log_saved:
         save_log(log, out)
-    folder = RunFolder(path=out, metrics=write_metrics(log, out))
+    folder = RunFolder(path=out, metrics=write_metrics(log, out, scenario))
     if on_record is not None:
         on_record(folder.metrics)
     tell = say or (lambda line: None)
