@@ -226,4 +226,7 @@ def test_musv_run_reports_the_same_metrics_as_reproduce(results, tmp_path, paper
                  "--out", str(run_dir), "--no-animation"]) == 0
     ours = json.loads((run_dir / "metrics.json").read_text())
     theirs = json.loads((out / "condition2-ansb" / "metrics.json").read_text())
+    # The same run from the same file; made at two moments.
+    mine, its = ours.pop("provenance"), theirs.pop("provenance")
+    assert mine["scenario_sha256"] == its["scenario_sha256"] and mine["method"] == its["method"] == "ansb"
     assert ours == theirs
