@@ -199,9 +199,9 @@ def test_a_memory_or_fleet_of_another_guidance_is_refused():
     fleet = FleetState.at_rest(s.initial_positions())
     memory = g.initial_memory(fleet)
     four = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0], [0.0, 30.0]])
-    with pytest.raises(ValueError, match="3 vessels"):
+    with pytest.raises(ValueError, match="built for 3"):
         g.step(FleetState.at_rest(four.initial_positions()), memory)
-    with pytest.raises(ValueError, match="memory slots"):
+    with pytest.raises(ValueError, match="memory is shaped for another fleet or stack"):
         g.step(fleet, replace(memory, instance=memory.instance[:, :3], onset=memory.onset[:, :3]))
     out, _ = g.step(fleet, memory)  # its own memory is taken
     assert out.velocity.shape == (3, 2)

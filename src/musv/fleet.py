@@ -46,7 +46,7 @@ class FleetState:
         n = p.shape[0]
         # Copies of their own (a caller may reuse its arrays); broadcast only when
         # given one value for all.
-        h, s = _own(headings, n), _own(speeds, n)
+        h, s = _own(headings, n, "headings"), _own(speeds, n, "speeds")
         fields = self.__dict__  # frozen: no attribute is set after this
         fields["positions"], fields["headings"], fields["speeds"], fields["time"] = p, h, s, time
 
@@ -63,11 +63,20 @@ class FleetState:
         return cls(positions=p, headings=h, speeds=np.zeros(p.shape[0]))
 
 
-def _own(values: FloatArray, n: int) -> np.ndarray:
-    """A float array of ``n`` of its own: ``values``, copied (broadcast if one for all)."""
+def _own(values: FloatArray, n: int, name: str) -> np.ndarray:
+    """A float array of ``n`` of its own: ``values``, copied (broadcast if one for all).
+
+    Raises:
+        ValueError: ``values`` is neither one value nor one per vessel.
+    """
     if type(values) is np.ndarray and values.dtype is _FLOAT and values.shape == (n,):
         return values.copy()  # the common case, a third cheaper than np.array
-    return np.array(np.broadcast_to(np.asarray(values, dtype=float), (n,)))
+    a = np.asarray(values, dtype=float)
+    if a.shape not in ((), (1,), (n,)):
+        # Said here, not as NumPy's broadcasting error: the positions give N.
+        raise ValueError(f"{name} must be one value or one per vessel ({n}, from the positions), "
+                         f"got shape {a.shape}")
+    return np.array(np.broadcast_to(a, (n,)))
 
 
 #: NumPy's float64, compared by identity in :func:`_own`.

@@ -82,6 +82,17 @@ class GuidanceOutput:
         left_out: (N,) avoidance instances each vessel had to leave out for want
             of slots (:mod:`musv.engine.plan`; 0 unless more than 16 obstacles
             or 16 vessels are inside its safe distances at once).
+
+    There is no per-vessel "arrived" flag, on purpose. Arrival is judged against
+    ``scenario.simulation.arrival_tolerance``, a setting of the run rather than
+    of the guidance, and a vessel that has arrived stays arrived. The guidance
+    would need a history to keep that flag, and ``step`` would need NumPy work
+    on every call to compute it. The loop that sails the plan judges arrival,
+    as the simulator and the live bridge do::
+
+        goals, tolerance = scenario.goals(), scenario.simulation.arrival_tolerance
+        on_final_leg = out.leg == scenario.n_legs - 1
+        arrived |= on_final_leg & (np.linalg.norm(fleet.positions - goals, axis=1) <= tolerance)
     """
 
     velocity: FloatArray
@@ -174,9 +185,27 @@ class Guidance:
         return tuple(label for task in self.tasks for label in task.labels())
 
     def initial_memory(self, fleet: FleetState) -> GuidanceMemory:
-        """Memory for the first step: nothing active yet, headings as the fleet's."""
+        """Memory for the first step: nothing active yet, headings as the fleet's.
+
+        Raises:
+            ValueError: if the fleet is not of this guidance's vessels.
+        """
+        problem = _state_problem(fleet, len(self.v_max))
+        if problem is not None:
+            raise ValueError(problem)
         m = Memory.initial(self._batches[0], fleet.headings[None])
         return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0])
+
+    def _shape_problem(self, fleet: FleetState, memory: GuidanceMemory) -> str:
+        """What :meth:`step` says when ``fleet`` or ``memory`` is not of this guidance's shapes."""
+        (n, _), slots, _ = self._shapes
+        problem = _state_problem(fleet, n)
+        if problem is not None:
+            return problem
+        shapes = memory.instance.shape, memory.onset.shape, memory.heading.shape
+        return (f"the memory is shaped for another fleet or stack (instances {shapes[0]}, onsets "
+                f"{shapes[1]}, headings {shapes[2]}); this guidance's is {slots}, {slots} and {(n,)} "
+                f"for {n} vessels with {slots[1]} slots each: start from this guidance's initial_memory")
 
     def step(
         self, fleet: FleetState, memory: GuidanceMemory, *, levels: bool = False
@@ -197,18 +226,26 @@ class Guidance:
             caller's to keep: no later call writes into them.
 
         Raises:
-            ValueError: if the fleet's or the memory's shapes are not this guidance's.
+            ValueError: if the fleet's or the memory's shapes are not this
+                guidance's; the message says which and what was expected
+                ("the fleet state has 4 vessels; this guidance was built for 3").
+
+        Warns:
+            MusvWarning: if a vessel's position is not finite (NaN or
+                infinite), naming the vessel. The plan is made all the same
+                and, the formation's centre being NaN, every vessel's planned
+                velocity is NaN: the caller should hold its last commands or
+                leave the vessel out (a new guidance for the fleet without it).
         """
         positions, headings, speeds = fleet.positions, fleet.headings, fleet.speeds
         instance, onset, heading = memory.instance, memory.onset, memory.heading
         vector, slots, scalar = self._shapes
         if (positions.shape != vector or headings.shape != scalar or speeds.shape != scalar
                 or instance.shape != slots or onset.shape != slots or heading.shape != scalar):
-            # The compiled code reads the memory's slots unchecked: refuse a memory not of this guidance.
-            raise ValueError(f"this guidance is for {vector[0]} vessels with {slots[1]} memory slots each; "
-                             f"got a fleet of positions {positions.shape}, headings {headings.shape} and "
-                             f"speeds {speeds.shape} and a memory of instances {instance.shape}, onsets "
-                             f"{onset.shape} and headings {heading.shape} (start from initial_memory)")
+            # The compiled code reads the arrays unchecked (a wrong shape would read
+            # out of bounds or fail deep in NumPy): refuse them, saying which is wrong.
+            # Only tuples already at hand are compared above, so a good call pays nothing.
+            raise ValueError(self._shape_problem(fleet, memory))
         # The compiled entry reads float64 (int64) arrays of any strides, unchecked: a
         # FleetState and a GuidanceMemory hold arrays of those types (their constructors
         # convert, and step builds its memories of them).
@@ -232,6 +269,21 @@ class Guidance:
                 leg += 1  # the next plan is for the next leg
         return plan, _built(GuidanceMemory, {"instance": new_instance, "onset": new_onset,
                                              "heading": new_heading, "leg": leg})
+
+
+def _state_problem(fleet: FleetState, n: int) -> str | None:
+    """What is wrong with ``fleet`` for a guidance of ``n`` vessels, or ``None``."""
+    got = fleet.positions.shape
+    if got != (n, 2):
+        return (f"the fleet state has {got[0]} vessels; this guidance was built for {n}"
+                if len(got) == 2 and got[1] == 2 else
+                f"the fleet state's positions are shaped {got}; this guidance was built for ({n}, 2)")
+    for name in ("headings", "speeds"):
+        shape = getattr(fleet, name).shape
+        if shape != (n,):
+            return (f"the fleet state's {name} are shaped {shape}; this guidance was built for "
+                    f"{n} vessels: ({n},)")
+    return None
 
 
 def _built(cls: type, fields: dict) -> Any:

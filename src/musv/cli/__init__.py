@@ -5,7 +5,11 @@ arguments, calls the library and prints. A user's mistake (a malformed
 scenario, a missing file) is reported in one line naming the file and the
 field, with exit status 2 and no traceback. SIGTERM (from ``timeout`` or a
 batch scheduler) stops a command as Ctrl-C does, keeping what was done, with
-exit status 143.
+exit status 143. A reader that leaves early (``musv run SCENARIO | head -1``)
+ends no command with a traceback: the rest of standard output is dropped and
+the status is 141 (128 + SIGPIPE, as a shell reports a command killed by it);
+``run`` and ``reproduce`` print through :class:`Stdout`, so they still finish
+writing their files first.
 
 Each subcommand is one module of this package (:data:`COMMANDS`) with
 ``add_arguments(parser)`` and ``run(args) -> int``. Building the parser imports
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -41,6 +46,62 @@ COMMANDS = {
     "live": ("musv.cli.live",
              "run a scenario's guidance on live boats over MAVLink (ArduPilot Rover, GUIDED mode)"),
 }
+
+#: Exit status when standard output was closed before the command was done with it: 128 + SIGPIPE.
+BROKEN_PIPE = 141
+
+
+def silence_stdout() -> None:
+    """Point standard output at the null device (its reader has gone).
+
+    At the file-descriptor level, so that the interpreter's last flush of what
+    is still buffered goes nowhere instead of raising ``BrokenPipeError`` at exit.
+    """
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (a test's capture): nothing to do
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+    finally:
+        os.close(devnull)
+
+
+class Stdout:
+    """Lines for standard output that outlive its reader, as a ``print`` for a command's results.
+
+    Each line is flushed at once (a reader such as ``head -1`` sees it when it
+    is printed). Once the reader has gone the rest is dropped and
+    :attr:`broken` is set: the command goes on with its work (a run folder is
+    finished) and then exits with :data:`BROKEN_PIPE`.
+
+    Attributes:
+        quiet: print nothing (``--quiet``).
+        broken: standard output was closed by its reader.
+    """
+
+    def __init__(self, quiet: bool = False) -> None:
+        """Lines to standard output, or none at all when ``quiet``."""
+        self.quiet = quiet
+        self.broken = False
+
+    def __call__(self, text: str = "") -> None:
+        """Print one line (unless quiet, or the reader has gone)."""
+        if self.quiet or self.broken:
+            return
+        try:
+            print(text, flush=True)
+        except BrokenPipeError:
+            self.broken = True
+            silence_stdout()
+
+    def status(self, status: int) -> int:
+        """The command's exit status ``status``, or :data:`BROKEN_PIPE` when its output was cut short.
+
+        An interruption (130, 143) says more than a lost line and is kept.
+        """
+        return BROKEN_PIPE if self.broken and status not in (130, 128 + signal.SIGTERM) else status
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -82,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
         except MusvError as exc:
             print(f"musv: error: {exc}", file=sys.stderr)
             status = 2
+        except BrokenPipeError:
+            # Standard output's reader has gone (``| head``): not the user's mistake, nothing to say.
+            silence_stdout()
+            status = BROKEN_PIPE
         except KeyboardInterrupt:
             print(f"musv: {'terminated' if terminated else 'interrupted'}; results written so far are "
                   "kept", file=sys.stderr)
@@ -89,5 +154,11 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             if main_thread:
                 signal.signal(signal.SIGTERM, previous)
+    try:
+        # What is still buffered: flushed here, where a reader that has gone can be answered.
+        sys.stdout.flush()
+    except BrokenPipeError:
+        silence_stdout()
+        status = BROKEN_PIPE if status != 130 else status
     # 128 + SIGTERM for a stop by SIGTERM, as a shell reports it.
     return 128 + signal.SIGTERM if terminated and status == 130 else status

@@ -19,48 +19,117 @@ METHODS = ("ansb", "nsb")
 
 
 class Progress:
-    """A progress bar on stderr: share of the time limit simulated, and the time elapsed.
+    """Progress of a run on stderr: share of the time limit simulated, time elapsed, time left at most.
 
-    Drawn only on a terminal (a log file or a pipe would fill with redraws)
-    and at most every 0.2 s, so it costs nothing next to a simulation step.
-    A run usually ends before its time limit (when every vessel has arrived),
-    so the bar can stop short of 100 %.
+    On a terminal, a bar redrawn in place at most every 0.2 s, so it costs
+    nothing next to a simulation step. Elsewhere (a log file, a pipe, a batch
+    job) redraws would fill the file, so one plain line is written now and
+    then instead: when both :attr:`PLAIN_EVERY_S` of wall time and
+    :attr:`PLAIN_EVERY_SHARE` of the time limit have passed since the last one
+    (the rarer of the two), so a long run says it is alive and a short one
+    stays silent.
+
+    The time left is an estimate from the simulated-time rate so far, and the
+    worst case: a run usually ends before its time limit (when every vessel
+    has arrived), so the bar can stop short of 100 % and the run sooner.
     """
 
     WIDTH = 28
+    #: Wall time between two redraws of the bar on a terminal [s].
+    REDRAW_S = 0.2
+    #: Least wall time between two plain lines (no terminal) [s].
+    PLAIN_EVERY_S = 10.0
+    #: Least share of the time limit simulated between two plain lines (no terminal).
+    PLAIN_EVERY_SHARE = 0.1
 
-    def __init__(self, label: str) -> None:
-        """A bar named ``label`` (the scenario and the method), its clock started now."""
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        """Progress named ``label`` (the scenario and the method), its clock started now.
+
+        Args:
+            label: what is running.
+            enabled: ``False`` writes nothing at all (``--quiet``).
+        """
         self.label = label
+        self.enabled = enabled
         self.start = time.monotonic()
         self.last = 0.0
         self.shown = 0
         self.tty = sys.stderr.isatty()
+        self.plain_at = self.start  # wall time of the last plain line [s]
+        self.plain_share = 0.0  # share of the time limit at the last plain line
+
+    @staticmethod
+    def share(t: float, t_max: float) -> float:
+        """Share of ``t_max`` that ``t`` is, within [0, 1]."""
+        return min(1.0, max(0.0, t / t_max)) if t_max > 0 else 1.0
+
+    @staticmethod
+    def left(t: float, t_max: float, elapsed: float) -> float | None:
+        """Wall time left [s] to reach ``t_max`` at the simulated-time rate so far, or ``None`` if unknown."""
+        if t <= 0.0 or elapsed <= 0.0:
+            return None
+        return max(0.0, t_max - t) * elapsed / t
 
     def line(self, t: float, t_max: float, elapsed: float) -> str:
         """The bar's text for simulated time ``t`` of ``t_max`` after ``elapsed`` seconds."""
-        share = min(1.0, max(0.0, t / t_max)) if t_max > 0 else 1.0
+        share = self.share(t, t_max)
         filled = int(round(share * self.WIDTH))
         bar = "#" * filled + "." * (self.WIDTH - filled)
+        left = self.left(t, t_max, elapsed)
+        # "at most ~": an estimate, and the worst case (to the time limit).
+        rest = f", at most ~{duration(left)} left" if left is not None and share < 1.0 else ""
         return (f"{self.label} [{bar}] {share:4.0%}  t = {t:.0f}/{t_max:.0f} s  "
-                f"{elapsed:.0f} s elapsed")
+                f"{duration(elapsed)} elapsed{rest}")
+
+    def plain_line(self, t: float, t_max: float, elapsed: float) -> str:
+        """One line of progress for a log file: simulated time, share of the limit, wall time, time left."""
+        left = self.left(t, t_max, elapsed)
+        rest = (f"; at most ~{duration(left)} left (an estimate, if the run goes on to its time limit; "
+                "it usually ends sooner, when every vessel has arrived)") if left is not None else ""
+        return (f"musv: progress: {self.label}: t = {t:.0f} s of max_time {t_max:.0f} s "
+                f"({self.share(t, t_max):.0%}) after {duration(elapsed)} of wall time{rest}")
 
     def __call__(self, t: float, t_max: float) -> None:
-        """Redraw the bar for simulated time ``t`` of ``t_max`` [s] (at most every 0.2 s, on a terminal)."""
-        now = time.monotonic()
-        if not self.tty or now - self.last < 0.2:
+        """Report simulated time ``t`` of ``t_max`` [s]: redraw the bar, or now and then a plain line."""
+        if not self.enabled:
             return
-        self.last = now
-        text = self.line(t, t_max, now - self.start)
-        sys.stderr.write("\r" + text.ljust(self.shown))
-        sys.stderr.flush()
-        self.shown = len(text)
+        now = time.monotonic()
+        if self.tty:
+            if now - self.last < self.REDRAW_S:
+                return
+            self.last = now
+            text = self.line(t, t_max, now - self.start)
+            self._write("\r" + text.ljust(self.shown))
+            self.shown = len(text)
+            return
+        share = self.share(t, t_max)
+        if now - self.plain_at < self.PLAIN_EVERY_S or share - self.plain_share < self.PLAIN_EVERY_SHARE:
+            return
+        self.plain_at, self.plain_share = now, share
+        self._write(self.plain_line(t, t_max, now - self.start) + "\n")
 
     def close(self) -> None:
         """Erase the bar (the summary lines follow on a clean line)."""
-        if self.tty and self.shown:
-            sys.stderr.write("\r" + " " * self.shown + "\r")
+        if self.enabled and self.tty and self.shown:
+            self._write("\r" + " " * self.shown + "\r")
+
+    def _write(self, text: str) -> None:
+        try:
+            sys.stderr.write(text)
             sys.stderr.flush()
+        except (BrokenPipeError, ValueError):
+            # stderr's reader has gone (or it was closed): the run goes on without progress.
+            self.enabled = False
+
+
+def duration(seconds: float) -> str:
+    """A wall time for a person: ``"42 s"``, ``"4 min 05 s"``, ``"2 h 07 min"``."""
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -76,7 +145,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "self-contained page. Ctrl-C stops the simulation and still writes everything for the part "
         "that was sailed. Exit status: 0 when every vessel arrived, 3 when the run reached its "
         "time limit first, 130 when interrupted by Ctrl-C, 143 by SIGTERM (the folder is written for "
-        "the part sailed), 2 for a mistake in the input. See docs/outputs.md.")
+        "the part sailed), 141 when standard output was closed early (| head; the folder is still "
+        "written), 2 for a mistake in the input. See docs/outputs.md.")
     parser.add_argument("scenario", help="scenario file (TOML)")
     parser.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
     parser.add_argument("--out", help="output folder (default results/<name>-<method>/)")
@@ -84,11 +154,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the per-step log as log.parquet (needs pyarrow)")
     parser.add_argument("--no-animation", action="store_true",
                         help="skip animation.gif / animation.mp4 (the slowest output)")
+    talk = parser.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_true",
+                      help="print only warnings and errors (no progress, no summary)")
+    talk.add_argument("-v", "--verbose", action="store_true",
+                      help="also print the scenario, the simulation's time and each output's time")
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the run folder, print the main metrics; 130 when interrupted."""
     import musv.simulate
+    from musv.cli import Stdout
     from musv.exceptions import MusvError
     from musv.metrics import hold_text
     from musv.output.run_folder import write_run_folder
@@ -102,23 +178,37 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         # Said before the run, not after it (the folder is written at the end).
         raise MusvError(f"--out {out}: is a file, not a folder; give a folder for the run's results")
-    progress = Progress(f"{scenario.name} ({method.upper()})")
+    # Every line of results goes through say: a reader that leaves early (| head) loses
+    # the rest of them, not the run folder.
+    say = Stdout(quiet=args.quiet)
+    verbose = bool(args.verbose) and not args.quiet
+    sim = scenario.simulation
+    if verbose:
+        n, k = scenario.n_vessels, len(scenario.obstacles)
+        say(f"{scenario.name}: {n} vessel{'' if n == 1 else 's'}, {k} obstacle{'' if k == 1 else 's'}, "
+            f"method {method.upper()}, model {sim.model}, dt {sim.dt:g} s, max_time {sim.max_time:g} s; "
+            f"writing to {out}/")
+    progress = Progress(f"{scenario.name} ({method.upper()})", enabled=not args.quiet)
+    t0 = time.perf_counter()
     log = musv.simulate.simulate(scenario, progress=progress)
     progress.close()
+    if verbose:
+        say(f"  simulated             {log.n_steps} steps of {log.dt:g} s in "
+            f"{time.perf_counter() - t0:.1f} s")
 
     def summary(m: Any) -> None:
+        held.extend(m.holds)
         state = "interrupted" if log.interrupted else ("arrived" if log.completed else "time limit")
         pair = m.min_inter_vessel_pair
-        print(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
-        print(f"  sailing time          {_value(m.sailing_time_s, 0, 's', 'not every vessel arrived')}")
-        print(f"  max expected speed    {m.max_expected_speed_mps:.3f} m/s")
+        say(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
+        say(f"  sailing time          {_value(m.sailing_time_s, 0, 's', 'not every vessel arrived')}")
+        say(f"  max expected speed    {m.max_expected_speed_mps:.3f} m/s")
         names = log.vessel_names
         who = f" ({names[pair[0] - 1]}-{names[pair[1] - 1]})" if pair else ""
-        print(f"  closest vessels       {_value(m.min_inter_vessel_distance_m, 2, 'm', 'one vessel')}{who}")
-        print(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
-        print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
-              f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
-        held.extend(m.holds)
+        say(f"  closest vessels       {_value(m.min_inter_vessel_distance_m, 2, 'm', 'one vessel')}{who}")
+        say(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
+        say(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
+            f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
 
     held: list[dict] = []
     command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
@@ -126,22 +216,24 @@ def run(args: argparse.Namespace) -> int:
                         *(["--parquet"] if args.parquet else []),
                         *(["--no-animation"] if args.no_animation else [])])
     write_run_folder(log, scenario, out, animation=not args.no_animation, parquet=args.parquet,
-                     command=command, on_record=summary, say=print)
-    print(f"results in {out}/")
+                     command=command, on_record=summary, say=say, verbose=verbose)
+    say(f"results in {out}/")
     for hold in held:  # the watchdog's finds (musv.metrics.holds)
         print(f"musv: warning: {hold_text(hold)}", file=sys.stderr)
     if log.interrupted:
-        return 130
+        return say.status(130)
     if not log.completed:
         end = float(log.time[-1])
         stuck = sorted({h["name"] for h in held if h["until_s"] >= end - log.dt})
         one = len(stuck) == 1
         why = (f": {', '.join(stuck)} {'was' if one else 'were'} held short of "
                f"{'its goal' if one else 'their goals'} (above)") if stuck else ""
-        print(f"musv: warning: the run reached its time limit ({scenario.simulation.max_time:g} s) "
-              f"before every vessel arrived{why} (exit status 3)", file=sys.stderr)
-        return 3
-    return 0
+        # The status is 141 instead when stdout was cut short (musv.cli.BROKEN_PIPE).
+        note = "" if say.broken else " (exit status 3)"
+        print(f"musv: warning: the run reached its time limit ({sim.max_time:g} s) "
+              f"before every vessel arrived{why}{note}", file=sys.stderr)
+        return say.status(3)
+    return say.status(0)
 
 
 def _value(x: float, digits: int, unit: str, undefined: str) -> str:

@@ -14,6 +14,7 @@ obstacles to the instant, and plans the fleet with the engine's own
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from musv.compiled import kernel
 from musv.engine.batch import Batch, Workspace, world
 from musv.engine.groups import Diagnostics, Memory, Output, World
 from musv.engine.plan import STACK_TYPED, plan_fleet, plan_range, prepare_fleet, scratch
+from musv.exceptions import MusvWarning
 from musv.geometry import FloatArray
 from musv.obstacles import CIRCLE, circle_at, pack_motion
 
@@ -75,10 +77,20 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
         heading: (N,) [rad], the last step's memory, as are
         instance: (N, K) and
         onset: (N, K).
+
+    Returns:
+        How many vessels' positions are not finite (NaN or infinite), counted
+        while copying them: one such vessel makes the formation's centre, and
+        with it every vessel's plan, NaN, and the caller warns (counting here
+        costs nothing measurable; a NumPy check in Python on every step would).
     """
     world, memory_in, memory_out = state.world, state.memory_in, state.memory_out
+    not_finite = 0
     for i in range(positions.shape[0]):
-        world.pos[0, i, 0], world.pos[0, i, 1] = positions[i, 0], positions[i, 1]
+        x, y = positions[i, 0], positions[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            not_finite += 1
+        world.pos[0, i, 0], world.pos[0, i, 1] = x, y
         world.head[0, i], world.spd[0, i] = headings[i], speeds[i]
         memory_in.heading[0, i] = heading[i]
         for s in range(instance.shape[1]):
@@ -94,9 +106,23 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
     prepare_fleet(0, world, stack, grid, memory_in, memory_out, state.out)
     plan_range(np.int64(0), positions.shape[0], world, stack, grid, memory_in, memory_out, state.out,
                state.diag, state.work)
+    return not_finite
 
 
 STACK_TYPED.append(plan_step)
+
+def warn_not_finite(positions: FloatArray) -> None:
+    """Warn, naming them, that some vessels' positions are not finite (the plan is NaN for all).
+
+    Called only once the compiled step has counted such positions, so the
+    NumPy work here costs nothing on a step with finite ones.
+    """
+    bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
+    names = ", ".join(f"vessel {i} (USV{i + 1}) at {tuple(float(v) for v in positions[i])}" for i in bad)
+    # stacklevel 4: the caller of Guidance.step (through FleetPlanner.__call__ or with_levels).
+    warnings.warn(f"the position of {names} is not finite: the formation's centre, and with it every "
+                  "vessel's planned velocity, is NaN this step", MusvWarning, stacklevel=4)
+
 
 #: Numba's type of a float vector of any strides (the state and memory a call passes).
 _VECTOR = types.Array(types.float64, 1, "A")
@@ -154,11 +180,16 @@ class FleetPlanner:
             the plan's (:class:`~musv.engine.groups.Output`) and then the new
             memory's arrays, the heading shared by both. The new memory's slots
             that no instance uses read -1 (and NaN onsets).
+
+        Warns:
+            MusvWarning: if a vessel's position is not finite (the warning
+            names it); the plan is then NaN for every vessel.
         """
         entry = self._entry
         if entry is None:
             entry = self._entry = self._compile()
-        entry(self._state, positions, headings, speeds, time, heading, instance, onset)
+        if entry(self._state, positions, headings, speeds, time, heading, instance, onset):
+            warn_not_finite(positions)
         velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset = self._outputs
         return (velocity.copy(), new_heading.copy(), speed.copy(), unbounded.copy(), left_out.copy(),
                 new_instance.copy(), new_onset.copy())
@@ -171,6 +202,8 @@ class FleetPlanner:
         Through Numba's dispatcher, with fresh arrays from compiled code: this
         path is for diagnostics, not for speed.
         """
+        if not np.isfinite(positions).all():  # this path's cost is not the hot path's
+            warn_not_finite(positions)
         batch, grid = self.batch, self._workspace.grid  # rebuilt by every step
         w = world(batch, positions[None], headings[None], speeds[None], batch.obstacles_at(time))
         memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset)))

@@ -143,6 +143,35 @@ def write_parquet(out: str | Path) -> Path | None:
     return path
 
 
+def stale_views(
+    out: Path,
+    *,
+    figures: tuple[str, ...] = ALL_FIGURES,
+    formats: tuple[str, ...] = FIGURE_FORMATS,
+    animation: bool = True,
+    report: bool = True,
+    parquet: bool = False,
+) -> list[Path]:
+    """The views in ``out`` that a run folder written with these settings would not replace.
+
+    Only files a run folder can hold are named (:data:`ALL_FIGURES` in
+    :data:`FIGURE_FORMATS`, the animation, the report, ``log.parquet``); a
+    user's own files in the folder are never among them.
+    """
+    if not out.is_dir():
+        return []
+    kept = {f"{stem}.{fmt}" for stem in figures for fmt in formats}
+    if animation:
+        kept |= {"animation.gif", "animation.mp4"}
+    if report:
+        kept.add("report.html")
+    if parquet:
+        kept.add("log.parquet")
+    views = {f"{stem}.{fmt}" for stem in ALL_FIGURES for fmt in FIGURE_FORMATS}
+    views |= {"animation.gif", "animation.mp4", "report.html", "log.parquet"}
+    return [out / name for name in sorted(views - kept) if (out / name).is_file()]
+
+
 def write_run_folder(
     log: SimLog,
     scenario: Scenario,
@@ -157,6 +186,7 @@ def write_run_folder(
     log_saved: bool = False,
     on_record: Callable[[Metrics], None] | None = None,
     say: Say = None,
+    verbose: bool = False,
 ) -> RunFolder:
     """Write a run folder: the record first, then the views asked for.
 
@@ -174,11 +204,23 @@ def write_run_folder(
         on_record: called with the metrics once the record is on disk, before
             the views (``musv run`` prints its summary there).
         say: where the lines naming each view, its size and its time go.
+        verbose: one line per figure with its own time (``musv run --verbose``),
+            instead of one line for all of them.
+
+    A folder used before keeps no view of the earlier run that this one does
+    not write (an ``animation.gif`` left from a run with animation, when this
+    one has ``--no-animation``): it would be read as this run's.
+    :func:`stale_views` names what is removed; other files are left alone.
 
     Returns:
         What was written.
     """
     out = Path(out)
+    for path in stale_views(out, figures=figures, formats=formats, animation=animation,
+                            report=report, parquet=parquet):
+        path.unlink()
+        (say or (lambda line: None))(f"  removed               {path.name} (of an earlier run; "
+                                     "this one does not write it)")
     if not log_saved:
         save_log(log, out)
     folder = RunFolder(path=out, metrics=write_metrics(log, out, scenario))
@@ -193,8 +235,14 @@ def write_run_folder(
         from musv.output.figures import write_run_figures
 
         t0 = time.perf_counter()
-        folder.figures = write_run_figures(log, scenario, out, formats=formats, stems=figures)
         kinds = " and ".join(f.upper() for f in formats)
+        if verbose:
+            for stem in (s for s in ALL_FIGURES if s in figures):
+                t1 = time.perf_counter()
+                folder.figures += write_run_figures(log, scenario, out, formats=formats, stems=(stem,))
+                tell(f"  figure {stem:<15}{kinds} ({time.perf_counter() - t1:.1f} s)")
+        else:
+            folder.figures = write_run_figures(log, scenario, out, formats=formats, stems=figures)
         tell(f"  figures               {len(folder.figures)} as {kinds} "
              f"({', '.join(f.stem for f in folder.figures)}; {time.perf_counter() - t0:.1f} s)")
     if animation:
@@ -202,6 +250,8 @@ def write_run_folder(
 
         t0 = time.perf_counter()
         anim = folder.animation = write_animation(log, out)
+        if anim.mp4 is None and (out / "animation.mp4").is_file():
+            (out / "animation.mp4").unlink()  # an earlier run's (this machine has no ffmpeg)
         made = anim.gif.name + (f" and {anim.mp4.name}" if anim.mp4 else " (no ffmpeg: no MP4)")
         tell(f"  animation             {made}, {anim.frames} frames, "
              f"{anim.gif.stat().st_size / 1e6:.1f} MB ({time.perf_counter() - t0:.1f} s)")
