@@ -9,26 +9,94 @@ only), and the watchdog's holds (a vessel short of its goal that over a
 minute moved less than 2 m and came no closer). These are the figures issue
 16 (avoidance a boat can follow) starts from.
 
-Run: ``python benchmarks/conduct.py``. Not a speed benchmark: every figure is
-a property of the runs, the same on every machine.
+Run: ``python benchmarks/conduct.py [--activation paper|set-based]
+[--only TEXT] [--passes]``. ``--activation`` sets the collision avoidance's
+activation of every run (by default each scenario's own: the paper's files
+and the gallery use the paper's); ``--only`` keeps the runs whose label holds
+TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
+obstacle (radius 10 m, influence 2 m) at (100, y) for y = 8, 3 and 0 m, under
+both activations and both methods, kinematic (1 s) and Dolphin-I (0.1 s):
+the passes of ``tests/test_set_based_avoidance.py``.
+Not a speed benchmark: every figure is a property of the runs, the same on
+every machine.
 """
 
 from __future__ import annotations
 
+import argparse
+from dataclasses import replace
+
+import numpy as np
 from formation_readings import runs
 
 from musv.metrics import compute_metrics, hold_text
+from musv.scenario import Scenario, parse_scenario
 from musv.simulate import simulate
+
+
+def with_activation(scenario: Scenario, activation: str | None) -> Scenario:
+    """``scenario`` with its collision avoidance's ``activation`` set (unchanged for ``None``)."""
+    params = scenario.guidance.params
+    if activation is None or "collision_avoidance" not in params:
+        return scenario
+    avoid = replace(params["collision_avoidance"], activation=activation)
+    return replace(scenario, guidance=replace(scenario.guidance,
+                                              params={**params, "collision_avoidance": avoid}))
+
+
+def passing(offset: float, method: str, model: str, dt: float, activation: str) -> Scenario:
+    """One vessel past an obstacle at (100, ``offset``) m on its way from (0, 0) to (200, 0) m."""
+    return parse_scenario({
+        "scenario": {"name": f"pass-{offset:g}"},
+        "mission": {"target_m": [200.0, 0.0]},
+        "simulation": {"model": model, "dt_s": dt},
+        "guidance": {"method": method, "target_reaching": {"regulation_radius_m": 40.0},
+                     "collision_avoidance": {"activation": activation}},
+        "vessel": [{"name": "USV1", "position_m": [0.0, 0.0]}],
+        "obstacles": [{"centre_m": [100.0, offset], "radius_m": 10.0, "influence_radius_m": 2.0}],
+    })
+
+
+def passes() -> None:
+    """The single-vessel passes: switches, heading jumps, track over the straight line, side passed."""
+    print("model | method | obstacle y (m) | activation | arrived (s) | switches | heading jumps | "
+          "track / straight | y at x = 100 m | clearance (m)")
+    for model, dt in (("kinematic", 1.0), ("nomoto", 0.1)):
+        for method in ("nsb", "ansb"):
+            for offset in (8.0, 3.0, 0.0):
+                for activation in ("paper", "set-based"):
+                    log = simulate(passing(offset, method, model, dt, activation))
+                    m = compute_metrics(log)
+                    track = log.positions[:, 0]
+                    length = float(np.sum(np.linalg.norm(np.diff(track, axis=0), axis=1)))
+                    y = float(track[np.argmin(np.abs(track[:, 0] - 100.0)), 1])
+                    arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
+                    print(f"{model} | {method.upper()} | {offset:g} | {activation} | {arrived} | "
+                          f"{m.avoidance_switches[0]} | {m.heading_jumps[0]} | {length / 200.0:.3f} | "
+                          f"{y:.1f} | {m.min_obstacle_clearance_m:.2f}", flush=True)
 
 
 def main() -> None:
     """One line per run, then its holds."""
-    print("run | reading | avoidance switches | heading jumps > 30 deg | rudder reversals / 100 s | held (s)")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--activation", choices=("paper", "set-based"))
+    parser.add_argument("--only", default="")
+    parser.add_argument("--passes", action="store_true")
+    args = parser.parse_args()
+    if args.passes:
+        passes()
+        return
+    print("run | reading | arrived (s) | closest vessels, obstacle (m) | avoidance switches | "
+          "heading jumps > 30 deg | rudder reversals / 100 s | held (s)")
     for label, scenario in runs():
-        m = compute_metrics(simulate(scenario))
+        if args.only not in label:
+            continue
+        m = compute_metrics(simulate(with_activation(scenario, args.activation)))
         rudder = " ".join(f"{r:.1f}" for r in m.rudder_reversals_per_100s) or "-"
-        cells = (" ".join(map(str, m.avoidance_switches)), " ".join(map(str, m.heading_jumps)), rudder,
-                 " ".join(f"{h:.0f}" for h in m.time_held_s))
+        arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
+        closest = f"{m.min_inter_vessel_distance_m:.2f}, {m.min_obstacle_clearance_m:.2f}"
+        cells = (arrived, closest, " ".join(map(str, m.avoidance_switches)),
+                 " ".join(map(str, m.heading_jumps)), rudder, " ".join(f"{h:.0f}" for h in m.time_held_s))
         print(" | ".join([label, scenario.guidance.task_set, *cells]), flush=True)
         for hold in m.holds:
             print(f"    {hold_text(hold)}")

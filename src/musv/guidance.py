@@ -42,16 +42,22 @@ class GuidanceMemory:
             remembers, in its own slots (collision avoidance's: obstacle ``k``
             as ``k``, vessel ``j`` as ``M + j``; -1: an empty slot).
         onset: (N, K) their onset errors ``d - D_a0`` (eq. 13), taken when
-            each became active. (The barycentre on a path keeps its progress
-            along the path [m] in its slot of the first vessel, instance 0.)
+            each became active; under set-based activation, the side each goes
+            round on instead (+1 port, -1 starboard, :mod:`musv.tasks.avoidance`).
+            (The barycentre on a path keeps its progress along the path [m] in
+            its slot of the first vessel, instance 0.)
         heading: (N,) [rad] last heading command, held when the planned speed vanishes.
         leg: the mission leg being sailed (0 first; the last leg is the target).
+        free: (N, 2) [m/s] what the last step asked of each vessel without its
+            avoidance (the free plan, :mod:`musv.nsb.stack`), which a set-based
+            avoidance tests before it lets go; NaN (the default) before a first step.
     """
 
     instance: np.ndarray
     onset: FloatArray
     heading: FloatArray
     leg: int = 0
+    free: FloatArray | None = None
 
     def __post_init__(self) -> None:
         """Store arrays of the types the compiled step reads (int64 instances, float64 the rest).
@@ -62,6 +68,8 @@ class GuidanceMemory:
         object.__setattr__(self, "instance", np.asarray(self.instance, dtype=np.int64))
         object.__setattr__(self, "onset", np.asarray(self.onset, dtype=float))
         object.__setattr__(self, "heading", np.asarray(self.heading, dtype=float))
+        free = np.full((self.heading.shape[0], 2), np.nan) if self.free is None else self.free
+        object.__setattr__(self, "free", np.asarray(free, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -194,7 +202,7 @@ class Guidance:
         if problem is not None:
             raise ValueError(problem)
         m = Memory.initial(self._batches[0], fleet.headings[None])
-        return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0])
+        return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0], free=m.free[0])
 
     def _shape_problem(self, fleet: FleetState, memory: GuidanceMemory) -> str:
         """What :meth:`step` says when ``fleet`` or ``memory`` is not of this guidance's shapes."""
@@ -202,10 +210,12 @@ class Guidance:
         problem = _state_problem(fleet, n)
         if problem is not None:
             return problem
+        free = memory.free.shape  # type: ignore[union-attr] # set by __post_init__
         shapes = memory.instance.shape, memory.onset.shape, memory.heading.shape
         return (f"the memory is shaped for another fleet or stack (instances {shapes[0]}, onsets "
-                f"{shapes[1]}, headings {shapes[2]}); this guidance's is {slots}, {slots} and {(n,)} "
-                f"for {n} vessels with {slots[1]} slots each: start from this guidance's initial_memory")
+                f"{shapes[1]}, headings {shapes[2]}, free plans {free}); this guidance's is {slots}, "
+                f"{slots}, {(n,)} and {(n, 2)} for {n} vessels with {slots[1]} slots each: start from "
+                "this guidance's initial_memory")
 
     def step(
         self, fleet: FleetState, memory: GuidanceMemory, *, levels: bool = False
@@ -238,10 +248,11 @@ class Guidance:
                 leave the vessel out (a new guidance for the fleet without it).
         """
         positions, headings, speeds = fleet.positions, fleet.headings, fleet.speeds
-        instance, onset, heading = memory.instance, memory.onset, memory.heading
+        instance, onset, heading, free = memory.instance, memory.onset, memory.heading, memory.free
         vector, slots, scalar = self._shapes
         if (positions.shape != vector or headings.shape != scalar or speeds.shape != scalar
-                or instance.shape != slots or onset.shape != slots or heading.shape != scalar):
+                or instance.shape != slots or onset.shape != slots or heading.shape != scalar
+                or free.shape != vector):  # type: ignore[union-attr] # set by __post_init__
             # The compiled code reads the arrays unchecked (a wrong shape would read
             # out of bounds or fail deep in NumPy): refuse them, saying which is wrong.
             # Only tuples already at hand are compared above, so a good call pays nothing.
@@ -249,14 +260,14 @@ class Guidance:
         # The compiled entry reads float64 (int64) arrays of any strides, unchecked: a
         # FleetState and a GuidanceMemory hold arrays of those types (their constructors
         # convert, and step builds its memories of them).
-        arrays = (positions, headings, speeds, float(fleet.time), heading, instance, onset)
+        arrays = (positions, headings, speeds, float(fleet.time), heading, instance, onset, free)
         leg = memory.leg
         if levels:
-            (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset), diag = \
+            (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free), diag = \
                 self._planners[leg].with_levels(*arrays)
             task_velocity, contribution, active, scale = diag
         else:
-            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset = \
+            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free = \
                 self._planners[leg](*arrays)
             task_velocity, contribution, active, scale = self._no_levels
         plan = _built(GuidanceOutput, {
@@ -268,7 +279,7 @@ class Guidance:
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
         return plan, _built(GuidanceMemory, {"instance": new_instance, "onset": new_onset,
-                                             "heading": new_heading, "leg": leg})
+                                             "heading": new_heading, "leg": leg, "free": new_free})
 
 
 def _state_problem(fleet: FleetState, n: int) -> str | None:

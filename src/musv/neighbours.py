@@ -123,8 +123,8 @@ def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarra
 
 @kernel
 def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray, poly: np.ndarray,
-                        poly_index: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
-                        frame: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
+                        poly_index: np.ndarray, cell: float, margin: float, start: np.ndarray,
+                        order: np.ndarray, frame: np.ndarray, cand: np.ndarray, n_cand: np.ndarray) -> None:
     """For each vessel, the obstacles it may be within the safe distance of, in scenario order.
 
     Each obstacle's zone of influence (its safe distance around a circle's
@@ -142,6 +142,7 @@ def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray
         poly: (V, 2) [m] every polygon's outline.
         poly_index: (M + 1,) obstacle ``k``'s outline is ``poly[poly_index[k]:poly_index[k + 1]]``.
         cell: the grid's cell side [m].
+        margin: [m] each zone widened by this much (a behaviour that acts past the safe distance).
         start: (T + 1,) the grid's bucket starts (:func:`build_grid`).
         order: (N,) the grid's vessels, bucket by bucket.
         frame: (5,) the grid's frame.
@@ -152,7 +153,7 @@ def obstacle_candidates(pos: np.ndarray, shapes: np.ndarray, circles: np.ndarray
     mask = start.shape[0] - 2
     n_cand[:] = 0
     for k in range(m):
-        safe = circles[k, 3]
+        safe = circles[k, 3] + margin
         if shapes[k] == 0:  # a circle: its safe distance from the centre
             x0, x1 = circles[k, 0] - safe, circles[k, 0] + safe
             y0, y1 = circles[k, 1] - safe, circles[k, 1] + safe

@@ -26,7 +26,17 @@ Conventions taken from ``docs/theory.md`` and the task modules' docstrings:
   of the positions, ``sigma_d`` the slot offset, ``J = I`` (the sign of eq. 15
   taken toward the slot);
 * gains: NSB constants; ANSB eq. 10 and 16, ``v_max / sqrt(e^2 + r^2)``, and
-  eq. 13, ``v_max / max(e0, e)`` with ``e0`` the error when avoidance started.
+  eq. 13, ``v_max / max(e0, e)`` with ``e0`` the error when avoidance started;
+* set-based avoidance (``activation = "set-based"``, docs/theory.md): with
+  ``F`` the last step's free plan (every level but the avoidance) and ``v_a``
+  the velocity of what is avoided, an instance acts unless ``J (F - v_a) >= 0``,
+  and then only if it acted last step and
+  ``D_a < d + margin``, or ``D_a < d``; its error is ``max(d - D_a, 0)``, its
+  ANSB gain ``v_max / max(h, e)``. It goes round on a side chosen at onset and
+  kept: that of the relative free plan's component along the circle's
+  tangent when that is more than a tenth of the plan's speed, else starboard
+  of the approach; along that tangent ``t`` it adds
+  ``max(0, -J r - t . r)`` (``r`` the relative free plan), nothing before a first step.
 """
 
 from __future__ import annotations
@@ -51,7 +61,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "target_reaching": {"gain_per_s": 0.001, "regulation_radius_m": 40.0},
     "formation": {"gain_per_s": 0.020, "threshold_m": 10.0},
     "collision_avoidance": {"gain_per_s": 0.025, "vessel_safe_distance_m": 5.0,
-                            "inter_vessel_rule": "logical", "compensate_vessel_motion": True},
+                            "inter_vessel_rule": "logical", "compensate_vessel_motion": True,
+                            "activation": "paper", "release_margin_m": 1.0, "push_depth_m": 2.0},
 }
 
 #: An avoidance instance: ``("obstacle", k)`` or ``("vessel", j)``.
@@ -69,6 +80,9 @@ class Level:
         active: (N,) whether the level acts on each vessel.
         instance: the avoidance instance, or None for target reaching and formation.
         error: (N,) error norm ``|sigma_d - sigma|`` where active (NaN elsewhere).
+        kept: (N,) what an acting avoidance instance keeps in the memory: its
+            onset error (eq. 13), or under set-based activation the side it goes
+            round on (+1 port, -1 starboard of the approach).
     """
 
     label: str
@@ -77,6 +91,7 @@ class Level:
     active: np.ndarray
     instance: Instance | None = None
     error: np.ndarray | None = None
+    kept: np.ndarray | None = None
 
 
 def task_params(scenario: Any, kind: str) -> SimpleNamespace:
@@ -221,29 +236,58 @@ def avoids(rule: str, i: np.ndarray, j: int) -> np.ndarray:
     return (j < i) if rule == "logical" else (j != i)
 
 
+def would_act(params: SimpleNamespace, instance: Instance, sigma: np.ndarray, u: np.ndarray, safe: float,
+              free: np.ndarray, other_velocity: np.ndarray,
+              onset: Mapping[tuple[int, Instance], float]) -> np.ndarray:
+    """(N,) whether each vessel's instance acts, before any cap on how many may.
+
+    The paper's activation: inside the safe distance. The set-based one (the
+    module docstring) from the last step's free plan ``free`` (N, 2), NaN
+    before a first step, relative to the velocity of what is avoided
+    ``other_velocity`` (N, 2), and whether the instance acted then (a key of ``onset``).
+    """
+    if params.activation != "set-based":
+        return sigma < safe
+    with np.errstate(invalid="ignore"):
+        leaving = np.sum(u * (free - other_velocity), axis=1) >= 0.0  # NaN: False
+    was = np.array([(i, instance) in onset for i in range(len(sigma))], dtype=bool)
+    return ~leaving & ((was & (sigma < safe + params.release_margin_m)) | (sigma < safe))
+
+
 def avoidance_level(label: str, instance: Instance, method: str, params: SimpleNamespace,
-                    sigma: np.ndarray, u: np.ndarray, safe: float, allowed: np.ndarray,
+                    sigma: np.ndarray, u: np.ndarray, safe: float, acting: np.ndarray,
                     other_velocity: np.ndarray, v_max: np.ndarray,
-                    onset: Mapping[tuple[int, Instance], float]) -> Level:
+                    onset: Mapping[tuple[int, Instance], float], free: np.ndarray) -> Level:
     """One avoidance instance for every vessel, eqs. 12-14 and its onset gain (eq. 13).
 
     Args:
         sigma: (N,) [m] the task value ``D_a``; ``safe`` its desired value ``d``.
         u: (N, 2) the Jacobian rows.
-        allowed: (N,) which vessels may act on this instance at all.
+        acting: (N,) which vessels act on this instance (:func:`would_act`, within the caps).
         other_velocity: (N, 2) [m/s] the velocity of what is avoided (for the feed-forward).
-        onset: the memory's onset errors ``e0 = d - D_a0``, by ``(vessel, instance)``.
+        onset: the memory's onset errors ``e0 = d - D_a0``, by ``(vessel, instance)``
+            (under set-based activation, the sides gone round on).
+        free: (N, 2) [m/s] the last step's free plan (NaN before a first step).
     """
     n = len(sigma)
-    active = allowed & (sigma < safe)
-    error = np.where(active, safe - sigma, np.nan)
+    active = acting
+    error = np.where(active, np.maximum(safe - sigma, 0.0), np.nan)
     jac = np.zeros((n, 1, 2))
     rate = np.zeros((n, 1))
+    kept = error.copy()
+    extra = np.zeros((n, 2))
     for i in np.flatnonzero(active):
+        key = (int(i), instance)
+        if params.activation == "set-based":
+            kept[i], extra[i] = go_round(onset.get(key, np.nan), u[i], free[i] - other_velocity[i])
+        else:
+            kept[i] = onset.get(key, error[i])
         e = error[i]
         jac[i, 0] = u[i]
         if method == "nsb":
             lam = params.gain_per_s
+        elif params.activation == "set-based":
+            lam = v_max[i] / max(params.push_depth_m, e, TINY)
         else:
             e0 = onset.get((int(i), instance), e)
             lam = v_max[i] / max(e0, e)
@@ -253,12 +297,25 @@ def avoidance_level(label: str, instance: Instance, method: str, params: SimpleN
             if method == "ansb":
                 r = min(r, v_max[i])  # an ANSB law promises |v_a| <= v_max, feed-forward included
         rate[i, 0] = r
-    return Level(label, jac, eq8(jac, rate), active, instance, error)
+    return Level(label, jac, eq8(jac, rate) + extra, active, instance, error, kept)
+
+
+def go_round(side: float, u: np.ndarray, r: np.ndarray) -> tuple[float, np.ndarray]:
+    """The side kept (+1 port, -1 starboard of the approach ``-u``) and the velocity along its tangent."""
+    port = np.array([-u[1], u[0]])  # u turned +90 degrees: to port of the approach -u
+    if np.isnan(r).any():
+        return (-1.0 if np.isnan(side) else side), np.zeros(2)
+    if np.isnan(side):
+        slide = float(port @ r)
+        side = float(np.sign(slide)) if abs(slide) > 0.1 * float(np.linalg.norm(r)) else -1.0
+    tangent = side * port
+    return side, max(0.0, -float(u @ r) - float(tangent @ r)) * tangent
 
 
 def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.ndarray,
                  speeds: np.ndarray, t: float, onset: Mapping[tuple[int, Instance], float],
-                 max_obstacles: int = 16, max_neighbours: int = 16) -> tuple[list[Level], np.ndarray]:
+                 free: np.ndarray | None = None, max_obstacles: int = 16,
+                 max_neighbours: int = 16) -> tuple[list[Level], np.ndarray]:
     """Every level of the priority stack, highest first, for the fleet at ``positions``.
 
     Args:
@@ -266,7 +323,9 @@ def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.nd
         leg: the one-leg scenario being sailed (its goals and slot offsets).
         positions: (N, 2) [m]; headings (N,) [rad] and speeds (N,) [m/s] of the vessels.
         t: time [s] (moving obstacles).
-        onset: the onset errors of eq. 13 carried from the previous step.
+        onset: the onset errors of eq. 13 carried from the previous step
+            (its keys: the instances acting then).
+        free: (N, 2) [m/s] the previous step's free plan (NaN or None before a first step).
         max_obstacles, max_neighbours: at most this many obstacle and vessel
             avoidance instances act on one vessel at once, the first in stack
             order (docs/theory.md); the others are left out.
@@ -279,6 +338,7 @@ def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.nd
     n = len(positions)
     numbers = np.arange(n)
     left_out = np.zeros(n, dtype=int)
+    free = np.full((n, 2), np.nan) if free is None else np.asarray(free, dtype=float)
     levels: list[Level] = []
     for kind in spec.priority:
         params = task_params(scenario, kind)
@@ -288,26 +348,29 @@ def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.nd
             levels.append(formation_level(spec.method, params, positions, leg.slot_offsets(), v_max))
         elif kind == "collision_avoidance":
             geometry = [obstacle_geometry(o, positions, t) for o in scenario.obstacles]
-            acting = np.zeros((n, len(geometry)), dtype=bool)  # (N, M): vessel i inside obstacle k's
-            for k, (sigma, _, safe, _) in enumerate(geometry):
-                acting[:, k] = sigma < safe
+            acting = np.zeros((n, len(geometry)), dtype=bool)  # (N, M): vessel i acting on obstacle k
+            for k, (sigma, u, safe, velocity) in enumerate(geometry):
+                acting[:, k] = would_act(params, ("obstacle", k), sigma, u, safe, free,
+                                         np.broadcast_to(velocity, (n, 2)), onset)
             kept = acting & (np.cumsum(acting, axis=1) <= max_obstacles)
             left_out += (acting & ~kept).sum(axis=1)
             for k, (sigma, u, safe, velocity) in enumerate(geometry):
                 levels.append(avoidance_level(
                     f"avoid_obstacle_{k + 1}", ("obstacle", k), spec.method, params, sigma, u, safe,
-                    kept[:, k], np.broadcast_to(velocity, (n, 2)), v_max, onset))
+                    kept[:, k], np.broadcast_to(velocity, (n, 2)), v_max, onset, free))
             safe = float(params.vessel_safe_distance_m)
             pairs = [vessel_geometry(positions, j) for j in range(n)]
-            acting = np.array([avoids(params.inter_vessel_rule, numbers, j) & (pairs[j][0] < safe)
+            own = speeds[:, None] * np.column_stack([np.cos(headings), np.sin(headings)])
+            acting = np.array([avoids(params.inter_vessel_rule, numbers, j)
+                               & would_act(params, ("vessel", j), pairs[j][0], pairs[j][1], safe, free,
+                                           np.broadcast_to(own[j], (n, 2)), onset)
                                for j in range(n)]).T  # (N, N): vessel i avoids vessel j
             kept = acting & (np.cumsum(acting, axis=1) <= max_neighbours)
             left_out += (acting & ~kept).sum(axis=1)
-            own = speeds[:, None] * np.column_stack([np.cos(headings), np.sin(headings)])
             for j, (dist, u) in enumerate(pairs):
                 levels.append(avoidance_level(
                     f"avoid_usv_{j + 1}", ("vessel", j), spec.method, params, dist, u, safe, kept[:, j],
-                    np.broadcast_to(own[j], (n, 2)), v_max, onset))
+                    np.broadcast_to(own[j], (n, 2)), v_max, onset, free))
         else:
             raise ValueError(f"the reference knows no behaviour {kind!r}")
     return levels, left_out

@@ -100,7 +100,9 @@ def scenarios(draw, n_vessels=FLEET_SIZES, methods=("nsb", "ansb"),
         "collision_avoidance": TASK_TYPES["collision_avoidance"].Params(
             gain_per_s=draw(st.floats(1e-3, 0.5)), vessel_safe_distance_m=draw(st.floats(0.5, 20.0)),
             inter_vessel_rule=draw(st.sampled_from(["logical", "symmetric"])),
-            compensate_vessel_motion=draw(st.booleans())),
+            compensate_vessel_motion=draw(st.booleans()),
+            activation=draw(st.sampled_from(["paper", "set-based"])),
+            release_margin_m=draw(st.sampled_from([0.0, 1.0, 3.0])), push_depth_m=draw(st.floats(0.1, 5.0))),
     }
     hold = draw(st.one_of(st.sampled_from([0.0, 1e-3]), st.floats(0.0, 3.0)))
     guidance = replace(base.guidance, priority=tuple(priority), params=params,

@@ -31,11 +31,14 @@ class ReferenceMemory:
             instance ``("obstacle", k)`` or ``("vessel", j)`` (0-based).
         heading: (N,) [rad] the last heading command, held while the planned speed is too small.
         leg: the mission leg being sailed (0 first).
+        free: (N, 2) [m/s] the free plan, the fused velocity of every level but the
+            avoidance's, unbounded; NaN before a first step (or None).
     """
 
     onset: Mapping[tuple[int, Instance], float] = field(default_factory=dict)
     heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
     leg: int = 0
+    free: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,8 @@ def reference_step(scenario: Any, positions: np.ndarray, headings: np.ndarray, s
     spec = scenario.guidance
     v_max = scenario.v_max()
     leg = scenario.leg_scenario(memory.leg)
-    levels, left_out = stack_levels(scenario, leg, positions, headings, speeds, float(time), memory.onset)
+    levels, left_out = stack_levels(scenario, leg, positions, headings, speeds, float(time), memory.onset,
+                                    memory.free)
 
     task_velocity = np.stack([lv.velocity for lv in levels], axis=1)
     active = np.stack([lv.active for lv in levels], axis=1)
@@ -130,15 +134,20 @@ def reference_step(scenario: Any, positions: np.ndarray, headings: np.ndarray, s
         if lv.instance is None:
             continue
         for i in np.flatnonzero(lv.active):
-            key = (int(i), lv.instance)
-            onset[key] = memory.onset.get(key, float(lv.error[i]))
+            onset[(int(i), lv.instance)] = float(lv.kept[i])
     next_leg = memory.leg
     if next_leg < scenario.n_legs - 1:
         waypoint = scenario.waypoints()[next_leg]
         if np.linalg.norm(positions.mean(axis=0) - waypoint) <= scenario.legs[next_leg].arrival_radius:
             next_leg += 1
+    # The free plan: the levels that are not avoidance, fused among themselves alone.
+    mission = [k for k, lv in enumerate(levels) if lv.instance is None]
+    free = np.zeros((len(positions), 2))
+    if mission:
+        free = contributions([levels[k].jacobian for k in mission], task_velocity[:, mission],
+                             spec.projection).sum(axis=1)
     plan = ReferencePlan(velocity=velocity, heading=heading, speed=speed, unbounded_velocity=unbounded,
                          task_velocity=task_velocity, contribution=scaled, active=active, scale=scale,
                          labels=tuple(lv.label for lv in levels), leg=memory.leg,
                          touching=touching, left_out=left_out)
-    return plan, ReferenceMemory(onset=onset, heading=heading, leg=next_leg)
+    return plan, ReferenceMemory(onset=onset, heading=heading, leg=next_leg, free=free)

@@ -129,6 +129,8 @@ def test_consecutive_steps_carry_the_same_memory(case, steps, dt):
     fleet = fleet_of(case)
     memory = g.initial_memory(fleet)
     ref_memory = initial_memory(case.headings)
+    reads_free_plan = ("collision_avoidance" in s.guidance.priority
+                       and s.guidance.params["collision_avoidance"].activation == "set-based")
     for _ in range(steps):
         previous_heading = memory.heading
         out, memory = g.step(fleet, memory, levels=True)
@@ -140,6 +142,10 @@ def test_consecutive_steps_carry_the_same_memory(case, steps, dt):
         check_close("onset error", [onsets[k] for k in onsets], [next_ref_memory.onset[k] for k in onsets],
                     BEFORE)
         assert memory.leg == next_ref_memory.leg
+        if reads_free_plan:  # only a stack with a set-based avoidance keeps the free plan
+            check_close("free plan", memory.free, next_ref_memory.free, BEFORE)
+        else:
+            assert np.isnan(memory.free).all()
         assert np.array_equal(memory.heading, out.heading)  # the last heading command
         ref_memory = next_ref_memory
         # Both carry on from the engine's plan, so that only their memories can differ.

@@ -137,7 +137,9 @@ class Batch:
                       projection=PROJECTIONS.index(projection),
                       bounded=bool(bounded), hold_speed=float(hold_speed),
                       max_levels=max(1, sum(t.max_levels(limits) for t in first)),
-                      max_neighbours=int(max_neighbours), v_max=vm)
+                      max_neighbours=int(max_neighbours), v_max=vm,
+                      obstacle_margin=max([0.0, *(float(t.obstacle_margin()) for f in tasks for t in f)]),
+                      free_plan=any(t.reads_free_plan for f in tasks for t in f))
         return cls(tasks=tasks, stack=stack, obstacles=obstacles, limits=limits,
                    labels=tuple(label for task in first for label in task.labels()),
                    slot_ranges=tuple((int(s), int(s) + k) for s, k in zip(slot, slots, strict=True)))

@@ -66,11 +66,18 @@ class Memory(NamedTuple):
             each under the behaviour's own numbering; a behaviour's slots in
             use end at the first -1.
         onset: (B, N, K) their onset errors ``d - D_a0`` (eq. 13).
+        free: (B, N, 2) [m/s] the last step's free plan, what the vessel was
+            asked for by every level but the avoidance (:mod:`musv.nsb.stack`):
+            a set-based avoidance lets go of an obstacle only once it points
+            away from it (:mod:`musv.tasks.avoidance`); NaN before the first
+            step, and always for a stack that no behaviour reads it in
+            (:attr:`Stack.free_plan`).
     """
 
     heading: np.ndarray
     instance: np.ndarray
     onset: np.ndarray
+    free: np.ndarray
 
     @classmethod
     def initial(cls, batch: Any, headings: np.ndarray) -> Memory:
@@ -81,7 +88,8 @@ class Memory(NamedTuple):
         """
         b, n, k = batch.n_batch, batch.n_vessels, batch.slots
         return cls(heading=np.array(np.broadcast_to(headings, (b, n)), dtype=float),
-                   instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan))
+                   instance=np.full((b, n, k), -1, dtype=np.int64), onset=np.full((b, n, k), np.nan),
+                   free=np.full((b, n, 2), np.nan))
 
     def tidy(self, ranges: Sequence[tuple[int, int]] | None = None) -> Memory:
         """A copy with the unused slots cleared (-1, NaN): for reading and comparing.
@@ -95,7 +103,7 @@ class Memory(NamedTuple):
         for first, end in ranges or ((0, self.instance.shape[-1]),):
             used[..., first:end] = np.cumprod(self.instance[..., first:end] >= 0, axis=-1) > 0
         return Memory(heading=self.heading.copy(), instance=np.where(used, self.instance, -1),
-                      onset=np.where(used, self.onset, np.nan))
+                      onset=np.where(used, self.onset, np.nan), free=self.free.copy())
 
 
 class Output(NamedTuple):
@@ -151,6 +159,11 @@ class Stack(NamedTuple):
         max_levels: the most levels one vessel's stack can hold.
         max_neighbours: vessel instances a vessel carries at once.
         v_max: (B, N) [m/s] each vessel's speed limit.
+        obstacle_margin: [m] how far past an obstacle's safe distance a
+            behaviour may act (:meth:`musv.tasks.base.Task.obstacle_margin`).
+        free_plan: whether a behaviour reads the free plan
+            (:attr:`musv.tasks.base.Task.reads_free_plan`): only then is it
+            computed and kept in the memory (else the memory's ``free`` is left as it was).
     """
 
     behaviours: tuple
@@ -164,6 +177,8 @@ class Stack(NamedTuple):
     max_levels: int
     max_neighbours: int
     v_max: np.ndarray
+    obstacle_margin: float
+    free_plan: bool
 
 
 class Block(NamedTuple):

@@ -56,6 +56,8 @@ from musv.nsb.stack import (
     CX,
     CY,
     FLEET,
+    FX,
+    FY,
     LEFT_OUT,
     LEVELS,
     N_INDEX,
@@ -71,6 +73,10 @@ from musv.nsb.stack import (
     PLAN_Y,
     PX,
     PY,
+    Q00,
+    Q01,
+    Q10,
+    Q11,
     SCALE,
     SX,
     SY,
@@ -227,6 +233,10 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
             state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k] = 1.0, 0.0, 0.0, 1.0
             state[UX + k], state[UY + k], state[SX + k], state[SY + k] = 0.0, 0.0, 0.0, 0.0
             state[OPEN + k], state[WHOLE + k] = 1.0, 1.0
+        if stack.free_plan:
+            for k in range(w):
+                state[Q00 + k], state[Q01 + k], state[Q10 + k], state[Q11 + k] = 1.0, 0.0, 0.0, 1.0
+                state[FX + k], state[FY + k] = 0.0, 0.0
         block = Block(w, state, index, world, grid, memory_in, memory_out, projection, record, rec, near)
         # 1-3. The stack, highest priority first: each level's behaviour,
         #      found by its Data, adds its acting instances (eq. 8), fused
@@ -234,7 +244,7 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
         for t in range(stack.order.shape[0]):
             dense = stack.dense[t]
             if level(behaviours, stack.order[t], dense, stack.slot[t], block) == ROWS:
-                stack_rows(w, state, projection)
+                stack_rows(w, state, projection, stack.free_plan)
                 if record:
                     for k in range(w):
                         record_level(k, index, rec, dense, state[VX + k], state[VY + k], state[CX + k],
@@ -263,6 +273,10 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
             memory_out.heading[fb, i] = (state[PLAN_HEADING + k] if speed >= stack.hold_speed
                                          else memory_in.heading[fb, i])
             out.left_out[fb, i] = index[LEFT_OUT + k]
+        if stack.free_plan:
+            for k in range(w):
+                fb, i = index[FLEET + k], index[VESSEL + k]
+                memory_out.free[fb, i, 0], memory_out.free[fb, i, 1] = state[FX + k], state[FY + k]
         if record:
             for k in range(w):
                 dense_record(k, state, index, rec, stack, diag)
@@ -297,7 +311,8 @@ def prepare_fleet(b, world, stack, grid, memory_in, memory_out, out):
         side = 2.0 * r  # see the neighbour search of musv.tasks.avoidance
         build_grid(world.pos[b], side, grid.start[b], grid.order[b], grid.frame[b])
         obstacle_candidates(world.pos[b], world.shapes, world.circles[b], world.poly[b], world.poly_index,
-                            side, grid.start[b], grid.order[b], grid.frame[b], grid.cand[b], grid.n_cand[b])
+                            side, stack.obstacle_margin, grid.start[b], grid.order[b], grid.frame[b],
+                            grid.cand[b], grid.n_cand[b])
         prepare(behaviours, b, world, memory_in, memory_out, out, stack.first_slot)
     else:
         prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out)
@@ -393,10 +408,11 @@ def plan_fleet(world, stack, grid, memory_in, diag):
     n, k = world.pos.shape[1], memory_in.instance.shape[2]
     out = Output(np.empty((1, n, 2)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n, 2)),
                  np.empty((1, n), dtype=np.int64), np.empty((1, 0, 2)))
-    new = Memory(np.empty((1, n)), np.full((1, n, k), -1, dtype=np.int64), np.full((1, n, k), np.nan))
+    new = Memory(np.empty((1, n)), np.full((1, n, k), -1, dtype=np.int64), np.full((1, n, k), np.nan),
+                 np.full((1, n, 2), np.nan))
     plan_batch_serial(world, stack, grid, memory_in, new, out, diag)
     return (out.velocity, out.heading, out.speed, out.unbounded, out.left_out, new.heading, new.instance,
-            new.onset)
+            new.onset, new.free)
 
 
 #: The package's compiled functions whose argument types may hold a behaviour's Data

@@ -65,7 +65,7 @@ structref.define_proxy(StepState, StepStateType, ["world", "stack", "grid", "dia
 
 
 @kernel
-def plan_step(state, positions, headings, speeds, time, heading, instance, onset):
+def plan_step(state, positions, headings, speeds, time, heading, instance, onset, free):
     """Plan one fleet at ``time`` from its state and last memory into ``state``'s buffers.
 
     Args:
@@ -75,8 +75,9 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
         speeds: (N,) [m/s].
         time: [s] (moving obstacles).
         heading: (N,) [rad], the last step's memory, as are
-        instance: (N, K) and
-        onset: (N, K).
+        instance: (N, K),
+        onset: (N, K) and
+        free: (N, 2) [m/s].
 
     Returns:
         How many vessels' positions are not finite (NaN or infinite), counted
@@ -93,6 +94,7 @@ def plan_step(state, positions, headings, speeds, time, heading, instance, onset
         world.pos[0, i, 0], world.pos[0, i, 1] = x, y
         world.head[0, i], world.spd[0, i] = headings[i], speeds[i]
         memory_in.heading[0, i] = heading[i]
+        memory_in.free[0, i, 0], memory_in.free[0, i, 1] = free[i, 0], free[i, 1]
         for s in range(instance.shape[1]):
             memory_in.instance[0, i, s], memory_in.onset[0, i, s] = instance[i, s], onset[i, s]
             # The slots no instance uses read -1 (and NaN onsets) in the new memory.
@@ -159,11 +161,12 @@ class FleetPlanner:
         out = ws.output
         # The (N, ...) views of the buffers, copied out after each call.
         self._outputs = (out.velocity[0], memory_out.heading[0], out.speed[0], out.unbounded[0],
-                         out.left_out[0], memory_out.instance[0], memory_out.onset[0])
+                         out.left_out[0], memory_out.instance[0], memory_out.onset[0], memory_out.free[0])
         self._entry: Any = None
 
     def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
-                 heading: FloatArray, instance: np.ndarray, onset: FloatArray) -> tuple[np.ndarray, ...]:
+                 heading: FloatArray, instance: np.ndarray, onset: FloatArray,
+                 free: FloatArray) -> tuple[np.ndarray, ...]:
         """Plan the fleet for this instant; every array returned is fresh.
 
         Args:
@@ -172,11 +175,12 @@ class FleetPlanner:
             speeds: (N,) [m/s].
             time: [s] (moving obstacles).
             heading: (N,) [rad], the memory from the previous step, as are
-            instance: (N, K) int64 and
-            onset: (N, K).
+            instance: (N, K) int64,
+            onset: (N, K) and
+            free: (N, 2).
 
         Returns:
-            ``(velocity, heading, speed, unbounded, left_out, instance, onset)``:
+            ``(velocity, heading, speed, unbounded, left_out, instance, onset, free)``:
             the plan's (:class:`~musv.engine.groups.Output`) and then the new
             memory's arrays, the heading shared by both. The new memory's slots
             that no instance uses read -1 (and NaN onsets).
@@ -188,15 +192,15 @@ class FleetPlanner:
         entry = self._entry
         if entry is None:
             entry = self._entry = self._compile()
-        if entry(self._state, positions, headings, speeds, time, heading, instance, onset):
+        if entry(self._state, positions, headings, speeds, time, heading, instance, onset, free):
             warn_not_finite(positions)
-        velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset = self._outputs
+        velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free = self._outputs
         return (velocity.copy(), new_heading.copy(), speed.copy(), unbounded.copy(), left_out.copy(),
-                new_instance.copy(), new_onset.copy())
+                new_instance.copy(), new_onset.copy(), new_free.copy())
 
     def with_levels(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
-                    heading: FloatArray, instance: np.ndarray,
-                    onset: FloatArray) -> tuple[tuple, Diagnostics]:
+                    heading: FloatArray, instance: np.ndarray, onset: FloatArray,
+                    free: FloatArray) -> tuple[tuple, Diagnostics]:
         """:meth:`__call__`'s arrays and the dense record of every level (for logs and plots).
 
         Through Numba's dispatcher, with fresh arrays from compiled code: this
@@ -206,18 +210,18 @@ class FleetPlanner:
             warn_not_finite(positions)
         batch, grid = self.batch, self._workspace.grid  # rebuilt by every step
         w = world(batch, positions[None], headings[None], speeds[None], batch.obstacles_at(time))
-        memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset)))
+        memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset, free)))
         diag = self._workspace.diagnostics(batch)
-        velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset = plan_fleet(
+        velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset, new_free = plan_fleet(
             w, batch.stack, grid, memory, diag)
         return ((velocity[0], new_heading[0], speed[0], unbounded[0], left_out[0], new_instance[0],
-                 new_onset[0]), Diagnostics(*(a[0] for a in diag)))
+                 new_onset[0], new_free[0]), Diagnostics(*(a[0] for a in diag)))
 
     def _compile(self) -> Any:
         """The compiled entry of :func:`plan_step` for this state and arrays of any strides."""
         table = types.Array(types.float64, 2, "A")
         signature = (plan_step.typeof_pyval(self._state), table, _VECTOR, _VECTOR, types.float64, _VECTOR,
-                     types.Array(types.int64, 2, "A"), table)
+                     types.Array(types.int64, 2, "A"), table, table)
         plan_step.compile(signature)  # compiles, or loads from the cache, once
         return plan_step.get_overload(signature)
 

@@ -16,15 +16,25 @@ What a behaviour (:mod:`musv.tasks`) sees of a block:
   ``J00, J01, J10, J11`` (row-major; a rank-1 task's second row is 0) and its
   velocity ``VX, VY`` (eq. 8). The engine then adds them to every vessel's
   stack (:func:`stack_rows`);
-* a behaviour whose instances vary from vessel to vessel (collision
-  avoidance) adds each acting instance itself with :func:`stack_one`, and
-  keeps its record for the diagnostics with :func:`record_level`.
+* a behaviour whose instances vary from vessel to vessel adds each acting
+  instance itself with :func:`stack_one`, and keeps its record for the
+  diagnostics with :func:`record_level`; a *constraint* (collision
+  avoidance) adds its instances with :func:`stack_constraint` instead.
 
 The stack rows: ``P``, the projector below the levels so far; ``U``, the plain
 (unbounded) sum of their contributions; ``S``, the bounded sum; whether the
 bound is still open (no level cut yet) and whether ``U`` has stayed within
 ``v_max`` (the bound's exact fast path, :mod:`musv.nsb.speed_bound`); the last
 level's velocity ``V``, what it added ``C = P V`` and its bound factor.
+
+Beside the stack, the *free plan*: ``F``, the plain sum of every level but the
+constraints', each projected only into the null space of the levels above it
+that are not constraints (``Q``, their projector). It is what the vessel would
+be asked for with no avoidance acting, the velocity a set-based avoidance
+(:mod:`musv.tasks.avoidance`) tests against before it lets go: the engine
+keeps it in the memory for the next step (:class:`musv.engine.groups.Memory`),
+for a stack with a behaviour that reads it (``Stack.free_plan``; in any other
+stack these rows hold nothing of use and :func:`stack_rows` leaves them alone).
 
 The integer rows (``index``): the vessel's fleet, its number in the fleet, how
 many levels act on it and how many instances it had to leave out.
@@ -42,7 +52,8 @@ BLOCK = 256
  SCALE) = (r * BLOCK for r in range(18))
 LAW, PARAMETER, AX, AY, BX, BY = (r * BLOCK for r in range(18, 24))
 J00, J01, J10, J11 = (r * BLOCK for r in range(24, 28))
-N_STATE = 28
+FX, FY, Q00, Q01, Q10, Q11 = (r * BLOCK for r in range(28, 34))
+N_STATE = 34
 # Once the stack is done, the last level's rows hold the plan: its velocity,
 # speed and heading (so that the heading, eq. 7, is a loop over rows too).
 PLAN_X, PLAN_Y, PLAN_SPEED, PLAN_HEADING = VX, VY, SCALE, CX
@@ -80,8 +91,36 @@ def stack_level(p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, v_max, j00, j0
 
 
 @kernel(inline="always")
+def free_level(q00, q01, q10, q11, fx, fy, j00, j01, j10, j11, vx, vy, projection):
+    """One level added to the free plan: ``F += Q v``, then ``Q`` below the level.
+
+    Returns:
+        ``(Q, F)`` after the level.
+    """
+    fx += q00 * vx + q01 * vy
+    fy += q10 * vx + q11 * vy
+    if projection != WEIGHTED:
+        q00, q01, q10, q11 = project_step(q00, q01, q10, q11, j00, j01, j10, j11, projection)
+    return q00, q01, q10, q11, fx, fy
+
+
+@kernel(inline="always")
 def stack_one(state, k, j00, j01, j10, j11, vx, vy, projection):
-    """:func:`stack_level` for vessel ``k`` of a block's ``state``; returns ``(cx, cy, s)``."""
+    """:func:`stack_level` for vessel ``k`` of a block's ``state``; returns ``(cx, cy, s)``.
+
+    The level counts in the free plan too.
+    """
+    q00, q01, q10, q11, fx, fy = free_level(
+        state[Q00 + k], state[Q01 + k], state[Q10 + k], state[Q11 + k], state[FX + k], state[FY + k],
+        j00, j01, j10, j11, vx, vy, projection)
+    state[Q00 + k], state[Q01 + k], state[Q10 + k], state[Q11 + k] = q00, q01, q10, q11
+    state[FX + k], state[FY + k] = fx, fy
+    return stack_constraint(state, k, j00, j01, j10, j11, vx, vy, projection)
+
+
+@kernel(inline="always")
+def stack_constraint(state, k, j00, j01, j10, j11, vx, vy, projection):
+    """:func:`stack_one` for a constraint (collision avoidance): left out of the free plan."""
     (state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
      state[SX + k], state[SY + k], state[OPEN + k], state[WHOLE + k], cx, cy, s) = stack_level(
         state[P00 + k], state[P01 + k], state[P10 + k], state[P11 + k], state[UX + k], state[UY + k],
@@ -91,12 +130,15 @@ def stack_one(state, k, j00, j01, j10, j11, vx, vy, projection):
 
 
 @kernel(inline="always")
-def stack_rows(w, state, projection):
+def stack_rows(w, state, projection, free):
     """The instance in the ``J`` and ``V`` rows added to each of the first ``w`` vessels' stacks.
 
     One loop over rows, which the compiler turns into SIMD code: the helper
     takes scalars and the rows are written out here (an array handed to a
-    helper inside the loop stops the vectoriser).
+    helper inside the loop stops the vectoriser). With ``free`` (a stack
+    whose set-based avoidance reads it), a second such loop adds the level
+    to the free plan; without, the free plan's rows are not touched (about a
+    fifth of a large fleet's step).
     """
     for k in range(min(w, BLOCK)):
         p00, p01, p10, p11, ux, uy, sx, sy, open_, whole, cx, cy, s = stack_level(
@@ -107,6 +149,15 @@ def stack_rows(w, state, projection):
         state[UX + k], state[UY + k], state[SX + k], state[SY + k] = ux, uy, sx, sy
         state[OPEN + k], state[WHOLE + k] = open_, whole
         state[CX + k], state[CY + k], state[SCALE + k] = cx, cy, s
+    if not free:
+        return
+    for k in range(min(w, BLOCK)):
+        q00, q01, q10, q11, fx, fy = free_level(
+            state[Q00 + k], state[Q01 + k], state[Q10 + k], state[Q11 + k], state[FX + k], state[FY + k],
+            state[J00 + k], state[J01 + k], state[J10 + k], state[J11 + k], state[VX + k], state[VY + k],
+            projection)
+        state[Q00 + k], state[Q01 + k], state[Q10 + k], state[Q11 + k] = q00, q01, q10, q11
+        state[FX + k], state[FY + k] = fx, fy
 
 
 @kernel(inline="always")

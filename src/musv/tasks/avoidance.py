@@ -46,6 +46,26 @@ Inter-vessel rules:
 
 Gains: NSB, a constant ``lambda_a`` (IV.A: 0.025 1/s); ANSB, eq. 13,
 ``lambda_a = v_max / (d - D_a0)``, so ``|v_a| = v_max`` at onset and 0 at ``d``.
+
+Activation (``activation``):
+
+``"paper"`` (eqs. 12-13 as written)
+    an instance acts exactly while ``D_a < d``. A vessel that the avoidance
+    pushes out is released at ``d``, its mission takes it back in, and it
+    is caught again: on/off along the safe circle, every activation at
+    ``v_max`` under ANSB, however shallow the entry.
+``"set-based"`` (after Moe, Antonelli, Teel, Pettersen and Schrimpf, 2016)
+    the task is the set ``D_a >= d``. An instance starts to act inside the
+    safe distance only if the *free plan* (what every level but the
+    avoidance asks for, :mod:`musv.nsb.stack`, from the last step, carried in
+    the memory) points into the obstacle (``J_a . v_free < 0``), and it lets
+    go once that plan points out of it (``J_a . v_free >= 0``) or the vessel
+    is past ``d`` plus ``release_margin_m``. While it acts, its error is
+    ``max(d - D_a, 0)``: outside ``d`` it holds the distance (the vessel
+    slides along the safe circle) rather than pulling the vessel in. Under
+    ANSB the gain is :class:`~musv.tasks.gains.DepthGain`, a push of
+    ``v_max min((d - D_a) / h, 1)`` (``h = push_depth_m``), continuous in
+    ``D_a``, in place of eq. 13's onset gain.
 """
 
 from __future__ import annotations
@@ -60,16 +80,18 @@ import numpy as np
 from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket
-from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_one
+from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_constraint
 from musv.obstacles import CIRCLE, ON_BOUNDARY, Obstacle, circle_boundary, polygon_boundary_point
 from musv.tasks.base import STACKED, Limits, Task, TaskFunction, task_velocity
-from musv.tasks.gains import CONSTANT, GainLaw, OnsetGain, gain_value, method_gain
+from musv.tasks.gains import CONSTANT, DepthGain, GainLaw, OnsetGain, gain_value, method_gain
 
 if TYPE_CHECKING:
     from musv.fleet import FleetState
     from musv.scenario.schema import Scenario
 
 INTER_VESSEL_RULES = ("logical", "symmetric")
+#: When an avoidance instance acts (the module docstring).
+ACTIVATIONS = ("paper", "set-based")
 #: Engine codes of :data:`INTER_VESSEL_RULES`, in that order.
 LOGICAL, SYMMETRIC = 0, 1
 
@@ -120,16 +142,82 @@ class AvoidanceData(NamedTuple):
     Attributes:
         gains: (B, 2) the gain law ``(code, parameter)`` (:func:`musv.tasks.gains.gain_value`).
         vessel_safe: (B,) [m] the inter-vessel safe distance ``d``.
+        vessel_reach: (B,) [m] ``d`` plus the release margin: how far the neighbour search looks.
+        margin: (B,) [m] the release margin past ``d`` (0 under the paper's activation).
         rule: the inter-vessel rule's code (:data:`INTER_VESSEL_RULES`).
         compensate: add the closing speed of moving vessels and obstacles.
+        set_based: the set-based activation (else the paper's, on exactly while ``D_a < d``).
         max_obstacles: obstacle instances a vessel carries at once.
     """
 
     gains: np.ndarray
     vessel_safe: np.ndarray
+    vessel_reach: np.ndarray
+    margin: np.ndarray
     rule: int
     compensate: bool
+    set_based: bool
     max_obstacles: int
+
+
+@kernel(inline="always")
+def acts(set_based: bool, was_acting: bool, dist: float, safe: float, ux: float, uy: float,
+         fx: float, fy: float) -> bool:
+    """Whether an avoidance instance acts this step (``dist`` within the safe distance plus margin).
+
+    The paper's activation: while ``dist < safe``. The set-based one: not if
+    the free plan, relative to what is avoided, ``(fx, fy)``, leads away from
+    it along ``u`` (the distance would grow without the avoidance; NaN,
+    before a first step: it does not); else if it acted last step, or it is
+    inside the safe distance.
+    """
+    if not set_based:
+        return dist < safe
+    if ux * fx + uy * fy >= 0.0:
+        return False  # the free plan leaves the obstacle on its own: let it go
+    return was_acting or dist < safe
+
+
+#: A free plan whose slide along the safe circle is below this share of its
+#: speed has no side of its own: the set-based avoidance goes round to starboard.
+SIDE_CLEAR = 0.1
+#: The side kept by a set-based instance: round the obstacle with it to port or starboard
+#: of the approach.
+PORT, STARBOARD = 1.0, -1.0
+
+
+@kernel(inline="always")
+def circulation(side: float, ux: float, uy: float, rx: float, ry: float) -> tuple[float, float, float]:
+    """The side a set-based instance goes round on, and the velocity that keeps it going round.
+
+    Args:
+        side: the side kept since onset (:data:`PORT` or :data:`STARBOARD`), NaN at onset.
+        ux: the Jacobian row, the unit vector from the obstacle to the vessel, ``x``,
+        uy: and ``y``.
+        rx: the free plan relative to the obstacle's motion, ``x`` (NaN before a first step),
+        ry: and ``y``.
+
+    Returns:
+        ``(side, cx, cy)``. At onset the side is the free plan's own slide
+        along the circle when it has one (more than :data:`SIDE_CLEAR` of its
+        speed), else starboard, as a vessel alters course under COLREG. The
+        velocity ``c t`` along the tangent ``t`` of that side makes up what the
+        free plan asks for into the obstacle, which the avoidance takes out:
+        ``c = max(0, -u . r - t . r)``. So a vessel whose mission leads
+        straight through the obstacle's centre (no slide at all) goes round
+        at the speed it was asked to approach, and one already sliding fast
+        enough gets nothing.
+    """
+    tx, ty = side * -uy, side * ux  # the tangent of the side (port: u turned +90 degrees)
+    if math.isnan(rx) or math.isnan(ry):
+        return (STARBOARD if math.isnan(side) else side), 0.0, 0.0
+    if math.isnan(side):
+        along = -uy * rx + ux * ry  # the free plan's slide, toward port positive
+        clear = abs(along) > SIDE_CLEAR * math.sqrt(rx * rx + ry * ry)
+        side = (PORT if along > 0.0 else STARBOARD) if clear else STARBOARD
+        tx, ty = side * -uy, side * ux
+    c = max(0.0, -(ux * rx + uy * ry) - (tx * rx + ty * ry))
+    return side, c * tx, c * ty
 
 
 @kernel(_nrt=False)
@@ -224,7 +312,7 @@ def avoidance_level(data, dense, slot, block):
 
     The obstacles in scenario order first, then the other vessels within the
     safe distance by ascending number; each acting instance is a level of the
-    vessel's stack of its own (:func:`musv.nsb.stack.stack_one`), and keeps
+    vessel's stack of its own (:func:`musv.nsb.stack.stack_constraint`), and keeps
     its onset error ``d - D_a0`` (eq. 13) in the vessel's memory slots from
     ``slot`` on (obstacle ``q`` as ``q``, vessel ``j`` as ``M + j``, whatever
     the behaviour's place in the stack). The two kinds of instance are written
@@ -259,10 +347,15 @@ def avoidance_level(data, dense, slot, block):
     near_n = block.near[3]
     m = shapes.shape[0]
     n_slots_max = data.max_obstacles + near_j.shape[1]
-    neighbours_block(w, state, index, block.near, data.vessel_safe, data.rule, pos, block.grid)
+    free_in = block.memory_in.free
+    set_based = data.set_based
+    neighbours_block(w, state, index, block.near, data.vessel_reach, data.rule, pos, block.grid)
     for k in range(w):
         fb, i = index[FLEET + k], index[VESSEL + k]
         px, py, vm = state[PX + k], state[PY + k], state[VM + k]
+        fx, fy, margin = 0.0, 0.0, 0.0
+        if set_based:  # read only where it is used: a large fleet reads its memory out of order
+            fx, fy, margin = free_in[fb, i, 0], free_in[fb, i, 1], data.margin[fb]
         law, parameter = int(data.gains[fb, 0]), data.gains[fb, 1]
         cap = law != CONSTANT  # an adaptive law promises |rate| <= v_max
         # The instances acting at the last step, for their onset errors: the
@@ -276,25 +369,35 @@ def avoidance_level(data, dense, slot, block):
             q = cand[fb, i, c] if n_cand[fb, i] >= 0 else c
             cx, cy = circles[fb, q, 0], circles[fb, q, 1]
             radius, safe = circles[fb, q, 2], circles[fb, q, 3]
+            reach = safe + margin
             if shapes[q] == CIRCLE:
                 rx, ry = px - cx, py - cy
-                if rx * rx + ry * ry >= safe * safe:
-                    continue  # outside the safe distance: inactive (cheap test first)
+                if rx * rx + ry * ry >= reach * reach:
+                    continue  # out of reach: inactive (the cheap test first)
                 db, ux, uy = circle_boundary(px, py, cx, cy, radius)
             else:
                 db, ux, uy = polygon_boundary_point(px, py, poly[fb], poly_index[q], poly_index[q + 1])
             dist = db + radius
-            if not dist < safe:
+            if not dist < reach:
                 continue
-            if n_slots == data.max_obstacles:
-                left_out += 1
-                continue
-            e = safe - dist
             e0 = math.nan
             for r in range(n_prev):  # the onset follows the obstacle
                 if id_in[fb, i, slot + r] == q:
                     e0 = onset_in[fb, i, slot + r]
                     break
+            # The free plan relative to the obstacle's own motion (set-based release).
+            ax, ay = fx, fy
+            if set_based:
+                ax, ay = fx - obs_vel[fb, q, 0], fy - obs_vel[fb, q, 1]
+            if not acts(set_based, not math.isnan(e0), dist, safe, ux, uy, ax, ay):
+                continue
+            if n_slots == data.max_obstacles:
+                left_out += 1
+                continue
+            e = max(safe - dist, 0.0)  # the paper's: > 0 here; set-based: held at d outside it
+            wx, wy = 0.0, 0.0
+            if set_based:  # the slot keeps the side gone round on (the gain needs no onset)
+                e0, wx, wy = circulation(e0, ux, uy, ax, ay)
             e0 = e if math.isnan(e0) else e0  # taken when it becomes active
             id_out[fb, i, slot + n_slots] = q
             onset_out[fb, i, slot + n_slots] = e0
@@ -304,19 +407,28 @@ def avoidance_level(data, dense, slot, block):
             if data.compensate:
                 ff = closing_speed(ux, uy, obs_vel[fb, q, 0], obs_vel[fb, q, 1])
             vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            vx, vy = vx + wx, vy + wy
+            gx, gy, s = stack_constraint(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
             if keep_records:
                 record_level(k, index, records, dense + q, vx, vy, gx, gy, s)
         safe = data.vessel_safe[fb]
         for q in range(near_n[k]):
             j = near_j[k, q]
             dist, ux, uy = near_d[k, q], near_u[k, q, 0], near_u[k, q, 1]
-            e = safe - dist
             e0 = math.nan
             for r in range(n_prev):  # the onset follows the vessel, not the slot
                 if id_in[fb, i, slot + r] == m + j:
                     e0 = onset_in[fb, i, slot + r]
                     break
+            sj = spd[fb, j]
+            vjx, vjy = sj * math.cos(head[fb, j]), sj * math.sin(head[fb, j])
+            ax, ay = fx - vjx, fy - vjy
+            if not acts(set_based, not math.isnan(e0), dist, safe, ux, uy, ax, ay):
+                continue
+            e = max(safe - dist, 0.0)
+            wx, wy = 0.0, 0.0
+            if set_based:
+                e0, wx, wy = circulation(e0, ux, uy, ax, ay)
             e0 = e if math.isnan(e0) else e0
             id_out[fb, i, slot + n_slots] = m + j
             onset_out[fb, i, slot + n_slots] = e0
@@ -324,10 +436,10 @@ def avoidance_level(data, dense, slot, block):
             lam = gain_value(law, parameter, e, e0, vm)
             ff = 0.0
             if data.compensate:
-                sj = spd[fb, j]
-                ff = closing_speed(ux, uy, sj * math.cos(head[fb, j]), sj * math.sin(head[fb, j]))
+                ff = closing_speed(ux, uy, vjx, vjy)
             vx, vy = task_velocity(ux, uy, 0.0, 0.0, e, 0.0, lam, ff, cap, vm)
-            gx, gy, s = stack_one(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
+            vx, vy = vx + wx, vy + wy
+            gx, gy, s = stack_constraint(state, k, ux, uy, 0.0, 0.0, vx, vy, projection)
             if keep_records:
                 record_level(k, index, records, dense + m + j, vx, vy, gx, gy, s)
         if n_slots < n_slots_max:
@@ -338,8 +450,8 @@ def avoidance_level(data, dense, slot, block):
 
 @kernel
 def avoidance_reach(data, b):
-    """Vessels need the others within the inter-vessel safe distance."""
-    return data.vessel_safe[b]
+    """Vessels need the others within the inter-vessel safe distance (plus the release margin)."""
+    return data.vessel_reach[b]
 
 
 def polygon_signed_distance(points: FloatArray, vertices: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -394,9 +506,13 @@ class CollisionAvoidance(Task):
         vessel_safe_distance: [m] ``d`` between two vessels.
         n_vessels: N, the fleet's size (one instance per other vessel).
         rule: which vessels each vessel avoids (:data:`INTER_VESSEL_RULES`).
-        gain_law: constant (NSB) or :class:`OnsetGain` (ANSB).
+        gain_law: constant (NSB), :class:`OnsetGain` (ANSB, the paper's
+            activation) or :class:`~musv.tasks.gains.DepthGain` (ANSB, set-based).
         compensate_vessel_motion: add the closing speed of moving vessels and
             obstacles to the escape rate.
+        activation: ``"paper"`` or ``"set-based"`` (:data:`ACTIVATIONS`, the module docstring).
+        release_margin: [m] past the safe distance, a set-based instance lets go
+            whatever the free plan.
     """
 
     kind = "collision_avoidance"
@@ -416,6 +532,12 @@ class CollisionAvoidance(Task):
         """Which vessels each vessel avoids (III.B)."""
         compensate_vessel_motion: bool = True
         """Also move away at the speed another vessel closes in (see the module docstring)."""
+        activation: Literal["paper", "set-based"] = "paper"
+        """When an instance acts: on exactly inside the safe distance (eqs. 12-13), or set-based."""
+        release_margin_m: float = 1.0
+        """Set-based: past the safe distance by this much [m], an instance lets go in any case."""
+        push_depth_m: float = 2.0
+        """Set-based under ANSB: the depth inside the safe distance [m] at which the push reaches v_max."""
 
     obstacles: tuple[Obstacle, ...]
     vessel_safe_distance: float
@@ -423,24 +545,51 @@ class CollisionAvoidance(Task):
     gain_law: GainLaw
     rule: str = "logical"
     compensate_vessel_motion: bool = True
+    activation: str = "paper"
+    release_margin: float = 1.0
 
     def __post_init__(self) -> None:
-        """Refuse an inter-vessel rule not in :data:`INTER_VESSEL_RULES`."""
+        """Refuse an inter-vessel rule or activation not in their lists, and a negative margin."""
         if self.rule not in INTER_VESSEL_RULES:
             raise ValueError(f"inter-vessel rule must be one of {INTER_VESSEL_RULES}, "
                              f"got {self.rule!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if not self.release_margin >= 0.0:
+            raise ValueError(f"release margin must be >= 0 m, got {self.release_margin!r}")
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
-        """Avoid ``scenario``'s obstacles and vessels with its method's gain law (eq. 13 for ANSB)."""
+        """Avoid ``scenario``'s obstacles and vessels with its method's gain law.
+
+        Under ANSB: eq. 13 with the paper's activation, :class:`DepthGain` with the set-based one.
+        """
+        set_based = params.activation == "set-based"
+        adaptive = DepthGain(params.push_depth_m) if set_based else OnsetGain()
         return cls(
             obstacles=tuple(scenario.obstacles),
             vessel_safe_distance=params.vessel_safe_distance_m,
             n_vessels=len(scenario.vessels),
             rule=params.inter_vessel_rule,
-            gain_law=method_gain(scenario.guidance.method, params.gain_per_s, OnsetGain()),
+            gain_law=method_gain(scenario.guidance.method, params.gain_per_s, adaptive),
             compensate_vessel_motion=params.compensate_vessel_motion,
+            activation=params.activation,
+            release_margin=params.release_margin_m if set_based else 0.0,
         )
+
+    @property
+    def set_based(self) -> bool:
+        """Whether the activation is set-based."""
+        return self.activation == "set-based"
+
+    @property
+    def reads_free_plan(self) -> bool:
+        """The set-based activation reads the free plan (to decide when to let go)."""
+        return self.set_based
+
+    def obstacle_margin(self) -> float:
+        """How far past an obstacle's safe distance [m] an instance may still act (the release margin)."""
+        return self.release_margin if self.set_based else 0.0
 
     @property
     def rule_code(self) -> int:
@@ -468,8 +617,10 @@ class CollisionAvoidance(Task):
     @classmethod
     def empty(cls, n_batch: int, n_vessels: int, limits: Limits) -> AvoidanceData:
         """Zero gains and safe distances for B fleets without collision avoidance."""
-        return AvoidanceData(gains=np.zeros((n_batch, 2)), vessel_safe=np.zeros(n_batch), rule=LOGICAL,
-                             compensate=False, max_obstacles=int(limits.max_obstacles))
+        zero = np.zeros(n_batch)
+        return AvoidanceData(gains=np.zeros((n_batch, 2)), vessel_safe=zero, vessel_reach=zero.copy(),
+                             margin=zero.copy(), rule=LOGICAL, compensate=False, set_based=False,
+                             max_obstacles=int(limits.max_obstacles))
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> AvoidanceData:
@@ -480,6 +631,7 @@ class CollisionAvoidance(Task):
         """
         gains = np.zeros((len(tasks), 2))
         safe = np.zeros(len(tasks))
+        margin = np.zeros(len(tasks))
         rules = set()
         for b, task in enumerate(tasks):
             if not isinstance(task, CollisionAvoidance):
@@ -489,13 +641,15 @@ class CollisionAvoidance(Task):
                                  f"has {n_vessels}")
             gains[b] = (task.gain_law.code, task.gain_law.parameter)
             safe[b] = task.vessel_safe_distance
-            rules.add((task.rule, task.compensate_vessel_motion))
+            margin[b] = task.obstacle_margin()
+            rules.add((task.rule, task.compensate_vessel_motion, task.activation))
         if len(rules) > 1:
-            raise ValueError("every fleet of a batch must have the same inter-vessel rule and motion "
-                             f"compensation, got {sorted(rules)}")
-        rule, compensate = rules.pop()
-        return AvoidanceData(gains=gains, vessel_safe=safe, rule=INTER_VESSEL_RULES.index(rule),
-                             compensate=bool(compensate), max_obstacles=int(limits.max_obstacles))
+            raise ValueError("every fleet of a batch must have the same inter-vessel rule, motion "
+                             f"compensation and activation, got {sorted(rules)}")
+        rule, compensate, activation = rules.pop()
+        return AvoidanceData(gains=gains, vessel_safe=safe, vessel_reach=safe + margin, margin=margin,
+                             rule=INTER_VESSEL_RULES.index(rule), compensate=bool(compensate),
+                             set_based=activation == "set-based", max_obstacles=int(limits.max_obstacles))
 
     def labels(self) -> tuple[str, ...]:
         """``avoid_obstacle_1 ...`` in scenario order, then ``avoid_usv_1 ...`` by vessel number."""

@@ -254,6 +254,23 @@ class Task(ABC):
         """Memory slots per vessel this behaviour keeps between steps (0: none)."""
         return 0
 
+    @property
+    def reads_free_plan(self) -> bool:
+        """Whether the behaviour's ``level`` reads the free plan (``block.memory_in.free``).
+
+        The engine computes it, and keeps it in the memory, only for a stack
+        with such a behaviour (:mod:`musv.nsb.stack`).
+        """
+        return False
+
+    def obstacle_margin(self) -> float:
+        """How far past an obstacle's safe distance [m] the behaviour may act (0: not at all).
+
+        The engine lists each vessel's candidate obstacles from their zones
+        widened by the largest margin of the stack's behaviours.
+        """
+        return 0.0
+
     def labels(self) -> tuple[str, ...]:
         """A readable name for each instance, used in logs."""
         return (self.kind,)

@@ -10,7 +10,11 @@ stays within ``v_max``:
   so ``lambda e = v_max e / sqrt(e^2 + r^2) < v_max``, close to ``v_max`` far
   away and ramping down over the regulation radius ``r`` near the goal;
 * :class:`OnsetGain`, eq. 13: ``lambda = v_max / e0``, so the avoidance speed is
-  ``v_max`` when avoidance starts and falls to 0 at the safe distance.
+  ``v_max`` when avoidance starts and falls to 0 at the safe distance;
+* :class:`DepthGain`, not the paper's: ``lambda = v_max / max(h, e)``, so the
+  avoidance speed grows with the depth ``e`` inside the safe distance, from 0
+  at the boundary to ``v_max`` at depth ``h``: continuous in ``e``, a shallow
+  entry gets a gentle push (the set-based avoidance's law under ANSB).
 
 Each law is a small frozen dataclass (what a scenario configures) with an
 engine ``code`` and one parameter; :func:`gain_value` is the compiled formula
@@ -30,7 +34,7 @@ from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 
 #: Engine codes of the gain laws.
-CONSTANT, SOFT_SATURATION, ONSET = 0, 1, 2
+CONSTANT, SOFT_SATURATION, ONSET, DEPTH = 0, 1, 2, 3
 
 
 @kernel(inline="always")
@@ -39,10 +43,10 @@ def gain_value(code: int, parameter: float, error: float, onset_error: float,
     """``lambda`` [1/s] of one task instance under law ``code``.
 
     Args:
-        code: :data:`CONSTANT`, :data:`SOFT_SATURATION` (eqs. 10 and 16) or
-            :data:`ONSET` (eq. 13).
-        parameter: the gain [1/s] (CONSTANT), the radius ``r`` [m] (SOFT_SATURATION)
-            or unused (ONSET).
+        code: :data:`CONSTANT`, :data:`SOFT_SATURATION` (eqs. 10 and 16),
+            :data:`ONSET` (eq. 13) or :data:`DEPTH`.
+        parameter: the gain [1/s] (CONSTANT), the radius ``r`` [m] (SOFT_SATURATION),
+            unused (ONSET) or the depth ``h`` [m] (DEPTH).
         error: current error norm ``e = |sigma_d - sigma|``.
         onset_error: ``e0``, the error norm when the instance became active (NaN: now).
         v_max: [m/s] the vessel's maximum speed.
@@ -51,6 +55,8 @@ def gain_value(code: int, parameter: float, error: float, onset_error: float,
         return parameter
     if code == SOFT_SATURATION:
         return v_max / math.sqrt(error * error + parameter * parameter)
+    if code == DEPTH:
+        return v_max / max(parameter, error, TINY)
     e0 = error if math.isnan(onset_error) else onset_error
     return v_max / max(max(e0, error), TINY)
 
@@ -143,6 +149,27 @@ class OnsetGain(GainLaw):
     def parameter(self) -> float:
         """Unused (0): the law needs only the onset error and ``v_max``."""
         return 0.0
+
+
+@dataclass(frozen=True)
+class DepthGain(GainLaw):
+    """A push that grows with the depth inside the safe distance: ``lambda = v_max / max(h, e)``.
+
+    Not the paper's law. The avoidance speed ``lambda e = v_max min(e / h, 1)``
+    is 0 at the safe distance and ``v_max`` from depth ``h`` on: continuous in
+    ``D_a``, where eq. 13 gives ``v_max`` at onset however shallow the entry.
+
+    Attributes:
+        depth: ``h`` [m], > 0.
+    """
+
+    depth: float
+    code = DEPTH
+
+    @property
+    def parameter(self) -> float:
+        """The depth ``h`` [m]."""
+        return self.depth
 
 
 def method_gain(method: str, constant: float, adaptive: GainLaw) -> GainLaw:
