@@ -93,6 +93,17 @@ def test_fleet_gives_way_to_a_crossing_vessel():
     assert m.completed
     assert m.min_obstacle_clearance_m >= 0.0
     assert log.obstacle_centres[-1, 0, 1] < 60.0  # it did move
+    # It gave way: the crossing vessel's avoidance acted, and without it (the
+    # same run with the obstacle left out of the guidance's sight, far away)
+    # the fleet would have come inside the crossing vessel's safe distance.
+    k = log.labels.index("avoid_obstacle_1")
+    assert log.active[:, :, k].any()
+    blind = Obstacle(centre=(80.0, 60.0e3), radius=3.0, influence_radius=5.0, velocity=(0.0, -1.0))
+    straight = simulate(replace(s, obstacles=(blind,))).positions
+    centres = log.obstacle_centres[:, 0]
+    n = min(len(straight), len(centres))
+    gap = np.linalg.norm(straight[:n] - centres[:n, None, :], axis=-1).min()
+    assert gap < crossing.safe_distance
 
 
 BASE = """

@@ -307,7 +307,14 @@ def test_condition1_has_the_weighted_sum_baseline_row(condition1_run):
     baseline = [r for r in rows if r["fusion"] == "weighted-sum"]
     assert len(baseline) == 1
     assert baseline[0]["candidate"].startswith("weighted sum (")
-    assert baseline[0]["score_s"] != "" or baseline[0]["arrived"] == "false"
+    row = baseline[0]
+    assert row["arrived"] in ("true", "false")
+    if row["arrived"] == "true":
+        # the score is T_sail + w IAE_f / R, w and IAE_f >= 0: never below the sailing time
+        assert float(row["score_s"]) >= float(row["sailing_time_s"]) - 0.05 > 0.0
+    else:
+        assert row["score_s"] == "" and row["sailing_time_s"] == ""
+        assert "does not arrive" in row["verdict"]
 
 
 def test_condition1_vector_graph_at_start_points_closer_for_target_above_formation(condition1_run):
