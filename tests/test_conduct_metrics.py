@@ -9,6 +9,7 @@ under NSB) and on runs that do not (a straight run; NSB's slow creep to its goal
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -134,9 +135,11 @@ def test_musv_run_says_which_vessel_was_held_and_exits_3(tmp_path, capsys):
     assert main(["run", str(path), "--out", str(tmp_path / "out"), "--no-animation"]) == 3
     err = capsys.readouterr().err
     assert "USV1 held near (" in err
-    assert "USV1 was held short of its goal" in err
+    # The time-limit warning names it, where, since when and how far short.
+    said = r"time limit .* arrived \(exit status 3\):\n  USV1 held near \(1[34]\d\.\d, -?\d\.\d\) m "
+    assert re.search(said + r"since t = \d+ s, 1[56]\d\.\d m short of its goal", err), err
     report = (tmp_path / "out" / "report.html").read_text(encoding="utf-8")
-    assert "Vessels held" in report and "Held at the end: USV1 held near" in report
+    assert "Vessels held" in report and "Short of their goals: USV1 held near" in report
 
 
 def test_nsb_creeping_to_its_goal_is_not_held():

@@ -93,6 +93,10 @@ class Metrics:
             its goal (:func:`holds`).
         holds: each hold: the vessel (1-based), its name, since and until
             when [s], and where (``x_m``, ``y_m``).
+        short_of_goal: for a run that ended before every vessel arrived,
+            each vessel that had not (:func:`short_of_goal`): where it was,
+            how far from its goal, and whether it was held there; empty for
+            a run that arrived.
     """
 
     scenario: str
@@ -133,6 +137,7 @@ class Metrics:
     rudder_reversals_per_100s: list[float]
     time_held_s: list[float]
     holds: list[dict]
+    short_of_goal: list[dict]
 
     def to_dict(self) -> dict:
         """Plain dict with NaN written as ``None`` (valid JSON)."""
@@ -358,6 +363,45 @@ def holds(log: SimLog) -> list[dict]:
     return sorted(out, key=lambda h: (h["since_s"], h["vessel"]))
 
 
+def short_of_goal(log: SimLog, held: list[dict] | None = None) -> list[dict]:
+    """The vessels that had not arrived when the run ended, unless every vessel did.
+
+    Args:
+        log: the run.
+        held: its holds (:func:`holds`; found again if not given).
+
+    Returns:
+        One dict per such vessel, by number: ``vessel`` (1-based), ``name``,
+        ``x_m``, ``y_m`` (its last position), ``distance_m`` (to its goal),
+        ``held`` (whether the watchdog found it held at the end) and
+        ``held_since_s`` (since when, else ``None``).
+    """
+    if log.completed or log.n_steps == 0:
+        return []
+    held = holds(log) if held is None else held
+    end = float(log.time[-1])
+    out = []
+    for i in np.flatnonzero(~log.arrived[-1]):
+        at = log.positions[-1, i]
+        last = [h for h in held if h["vessel"] == i + 1 and h["until_s"] >= end - log.dt]
+        out.append({"vessel": int(i) + 1, "name": log.vessel_names[i], "x_m": float(at[0]),
+                    "y_m": float(at[1]), "distance_m": float(np.linalg.norm(at - log.goals[i])),
+                    "held": bool(last), "held_since_s": last[0]["since_s"] if last else None})
+    return out
+
+
+def short_text(entry: dict) -> str:
+    """A vessel short of its goal (:func:`short_of_goal`) in words.
+
+    "USV2 held near (120.0, 35.2) m since t = 300 s, 42.0 m short of its goal", or
+    "USV3 still under way at (80.5, -3.1) m, 120.5 m short of its goal".
+    """
+    where = f"({entry['x_m']:.1f}, {entry['y_m']:.1f}) m"
+    state = (f"held near {where} since t = {entry['held_since_s']:.0f} s" if entry["held"]
+             else f"still under way at {where}")
+    return f"{entry['name']} {state}, {entry['distance_m']:.1f} m short of its goal"
+
+
 def hold_text(hold: dict) -> str:
     """One hold (:func:`holds`) in words: "USV1 held near (120.0, 35.2) m from t = 300 s to 900 s"."""
     return (f"{hold['name']} held near ({hold['x_m']:.1f}, {hold['y_m']:.1f}) m from t = "
@@ -486,4 +530,5 @@ def compute_metrics(log: SimLog) -> Metrics:
         time_held_s=[float(sum(h["until_s"] - h["since_s"] for h in held if h["vessel"] == i + 1))
                      for i in range(log.positions.shape[1])],
         holds=held,
+        short_of_goal=short_of_goal(log, held),
     )

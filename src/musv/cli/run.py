@@ -166,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
     import musv.simulate
     from musv.cli import Stdout
     from musv.exceptions import MusvError
-    from musv.metrics import hold_text
+    from musv.metrics import hold_text, short_text
     from musv.output.run_folder import write_run_folder
     from musv.scenario import load_scenario
 
@@ -198,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
 
     def summary(m: Any) -> None:
         held.extend(m.holds)
+        short.extend(m.short_of_goal)
         state = "interrupted" if log.interrupted else ("arrived" if log.completed else "time limit")
         pair = m.min_inter_vessel_pair
         say(f"{scenario.name} ({method.upper()}): {state} after {log.time[-1]:.0f} s")
@@ -211,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
             f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
 
     held: list[dict] = []
+    short: list[dict] = []
     command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
                         "--out", shlex.quote(str(out)),
                         *(["--parquet"] if args.parquet else []),
@@ -223,15 +225,12 @@ def run(args: argparse.Namespace) -> int:
     if log.interrupted:
         return say.status(130)
     if not log.completed:
-        end = float(log.time[-1])
-        stuck = sorted({h["name"] for h in held if h["until_s"] >= end - log.dt})
-        one = len(stuck) == 1
-        why = (f": {', '.join(stuck)} {'was' if one else 'were'} held short of "
-               f"{'its goal' if one else 'their goals'} (above)") if stuck else ""
+        # Each vessel short of its goal, held (the watchdog) or still under way.
+        why = "".join(f"\n  {short_text(e)}" for e in short)
         # The status is 141 instead when stdout was cut short (musv.cli.BROKEN_PIPE).
         note = "" if say.broken else " (exit status 3)"
         print(f"musv: warning: the run reached its time limit ({sim.max_time:g} s) "
-              f"before every vessel arrived{why}{note}", file=sys.stderr)
+              f"before every vessel arrived{note}:{why}", file=sys.stderr)
         return say.status(3)
     return say.status(0)
 

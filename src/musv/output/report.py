@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from musv.log import SimLog
-from musv.metrics import Metrics, hold_text, holds
+from musv.metrics import Metrics, hold_text, short_of_goal, short_text
 from musv.output.figures import RunFigure
 from musv.scenario import Scenario
 
@@ -75,7 +75,7 @@ VESSEL_METRIC_LABELS = {
 #: Metric fields described inside another row (the time and who of a closest approach).
 _DETAIL_FIELDS = {"min_inter_vessel_time_s", "min_inter_vessel_pair", "min_obstacle_clearance_time_s",
                   "min_obstacle_clearance_vessel", "min_obstacle_clearance_obstacle",
-                  "scenario", "method", "completed", "interrupted", "holds"}
+                  "scenario", "method", "completed", "interrupted", "holds", "short_of_goal"}
 
 _CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1d232a;
@@ -184,8 +184,8 @@ def _status(log: SimLog, scenario: Scenario) -> str:
     if log.completed:
         return (f'<p class="status ok"><strong>Arrived:</strong> every vessel reached its goal; '
                 f"the run ended at t = {end:.0f} s.</p>")
-    held = [h for h in holds(log) if h["until_s"] >= end - log.dt]
-    why = (" Held at the end: " + "; ".join(_esc(hold_text(h)) for h in held) + ".") if held else ""
+    short = short_of_goal(log)
+    why = (" Short of their goals: " + "; ".join(_esc(short_text(e)) for e in short) + ".") if short else ""
     return (f'<p class="status warn"><strong>Time limit:</strong> the run stopped at '
             f"t = {end:.0f} s (max_time_s = {scenario.simulation.max_time:g} s) with {arrived} of "
             f"{n} vessels at their goals.{why}</p>")
