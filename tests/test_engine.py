@@ -90,7 +90,7 @@ def test_batched_runs_equal_runs_one_at_a_time():
     serial = run_batch(runs, parallel=False)
     for b, s in enumerate(runs):
         alone = run_batch([s])
-        for field in ("sailing_time_s", "max_planned_speed_mps", "min_inter_vessel_distance_m",
+        for field in ("sailing_time_s", "max_expected_speed_mps", "min_inter_vessel_distance_m",
                       "min_obstacle_clearance_m", "formation_rms_error_m"):
             for other in (together, serial):
                 assert abs(getattr(other, field)[b] - getattr(alone, field)[0]) <= 1e-9, field
@@ -107,7 +107,7 @@ def test_compiled_runs_reproduce_the_simulator(path, method):
     r = run_batch([s])
     assert r.sailing_time_s[0] == m.sailing_time_s
     assert r.steps[0] == m.steps
-    assert np.isclose(r.max_planned_speed_mps[0], m.max_expected_speed_mps, atol=1e-9)
+    assert np.isclose(r.max_expected_speed_mps[0], m.max_expected_speed_mps, atol=1e-9)
     # One loop: the same trajectory; the metrics are summed in the loop on one
     # side and computed from the log by musv.metrics on the other.
     assert np.isclose(r.min_inter_vessel_distance_m[0], m.min_inter_vessel_distance_m, atol=1e-9)

@@ -232,7 +232,7 @@ def _score(order, *, arrived=True, sail=100.0, iae=200.0, sep=4.0, clear=3.0, vi
         end_time_s=sail if arrived else 500.0, sailing_time_s=sail if arrived else math.nan,
         time_to_form_up_s=50.0, formation_iae_m_s=iae, min_inter_vessel_distance_m=sep,
         closest_pair=(1, 2), min_obstacle_clearance_m=clear, closest_obstacle=1,
-        speed_bound_violations=viol, max_planned_speed_mps=1.0)
+        speed_bound_violations=viol, max_expected_speed_mps=1.0)
 
 
 def test_ranking_is_safety_then_arrival_then_bound_then_score():

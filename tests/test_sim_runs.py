@@ -83,7 +83,7 @@ def test_simulate_and_the_batch_runner_agree(model, method):
             assert math.isnan(summary.sailing_time_s[r]), s.name
         assert summary.speed_bound_violations[r] == m.speed_bound_violations, s.name
         for ours, theirs in (
-                (summary.max_planned_speed_mps[r], m.max_expected_speed_mps),
+                (summary.max_expected_speed_mps[r], m.max_expected_speed_mps),
                 (summary.min_inter_vessel_distance_m[r], m.min_inter_vessel_distance_m),
                 (summary.min_inter_vessel_time_s[r], m.min_inter_vessel_time_s),
                 (summary.min_obstacle_clearance_m[r], m.min_obstacle_clearance_m),
@@ -105,7 +105,7 @@ def test_a_run_is_the_same_alone_and_in_a_batch():
     for r, s in enumerate(scenarios):
         alone = run_batch([s])
         for field in ("sailing_time_s", "min_inter_vessel_distance_m", "min_obstacle_clearance_m",
-                      "formation_rms_error_m", "max_planned_speed_mps"):
+                      "formation_rms_error_m", "max_expected_speed_mps"):
             for other in (together, serial):
                 assert np.array_equal(getattr(other, field)[r], getattr(alone, field)[0],
                                       equal_nan=True), field

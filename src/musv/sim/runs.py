@@ -56,7 +56,7 @@ class RunSummary:
         sailing_time_s: (B,) when the last vessel arrived; NaN if not by ``max_time``.
         arrival_time_s: (B, N) each vessel's first time at its goal (NaN: never).
         steps: (B,) samples taken (the last one is the arrival).
-        max_planned_speed_mps: (B,) largest planned speed of any vessel.
+        max_expected_speed_mps: (B,) largest expected (planned) speed of any vessel, as in ``metrics.json``.
         bound_exceeded: (B,) whether any plan exceeded its ``v_max`` (by
             ``musv.metrics.SPEED_TOL``); speed_bound_violations: (B,) in how
             many (sample, vessel) pairs.
@@ -71,7 +71,7 @@ class RunSummary:
     sailing_time_s: FloatArray
     arrival_time_s: FloatArray
     steps: np.ndarray
-    max_planned_speed_mps: FloatArray
+    max_expected_speed_mps: FloatArray
     bound_exceeded: np.ndarray
     speed_bound_violations: np.ndarray
     min_inter_vessel_distance_m: FloatArray
@@ -155,7 +155,7 @@ def summarise(arrival: np.ndarray, floats: np.ndarray, ints: np.ndarray, *, n_ob
     pair_time = floats[:, CLOSEST_PAIR_TIME] if n > 1 else np.full(len(samples), math.nan)
     clearance = floats[:, CLEARANCE] if n_obstacles > 0 else np.full(len(samples), math.nan)
     return RunSummary(sailing_time_s=floats[:, SAILING].copy(), arrival_time_s=arrival.copy(),
-                      steps=samples.copy(), max_planned_speed_mps=floats[:, PEAK_SPEED].copy(),
+                      steps=samples.copy(), max_expected_speed_mps=floats[:, PEAK_SPEED].copy(),
                       bound_exceeded=ints[:, EXCEEDED] != 0,
                       speed_bound_violations=ints[:, VIOLATIONS].copy(),
                       min_inter_vessel_distance_m=pair.copy(), min_inter_vessel_time_s=pair_time.copy(),

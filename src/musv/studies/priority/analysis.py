@@ -134,7 +134,7 @@ class RunScore:
         min_obstacle_clearance_m: closest approach to an obstacle's disc
             (negative inside); ``closest_obstacle`` its 1-based number.
         speed_bound_violations: samples where a planned speed exceeds ``v_max``.
-        max_planned_speed_mps: [m/s] the largest planned speed.
+        max_expected_speed_mps: [m/s] the largest expected (planned) speed, as in ``metrics.json``.
     """
 
     candidate: Candidate
@@ -148,7 +148,7 @@ class RunScore:
     min_obstacle_clearance_m: float
     closest_obstacle: int
     speed_bound_violations: int
-    max_planned_speed_mps: float
+    max_expected_speed_mps: float
 
 
 def time_to_form_up(time_s: FloatArray, errors: FloatArray, tolerance: float) -> float:
@@ -195,7 +195,7 @@ def score_run(log: SimLog, candidate: Candidate, settings: Settings) -> RunScore
         min_obstacle_clearance_m=float(m.min_obstacle_clearance_m),
         closest_obstacle=int(m.min_obstacle_clearance_obstacle),
         speed_bound_violations=int(m.speed_bound_violations),
-        max_planned_speed_mps=float(m.max_expected_speed_mps),
+        max_expected_speed_mps=float(m.max_expected_speed_mps),
     )
 
 

@@ -36,7 +36,7 @@ def fmt(value: float, digits: int) -> str:
 RANKING_COLUMNS = (
     "rank", "candidate", "fusion", "order", "safe", "arrived", "within_speed_bound",
     "sailing_time_s", "time_to_form_up_s", "formation_iae_m_s", "min_inter_vessel_distance_m",
-    "closest_pair", "min_obstacle_clearance_m", "speed_bound_violations", "max_planned_speed_mps",
+    "closest_pair", "min_obstacle_clearance_m", "speed_bound_violations", "max_expected_speed_mps",
     "score_s", "verdict",
 )
 
@@ -53,7 +53,7 @@ def ranking_rows(ranked: Sequence[RankedRun]) -> list[list[str]]:
             fmt(run.time_to_form_up_s, 1), fmt(run.formation_iae_m_s, 1),
             fmt(run.min_inter_vessel_distance_m, 3),
             "-".join(f"USV{i}" for i in run.closest_pair), fmt(run.min_obstacle_clearance_m, 3),
-            str(run.speed_bound_violations), fmt(run.max_planned_speed_mps, 3), fmt(r.score_s, 1),
+            str(run.speed_bound_violations), fmt(run.max_expected_speed_mps, 3), fmt(r.score_s, 1),
             r.verdict,
         ])
     return rows

@@ -127,7 +127,7 @@ def _metrics(summary: RunSummary, r: int) -> dict[str, Any]:
     return json_safe({
         "completed": bool(summary.arrived[r]), "interrupted": False,
         "sailing_time_s": float(summary.sailing_time_s[r]),
-        "max_expected_speed_mps": float(summary.max_planned_speed_mps[r]),
+        "max_expected_speed_mps": float(summary.max_expected_speed_mps[r]),
         "formation_rms_error_m": float(summary.formation_rms_error_m[r]),
         "final_formation_error_m": float(summary.final_formation_error_m[r]),
         "min_inter_vessel_distance_m": float(summary.min_inter_vessel_distance_m[r]),
