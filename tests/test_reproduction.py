@@ -159,6 +159,13 @@ def test_outputs_written(results):
         figures = sorted(p.name for p in out.glob(f"fig{fig:02d}-*.png"))
         assert len(figures) == 2 and sum(f.endswith("-barycentre.png") for f in figures) == 1, figures
     assert (out / "condition1-ansb" / "log.csv").stat().st_size > 0
+    # The paper's speed figures show USV 1; every vessel's speed, and rudder under the
+    # vessel model, is drawn beside them (issue 16).
+    runs = [p for p in out.iterdir() if (p / "metrics.json").is_file()]
+    assert len(runs) == 12 + 8
+    for run in runs:
+        assert (out / f"speeds-{run.name}.png").stat().st_size > 0
+        assert (out / f"rudder-{run.name}.png").is_file() == run.name.startswith("nominal-"), run.name
 
 
 @pytest.mark.parametrize("reading", READINGS)

@@ -126,6 +126,36 @@ def plot_speeds(log: SimLog, *, ax: Axes | None = None, title: str | None = None
     return fig
 
 
+def plot_rudders(log: SimLog, *, title: str | None = None) -> Figure:
+    """Every vessel's rudder command against time, one panel per vessel (a vessel model's run).
+
+    One panel each, on one time axis and one rudder scale, so that no
+    vessel's trace hides another's and a vessel swinging its rudder from
+    side to side shows as what it is.
+
+    Raises:
+        ValueError: the log has no rudder commands (a kinematic run, a live session).
+    """
+    if "rudder" not in log.command_names:
+        raise ValueError(f"the log of {log.scenario!r} has no rudder commands (model {log.model!r})")
+    rudder = np.degrees(log.command[:, :, list(log.command_names).index("rudder")])
+    n = rudder.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8.0, 0.9 + 0.85 * n), sharex=True, sharey=True,
+                             layout="constrained", squeeze=False)
+    limit = max(float(np.abs(rudder).max()), 1.0)
+    for i, ax in enumerate(axes[:, 0]):
+        ax.plot(log.time, rudder[:, i], "-", color=COLOURS[i % len(COLOURS)], lw=0.8)
+        ax.axhline(0.0, color="0.6", lw=0.5)
+        ax.set_ylim(-1.1 * limit, 1.1 * limit)
+        ax.set_ylabel(f"{log.vessel_names[i]}\n[deg]", fontsize=8)
+        ax.grid(True, lw=0.3)
+    _time_limits(axes[-1, 0], log)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title or f"{log.scenario}: rudder commands ({log.method.upper()}; + to starboard)",
+                 fontsize=10)
+    return fig
+
+
 def plot_formation_error(log: SimLog, *, ax: Axes | None = None,
                          title: str | None = None) -> Figure:
     """Each vessel's distance to its desired formation point against time, and the fleet mean.

@@ -29,6 +29,7 @@ import numpy as np
 
 from musv.log import SimLog
 from musv.metrics import Metrics, json_safe
+from musv.output.figures import plot_rudders, plot_speeds
 from musv.output.plots import SNAPSHOT_EVERY, plot_paths, plot_separation, plot_speed, save
 from musv.output.run_folder import write_run_folder
 from musv.scenario import Scenario, load_scenario
@@ -325,8 +326,15 @@ def run_experiment(exp: Experiment, out: Path) -> tuple[dict, Metrics]:
     save(plot_paths(log, formation_every=every, view="paper",
                     title=f"Paths, {name}; {snapshots} (cf. paper Fig. {path_fig})"),
          str(out / f"fig{path_fig:02d}-paths-{exp.label}.png"))
-    save(plot_speed(log, title=f"Speed of USV 1, {name} (cf. paper Fig. {speed_fig})"),
+    # The paper's speed figures show USV 1 only; every vessel's speed (and, under
+    # the vessel model, rudder) is drawn beside them.
+    save(plot_speed(log, title=f"Speed of USV 1 as in the paper's Fig. {speed_fig}, {name} "
+                               f"(every USV: speeds-{exp.label}.png)"),
          str(out / f"fig{speed_fig:02d}-speed-usv1-{exp.label}.png"))
+    save(plot_speeds(log, title=f"Speed of every USV, {name}"), str(out / f"speeds-{exp.label}.png"))
+    if "rudder" in log.command_names:
+        save(plot_rudders(log, title=f"Rudder of every USV, {name} (+ to starboard)"),
+             str(out / f"rudder-{exp.label}.png"))
     return row, m
 
 
