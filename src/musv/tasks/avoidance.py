@@ -55,17 +55,19 @@ Activation (``activation``):
     is caught again: on/off along the safe circle, every activation at
     ``v_max`` under ANSB, however shallow the entry.
 ``"set-based"`` (after Moe, Antonelli, Teel, Pettersen and Schrimpf, 2016)
-    the task is the set ``D_a >= d``. An instance starts to act inside the
-    safe distance only if the *free plan* (what every level but the
-    avoidance asks for, :mod:`musv.nsb.stack`, from the last step, carried in
-    the memory) points into the obstacle (``J_a . v_free < 0``), and it lets
-    go once that plan points out of it (``J_a . v_free >= 0``) or the vessel
-    is past ``d`` plus ``release_margin_m``. While it acts, its error is
-    ``max(d - D_a, 0)``: outside ``d`` it holds the distance (the vessel
-    slides along the safe circle) rather than pulling the vessel in. Under
-    ANSB the gain is :class:`~musv.tasks.gains.DepthGain`, a push of
-    ``v_max min((d - D_a) / h, 1)`` (``h = push_depth_m``), continuous in
-    ``D_a``, in place of eq. 13's onset gain.
+    the task is the set ``D_a >= d``. With ``r`` the *free plan* (what
+    every level but the avoidance asks for, :mod:`musv.nsb.stack`, from the
+    last step, carried in the memory) less the velocity of what is avoided,
+    an instance starts to act inside the safe distance only if ``r`` leads
+    into it (``J_a r < 0``), and it lets go once ``r`` leads out of it
+    (``J_a r >= 0``) or the vessel is past ``d`` plus ``release_margin_m``.
+    While it acts, its error is ``max(d - D_a, 0)``: outside ``d`` it holds
+    the distance (the vessel slides along the safe circle) rather than
+    pulling the vessel in. Under ANSB the gain is
+    :class:`~musv.tasks.gains.DepthGain`, a push of ``v_max min((d - D_a) / h, 1)``
+    (``h = push_depth_m``), continuous in ``D_a``, in place of eq. 13's
+    onset gain. It goes round on a side chosen at onset and kept in its
+    memory slot in place of the onset error (:func:`circulation`).
 """
 
 from __future__ import annotations
@@ -313,7 +315,7 @@ def avoidance_level(data, dense, slot, block):
     The obstacles in scenario order first, then the other vessels within the
     safe distance by ascending number; each acting instance is a level of the
     vessel's stack of its own (:func:`musv.nsb.stack.stack_constraint`), and keeps
-    its onset error ``d - D_a0`` (eq. 13) in the vessel's memory slots from
+    its onset error ``d - D_a0`` (eq. 13; set-based: its side) in the vessel's memory slots from
     ``slot`` on (obstacle ``q`` as ``q``, vessel ``j`` as ``M + j``, whatever
     the behaviour's place in the stack). The two kinds of instance are written
     out, not one inlined helper: with the helper the N = 10 000 step measured
