@@ -270,7 +270,12 @@ def write_table3(out: Path, rows: list[dict]) -> str:
             "fleet's barycentre and shape). Max expected speed is the largest planned speed of any "
             "vessel; sailing time is when the last vessel reached its goal; the formation's RMS error "
             "is over the transit (from formed, or 120 s at the latest, to 50 m from the target).\n\n"
-            + _markdown(header, lines))
+            + _markdown(header, lines)
+            + "\nWhy a cell differs from the paper's: docs/paper-reproduction.md, \"Which reading fits "
+            "which column\" (the NSB peak speeds: the per-vessel reading keeps only the formation's "
+            "across-course part), \"Which vessel's speed\" (any vessel's, not USV 1's), \"Arrival and "
+            "sailing time\", \"r_c = 70 m\" and \"r_f = 10 m\" (values the paper does not give), "
+            "\"Condition 3's obstacle\".\n")
     (out / "table3.md").write_text(text, encoding="utf-8")
     return text
 
