@@ -164,7 +164,9 @@ def order_memory(memory: GuidanceMemory, reference: Sequence[str],
     The memory holds the avoidance onset errors (eq. 13's ``d - D_a0``), keyed
     by obstacle and by vessel, the last heading command and the mission leg;
     none depends on where avoidance sits in the stack, so it carries over
-    whole. ``reference`` and ``order`` must name the same behaviours.
+    whole. (A set-based avoidance also keeps the free plan, which the order
+    of the other levels shapes: it carries over as the reference run's, one
+    step's approximation.) ``reference`` and ``order`` must name the same behaviours.
     """
     if sorted(reference) != sorted(order):
         raise ValueError(f"orders {tuple(reference)} and {tuple(order)} name different behaviours")
