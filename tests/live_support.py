@@ -67,9 +67,18 @@ class LoopResult:
     commands: list[list]  # per tick, the commands sent
 
 
+def old_velocity_yaw_message(cmd, target_system: int, t: float):  # noqa: ANN001, ANN201
+    """What ``musv live`` sent before: velocity along the heading *and* the yaw (mask 0x09C7)."""
+    vn, ve = cmd.velocity_ned
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        int(t * 1000), target_system, 1, rover.MAV_FRAME_LOCAL_NED, rover.TYPE_MASK_VELOCITY_YAW,
+        0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
+
+
 def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
                 link_up: Callable[[int, float], bool] = lambda i, t: True,
-                on_tick: Callable[[Bridge, float], None] | None = None) -> LoopResult:
+                on_tick: Callable[[Bridge, float], None] | None = None,
+                message: Callable | None = None) -> LoopResult:
     """The bridge and one VesselSim per vessel, exchanging messages on one simulated clock.
 
     Args:
@@ -78,6 +87,8 @@ def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
         t_end: stop after this much simulated time [s] unless every vessel arrived first.
         link_up: ``link_up(i, t)`` whether vessel ``i``'s link carries anything at ``t``.
         on_tick: called after each guidance step.
+        message: ``message(command, target_system, t)`` builds what is sent (default:
+            the bridge's own :func:`~musv.bridges.mavlink.live.command_message`).
     """
     rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
                            attitude_hz=4.0, vfr_hud_hz=0.0)
@@ -122,7 +133,11 @@ def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
             sent.append(commands)
             for cmd in commands:
                 if link_up(cmd.vessel, t):
-                    msg = command_message(mavlink, cmd, config.command, cmd.vessel + 1, 1, int(t * 1000))
+                    if message is None:
+                        msg = command_message(mavlink, cmd, config.command, cmd.vessel + 1, 1,
+                                              int(t * 1000))
+                    else:
+                        msg = message(cmd, cmd.vessel + 1, t)
                     sims[cmd.vessel].handle(wire(msg, gcs_side, sim_receivers[cmd.vessel]), t)
             if on_tick is not None:
                 on_tick(bridge, t)

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 os.environ.setdefault("MAVLINK20", "1")
 pytest.importorskip("pymavlink")
 
-from live_support import closed_loop, short_scenario  # noqa: E402
+from live_support import closed_loop, old_velocity_yaw_message, short_scenario, with_target  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from musv.bridges.mavlink import rover  # noqa: E402
@@ -45,6 +45,7 @@ from musv.bridges.mavlink.live import (  # noqa: E402
     view_scenario,
     wrap_yaw,
 )
+from musv.bridges.mavlink.vessel_sim import VesselSim, VesselSimConfig  # noqa: E402
 from musv.cli import main  # noqa: E402
 from musv.dynamics import NomotoParams, speed_map  # noqa: E402
 from musv.exceptions import ScenarioError  # noqa: E402
@@ -86,15 +87,54 @@ def test_clamping_keeps_what_is_within_and_cuts_what_is_not() -> None:
 
 
 def test_velocity_command_message_is_what_rover_takes_in_guided() -> None:
-    cmd = clamp_command(0, math.radians(30), 0.8, 1.0, fallback_heading=0.0)
+    cmd = clamp_command(0, math.radians(150), 0.8, 1.0, fallback_heading=0.0)
     msg = command_message(mavlink, cmd, "velocity", 3, 1, 1234)
     assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     assert (msg.target_system, msg.target_component) == (3, 1)
     assert msg.coordinate_frame == rover.MAV_FRAME_LOCAL_NED
-    assert msg.type_mask == rover.TYPE_MASK_VELOCITY_YAW == 0x09C7
+    # Velocity only: no yaw, so Rover's speed_dir stays +1 whatever the sign of vx.
+    assert msg.type_mask == rover.TYPE_MASK_VELOCITY == 0x0DC7
     assert math.hypot(msg.vx, msg.vy) == pytest.approx(0.8)
-    assert math.atan2(msg.vy, msg.vx) == pytest.approx(math.radians(30))
-    assert msg.yaw == pytest.approx(math.radians(30))
+    assert math.atan2(msg.vy, msg.vx) == pytest.approx(math.radians(150))
+    # A stop has no direction: zero velocity with the yaw, and vx = 0 is not negative.
+    stop = command_message(mavlink, stop_command(0, math.radians(-170)), "velocity", 3, 1, 1234)
+    assert stop.type_mask == rover.TYPE_MASK_VELOCITY_YAW == 0x09C7
+    assert (stop.vx, stop.vy) == (0.0, 0.0) and stop.yaw == pytest.approx(math.radians(-170))
+
+
+def _as_rover_takes_it(msg, heading: float) -> tuple[float, float]:  # noqa: ANN001
+    """(heading applied [rad], speed applied [m/s], negative astern) by a VesselSim headed ``heading``."""
+    sim = VesselSim(VesselSimConfig(start_heading=heading, initial_mode=rover.RoverMode.GUIDED))
+    sim.handle(mavlink.MAVLink_command_long_message(1, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                    1, 0, 0, 0, 0, 0, 0), 0.0)
+    sender = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    sim.handle(mavlink.MAVLink(None).parse_char(bytearray(msg.pack(sender))), 0.0)
+    rec = sim.commands[-1]
+    assert rec.accepted, rec.reason
+    return rec.heading_applied, rec.speed_applied
+
+
+@pytest.mark.parametrize("kind", ["velocity", "attitude"])
+def test_every_planned_heading_is_sailed_ahead(kind: str) -> None:
+    """Each command form, read by Rover's rules (musv vessel-sim's), over every heading:
+    the heading applied is the one planned and the speed is ahead (>= 0)."""
+    for heading in np.radians(np.arange(-180.0, 180.0, 7.5)):
+        cmd = clamp_command(0, heading, 0.8, 1.0, fallback_heading=0.0, thrust_of=lambda s: s)
+        applied, speed = _as_rover_takes_it(command_message(mavlink, cmd, kind, 1, 1, 0), heading)
+        assert abs(math.remainder(applied - cmd.heading, 2 * math.pi)) < 1e-6
+        assert speed > 0.0, (math.degrees(heading), speed)
+
+
+def test_the_old_velocity_and_yaw_form_is_astern_beyond_90_degrees_from_north() -> None:
+    """Velocity along the heading with the yaw (0x09C7), as musv live sent it: Rover's
+    speed_dir = -1 exactly when cos(heading) < 0."""
+    for heading in np.radians(np.arange(-180.0, 180.0, 7.5)):
+        vn, ve = 0.8 * math.cos(heading), 0.8 * math.sin(heading)
+        msg = mavlink.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, rover.MAV_FRAME_LOCAL_NED, rover.TYPE_MASK_VELOCITY_YAW, 0, 0, 0, vn, ve, 0,
+            0, 0, 0, heading, 0)
+        _, speed = _as_rover_takes_it(msg, heading)
+        assert (speed < 0.0) == (math.cos(heading) < -1e-9), (math.degrees(heading), speed)
 
 
 def test_attitude_command_message_carries_the_heading_in_its_quaternion() -> None:
@@ -262,6 +302,43 @@ def test_closed_loop_matches_the_offline_simulation(tmp_path: Path) -> None:
     again = SimLog.load(tmp_path / "session")
     assert again.model == "live" and again.n_steps == log.n_steps
     assert compute_metrics(again).sailing_time_s == live.sailing_time_s
+
+
+def _southward(tmp_path: Path):  # noqa: ANN202
+    """The short nominal case with the target 200 m south of the fleet: headings near 180 deg."""
+    s = short_scenario(tmp_path)
+    centre = s.initial_positions().mean(axis=0)
+    return with_target(s, (float(centre[0]) - 200.0, float(centre[1])))
+
+
+def test_a_southward_mission_is_sailed_ahead(tmp_path: Path) -> None:
+    """Every boat sails forward all the way south: no control cycle of any simulator astern."""
+    s = _southward(tmp_path)
+    result = closed_loop(s, s.live, t_end=600.0)  # arrives at about 420 s
+    assert result.bridge.done
+    # The case at stake: most of the way, the planned heading is more than 90 deg from north
+    # (vx < 0), where the old form went astern.
+    moving = [c for tick in result.commands for c in tick if c.speed > 0.1]
+    assert np.mean([math.cos(c.heading) < 0.0 for c in moving]) > 0.8
+    for sim, v in zip(result.sims, s.vessels, strict=True):
+        speeds = np.array([a.speed for a in sim.actuators])
+        assert speeds.min() >= 0.0, speeds.min()  # never astern
+        assert sim.position[0] < v.position[0] - 150.0  # and it did sail south
+
+
+def test_the_old_velocity_and_yaw_form_sails_a_southward_mission_astern(tmp_path: Path) -> None:
+    """The same mission with the old 0x09C7 form: Rover's vx < 0 rule sends every boat astern,
+    its bow south, and it makes way north, away from its goal."""
+    s = _southward(tmp_path)
+    result = closed_loop(s, s.live, t_end=60.0, message=old_velocity_yaw_message)
+    goals = result.bridge._plan.goals  # noqa: SLF001 - the slots being sailed to
+    for i, sim in enumerate(result.sims):
+        late = [a for a in sim.actuators if a.t >= 20.0]
+        astern = np.mean([a.speed < 0.0 for a in late])
+        assert astern > 0.9, (sim.config.sysid, astern)
+        assert min(a.speed for a in late) < -0.5
+        start = np.array([s.vessels[i].position])
+        assert np.linalg.norm(np.array(sim.position) - goals[i]) > np.linalg.norm(start - goals[i]) + 10.0
 
 
 def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path) -> None:

@@ -45,11 +45,19 @@ def set_mode(mode: int):  # noqa: ANN201
 
 
 def velocity(vn: float, ve: float, yaw: float | None = None, *, frame: int = rover.MAV_FRAME_LOCAL_NED,
-             mask: int | None = None):  # noqa: ANN201
+             mask: int | None = None, yaw_rate: float = 0.0):  # noqa: ANN201
     if mask is None:
         mask = rover.TYPE_MASK_VELOCITY if yaw is None else rover.TYPE_MASK_VELOCITY_YAW
     return _from_gcs(mavlink.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, frame, mask, 0, 0, 0, vn, ve, 0, 0, 0, 0, 0.0 if yaw is None else yaw, 0))
+        0, 1, 1, frame, mask, 0, 0, 0, vn, ve, 0, 0, 0, 0, 0.0 if yaw is None else yaw, yaw_rate))
+
+
+#: Velocity and yaw rate (position, acceleration and yaw ignored).
+MASK_VELOCITY_RATE = (rover.POSITION_TARGET_TYPEMASK_POS_IGNORE | rover.POSITION_TARGET_TYPEMASK_ACC_IGNORE
+                      | rover.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
+#: Yaw only (position, velocity, acceleration and yaw rate ignored).
+MASK_YAW = (rover.POSITION_TARGET_TYPEMASK_POS_IGNORE | rover.POSITION_TARGET_TYPEMASK_VEL_IGNORE
+            | rover.POSITION_TARGET_TYPEMASK_ACC_IGNORE | rover.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
 
 
 def attitude(yaw: float, thrust: float, mask: int = rover.TYPE_MASK_ATTITUDE_THRUST):  # noqa: ANN201
@@ -219,10 +227,130 @@ def test_attitude_target_heading_from_quaternion_thrust_over_voltage_range() -> 
     half = p.voltage_min + 0.5 * (p.voltage_max - p.voltage_min)
     assert sim.commands[-1].speed_applied == pytest.approx(p.k1 * half**2 + p.k2 * half + p.k3)
     sim.handle(attitude(0.0, -1.0), 0.2)
-    assert sim.commands[-1].speed_applied == pytest.approx(float(p.k3))  # no reverse: 0 V
+    # Rover: thrust x cruise speed, so negative thrust is astern at full speed.
+    assert sim.commands[-1].speed_applied == pytest.approx(-float(p.max_speed))
     sim.handle(attitude(0.0, 0.5, mask=rover.TYPE_MASK_ATTITUDE_THRUST
                         | rover.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE), 0.3)
     assert not sim.commands[-1].accepted
+
+
+def _displacement(sim: VesselSim, msg, t0: float, t1: float) -> np.ndarray:  # noqa: ANN001
+    """Sail ``msg`` to ``t0``, then the (north, east) the vessel makes good from ``t0`` to ``t1``."""
+    sail(sim, msg, until=t0)
+    start = np.array(sim.position)
+    sail(sim, msg, until=t1)
+    return np.array(sim.position) - start
+
+
+HEADINGS_DEG = [0.0, 45.0, 89.0, 91.0, 135.0, 180.0, -135.0, -91.0, -45.0]
+
+
+@pytest.mark.parametrize("heading_deg", HEADINGS_DEG)
+def test_velocity_with_yaw_goes_astern_whenever_vx_is_negative_as_rover_reads_it(heading_deg: float) -> None:
+    """The bridge's old form (vx, vy along the heading, yaw = heading): Rover's speed_dir = -1
+    for vx < 0, so the bow holds the heading and the boat goes the other way."""
+    h, v = math.radians(heading_deg), 0.6
+    sim = guided_sim(start_heading=h)
+    moved = _displacement(sim, velocity(v * math.cos(h), v * math.sin(h), yaw=h), 10.0, 30.0)
+    sense = -1.0 if math.cos(h) < 0.0 else 1.0  # Rover: vx < 0 with a yaw is astern
+    assert sim.commands[-1].speed_applied == pytest.approx(sense * v, abs=1e-6)
+    assert abs(math.remainder(sim.heading - h, 2 * math.pi)) < 1e-3  # the bow on the yaw
+    assert sim.speed == pytest.approx(sense * v, abs=0.01)
+    # 20 s at v along the bow, or against it: 12 m, to the autopilot's 1 % of speed.
+    assert moved == pytest.approx(sense * v * 20.0 * np.array([math.cos(h), math.sin(h)]), abs=0.15)
+    assert all((a.speed < 0.0) == (sense < 0.0) for a in list(sim.actuators)[-100:])
+
+
+@pytest.mark.parametrize("heading_deg", HEADINGS_DEG)
+def test_velocity_only_always_goes_ahead_along_the_velocity(heading_deg: float) -> None:
+    h, v = math.radians(heading_deg), 0.6
+    sim = guided_sim(start_heading=h)
+    moved = _displacement(sim, velocity(v * math.cos(h), v * math.sin(h)), 10.0, 30.0)
+    assert sim.commands[-1].speed_applied == pytest.approx(v, abs=1e-6)
+    assert sim.commands[-1].heading_applied == pytest.approx(math.remainder(h, 2 * math.pi), abs=1e-6)
+    assert min(a.speed for a in sim.actuators) >= 0.0
+    assert moved == pytest.approx(v * 20.0 * np.array([math.cos(h), math.sin(h)]), abs=0.15)
+
+
+def test_body_frames_add_the_current_heading_and_negative_vx_with_yaw_is_astern() -> None:
+    h0 = math.radians(30.0)
+    for frame in (rover.MAV_FRAME_BODY_NED, rover.MAV_FRAME_BODY_OFFSET_NED):
+        sim = guided_sim(start_heading=h0)
+        sim.handle(velocity(0.5, 0.0, yaw=0.2, frame=frame), 0.0)
+        rec = sim.commands[-1]
+        assert rec.heading_applied == pytest.approx(h0 + 0.2) and rec.speed_applied == pytest.approx(0.5)
+        sim.handle(velocity(-0.5, 0.0, yaw=0.0, frame=frame), 0.1)  # vx < 0 with a yaw: astern
+        rec = sim.commands[-1]
+        assert rec.heading_applied == pytest.approx(h0) and rec.speed_applied == pytest.approx(-0.5)
+        sim.handle(velocity(-0.5, 0.0, frame=frame), 0.2)  # velocity only: turn round, ahead
+        rec = sim.commands[-1]
+        assert rec.heading_applied == pytest.approx(math.remainder(h0 + math.pi, 2 * math.pi))
+        assert rec.speed_applied == pytest.approx(0.5)
+
+
+def test_velocity_and_yaw_rate_turn_at_the_rate_and_negative_vx_is_astern() -> None:
+    rate, v = 0.05, 0.5
+    sim = guided_sim()
+    sail(sim, velocity(v, 0.0, mask=MASK_VELOCITY_RATE, yaw_rate=rate), until=60.0)
+    refs = [a.heading_ref for a in sim.actuators]
+    steps = np.remainder(np.diff(refs) + math.pi, 2 * math.pi) - math.pi
+    assert steps == pytest.approx(rate * sim.config.dt)  # the reference turns at the rate
+    late = [a for a in sim.actuators if a.t >= 40.0]
+    turned = np.unwrap([a.heading for a in late])
+    assert (turned[-1] - turned[0]) / (late[-1].t - late[0].t) == pytest.approx(rate, rel=0.02)
+    assert sim.speed == pytest.approx(v, abs=0.01)
+    sim.handle(velocity(-v, 0.0, mask=MASK_VELOCITY_RATE, yaw_rate=rate), sim.t)
+    assert sim.commands[-1].speed_applied == pytest.approx(-v)
+
+
+def test_yaw_only_zero_velocity_and_ambiguous_masks_follow_rover() -> None:
+    sim = guided_sim(start_heading=1.0)
+    sim.handle(velocity(0.7, 0.0, yaw=-2.0, mask=MASK_YAW), 0.0)
+    rec = sim.commands[-1]
+    assert (rec.heading_applied, rec.speed_applied) == (pytest.approx(-2.0), 0.0)
+    # Rover steers to atan2(vy, vx) even for a zero velocity: north.
+    sim.handle(velocity(0.0, 0.0), 0.1)
+    assert sim.commands[-1].heading_applied == 0.0 and sim.commands[-1].speed_applied == 0.0
+    # A zero velocity with a yaw is not astern (vx = 0 is not negative).
+    sim.handle(velocity(0.0, 0.0, yaw=2.5), 0.2)
+    assert sim.commands[-1].heading_applied == pytest.approx(2.5) and sim.commands[-1].speed_applied == 0.0
+    # Velocity with both yaw and yaw rate: no branch of Rover's takes it.
+    sim.handle(velocity(0.5, 0.0, yaw=0.0, mask=rover.POSITION_TARGET_TYPEMASK_POS_IGNORE
+                        | rover.POSITION_TARGET_TYPEMASK_ACC_IGNORE), 0.3)
+    assert not sim.commands[-1].accepted and "both" in sim.commands[-1].reason
+
+
+def test_a_target_whose_acceleration_is_not_ignored_is_refused_as_rover_does() -> None:
+    sim = guided_sim()
+    acc = rover.POSITION_TARGET_TYPEMASK_ACC_IGNORE
+    sim.handle(velocity(0.5, 0.0, yaw=0.0, mask=rover.TYPE_MASK_VELOCITY_YAW & ~acc), 0.0)
+    assert not sim.commands[-1].accepted and "ACC_IGNORE" in sim.commands[-1].reason
+    # Rover's test is "any x/y bit set" (Rover/defines.h): one of them is enough to ignore it,
+    # and the z bit does not count.
+    for cleared in (0b001000000, 0b100000000):
+        sim.handle(velocity(0.5, 0.0, yaw=0.0, mask=rover.TYPE_MASK_VELOCITY_YAW & ~cleared), 0.1)
+        assert sim.commands[-1].accepted, sim.commands[-1].reason
+    sim.handle(velocity(0.5, 0.0, yaw=0.0, mask=rover.TYPE_MASK_VELOCITY_YAW & ~0b111), 0.2)
+    assert not sim.commands[-1].accepted and "position" in sim.commands[-1].reason
+
+
+def test_attitude_target_with_body_yaw_rate_turns_at_the_rate() -> None:
+    sim = guided_sim()
+    msg = attitude(1.0, 0.5, mask=0b011)  # roll and pitch rates ignored, yaw rate used
+    msg.body_yaw_rate = -0.04
+    sim.handle(msg, 0.0)
+    rec = sim.commands[-1]
+    assert rec.accepted and rec.turn_rate_requested == pytest.approx(-0.04)
+    assert rec.heading_applied == pytest.approx(0.0)  # the quaternion is not read; the turn starts here
+
+
+def test_request_message_answers_and_sends_it_as_ardupilot_does() -> None:
+    sim = guided_sim()
+    ack, hb = sim.handle(command(rover.MAV_CMD_REQUEST_MESSAGE, rover.MSG_ID_HEARTBEAT), 0.0)
+    assert (ack.command, ack.result) == (rover.MAV_CMD_REQUEST_MESSAGE, rover.MAV_RESULT_ACCEPTED)
+    assert hb.get_type() == "HEARTBEAT" and hb.custom_mode == RoverMode.GUIDED
+    (ack,) = sim.handle(command(rover.MAV_CMD_REQUEST_MESSAGE, 9999), 0.0)
+    assert ack.result == rover.MAV_RESULT_FAILED
 
 
 def test_every_command_is_clamped_to_the_vessels_limits() -> None:
@@ -242,12 +370,12 @@ def test_every_command_is_clamped_to_the_vessels_limits() -> None:
     assert len(accepted) == 200
     assert max(r.speed_requested or 0.0 for r in accepted) > p.max_speed  # some asked for too much
     for r in accepted:
-        assert 0.0 <= r.speed_applied <= p.max_speed
+        assert -p.max_speed <= r.speed_applied <= p.max_speed  # negative: astern, as Rover reads it
         assert -math.pi < r.heading_applied <= math.pi
     for a in sim.actuators:
         assert abs(a.rudder) <= p.rudder_limit + 1e-12
         assert p.voltage_min <= a.voltage <= p.voltage_max
-        assert a.speed <= p.max_speed + 1e-12
+        assert abs(a.speed) <= p.max_speed + 1e-12
 
 
 @pytest.mark.parametrize("timeout", [1.5, 3.0])

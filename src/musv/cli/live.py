@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Run a scenario's NSB/ANSB guidance on live vessels over MAVLink (ArduPilot Rover boats, or "
         "musv vessel-sim for a dry run): read each vessel's position, heading and speed, plan at "
-        "--rate, send each one its velocity and yaw (or heading and thrust) in GUIDED mode, avoid "
+        "--rate, send each one its velocity (or heading and thrust) in GUIDED mode, avoid "
         "vessels whose telemetry goes stale, stop every vessel on exit, and log the session as "
         "musv run logs a simulation. Nothing is armed or switched to GUIDED without --arm / "
         "--guided. See docs/live.md.")
@@ -44,8 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="geodetic origin of the scenario frame, x north, y east [deg, deg, m]")
     cmd = parser.add_argument_group("commands")
     cmd.add_argument("--command", choices=("velocity", "attitude"),
-                     help="SET_POSITION_TARGET_LOCAL_NED velocity and yaw, or SET_ATTITUDE_TARGET "
-                          "heading and thrust (default: [live] command, else velocity)")
+                     help="SET_POSITION_TARGET_LOCAL_NED velocity only (a stop: zero velocity and "
+                          "yaw), or SET_ATTITUDE_TARGET heading and thrust; both are sailed ahead by "
+                          "Rover on every heading (default: [live] command, else velocity)")
     cmd.add_argument("--thrust-map", choices=("rover", "nomoto"),
                      help="attitude commands: thrust = speed / cruise speed (ArduPilot Rover), or "
                           "the voltage share of the speed (musv vessel-sim) (default rover)")

@@ -39,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Simulate one Dolphin-I vessel (eq. 6 under the PID autopilot of eq. 18) behind a MAVLink "
         "endpoint that behaves as ArduPilot Rover: a surface boat that arms, changes mode and, in "
-        "GUIDED, follows SET_POSITION_TARGET_LOCAL_NED velocity/yaw and SET_ATTITUDE_TARGET "
-        "heading/thrust targets, stopping when none arrives for the guided timeout. Runs until "
+        "GUIDED, follows SET_POSITION_TARGET_LOCAL_NED velocity/yaw/turn-rate and SET_ATTITUDE_TARGET "
+        "heading/thrust targets by Rover's rules (astern when vx < 0 comes with a yaw), stopping "
+        "when none arrives for the guided timeout. Runs until "
         "Ctrl-C or SIGTERM. All times are simulated seconds (docs/live.md).")
     link = parser.add_argument_group("link")
     link.add_argument("--connection", default=DEFAULT_CONNECTION, metavar="URL",

@@ -198,14 +198,20 @@ def stop_command(vessel: int, heading: float) -> Command:
 
 def command_message(dialect: Any, cmd: Command, kind: str, target_system: int, target_component: int,
                     time_boot_ms: int) -> Any:
-    """``cmd`` as the MAVLink message ArduPilot Rover takes in GUIDED mode.
+    """``cmd`` as the MAVLink message ArduPilot Rover takes in GUIDED mode, sailed ahead.
 
     ``"velocity"``: SET_POSITION_TARGET_LOCAL_NED in ``MAV_FRAME_LOCAL_NED``,
-    velocity ``speed`` along ``heading`` and yaw ``heading``, position,
-    acceleration and yaw rate ignored (type mask ``0x09C7``). ``"attitude"``:
-    SET_ATTITUDE_TARGET, a level attitude headed ``heading`` and ``thrust``,
-    body rates ignored (type mask ``0x07``). No turn rate is sent: Rover's
-    own ``ATC_STR_RAT_MAX`` limits it.
+    velocity ``speed`` along ``heading`` with everything else ignored (type
+    mask ``0x0DC7``): Rover's ``handle_set_position_target_local_ned`` steers
+    to ``atan2(vy, vx)`` at ``|(vx, vy)|`` and, with no yaw, never astern. A
+    zero speed (a stop) has no direction, so it goes as velocity (0, 0) and
+    yaw ``heading`` (``0x09C7``): heading held at zero speed, and not astern
+    because vx = 0 is not negative. Velocity *with* a yaw is never sent to
+    move: Rover sails it astern whenever vx < 0, i.e. on every heading more
+    than 90 degrees from north (``docs/live.md``). ``"attitude"``:
+    SET_ATTITUDE_TARGET, a level attitude headed ``heading`` and ``thrust``
+    (>= 0: ahead), body rates ignored (type mask ``0x07``). No turn rate is
+    sent: Rover's own ``ATC_STR_RAT_MAX`` limits it.
 
     Args:
         dialect: pymavlink's dialect module (``mavutil.mavlink``); passed in so
@@ -222,9 +228,20 @@ def command_message(dialect: Any, cmd: Command, kind: str, target_system: int, t
             boot, target_system, target_component, rover.TYPE_MASK_ATTITUDE_THRUST,
             list(quaternion_from_yaw(cmd.heading)), 0.0, 0.0, 0.0, cmd.thrust)
     vn, ve = cmd.velocity_ned
+    if _float32(vn) == 0.0 and _float32(ve) == 0.0:
+        # No direction survives the wire (float32): Rover would steer to atan2(0, 0),
+        # north. Hold the heading by its yaw instead, at zero speed.
+        return dialect.MAVLink_set_position_target_local_ned_message(
+            boot, target_system, target_component, rover.MAV_FRAME_LOCAL_NED,
+            rover.TYPE_MASK_VELOCITY_YAW, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
     return dialect.MAVLink_set_position_target_local_ned_message(
-        boot, target_system, target_component, rover.MAV_FRAME_LOCAL_NED, rover.TYPE_MASK_VELOCITY_YAW,
-        0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
+        boot, target_system, target_component, rover.MAV_FRAME_LOCAL_NED, rover.TYPE_MASK_VELOCITY,
+        0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def _float32(value: float) -> float:
+    """``value`` as a float32 field of a MAVLink message carries it."""
+    return float(np.float32(value))
 
 
 def thrust_function(config: LiveSpec, scenario: Scenario, i: int):

@@ -49,6 +49,7 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
@@ -68,11 +69,20 @@ POSITION_TARGET_TYPEMASK_VEL_IGNORE = 0b000000111000
 POSITION_TARGET_TYPEMASK_ACC_IGNORE = 0b000111000000
 POSITION_TARGET_TYPEMASK_YAW_IGNORE = 0b010000000000
 POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE = 0b100000000000
+#: The bits Rover tests for "ignored" (``Rover/defines.h``, ``MAVLINK_SET_POS_TYPE_MASK_*``):
+#: x and y only, and a vector counts as ignored when *any* of its bits is set.
+ROVER_POS_IGNORE_BITS = 0b000000000011
+ROVER_VEL_IGNORE_BITS = 0b000000011000
+ROVER_ACC_IGNORE_BITS = 0b000011000000
 #: The type mask of a velocity + yaw target (position, acceleration and yaw rate ignored).
+#: Rover sails it astern whenever vx < 0 (``docs/live.md``); the bridge sends it only with
+#: a zero velocity (a stop), never to move.
 TYPE_MASK_VELOCITY_YAW = (POSITION_TARGET_TYPEMASK_POS_IGNORE | POSITION_TARGET_TYPEMASK_ACC_IGNORE
                           | POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
-#: The type mask of a velocity-only target (heading along the velocity).
+#: The type mask of a velocity-only target (heading along the velocity): always ahead.
 TYPE_MASK_VELOCITY = TYPE_MASK_VELOCITY_YAW | POSITION_TARGET_TYPEMASK_YAW_IGNORE
+#: ``is_negative`` of ArduPilot's ``AP_Math``: a value counts as negative at or below -FLT_EPSILON.
+FLT_EPSILON = 1.1920929e-07
 
 # SET_ATTITUDE_TARGET
 ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE = 4

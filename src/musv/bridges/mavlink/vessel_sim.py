@@ -15,22 +15,35 @@ Two layers:
 The vessel is the engine's: :class:`~musv.dynamics.NomotoModel` (eq. 6)
 integrated with :func:`~musv.dynamics.rk4_step` at ``dt`` (0.1 s, the paper's
 cycle) under the PID autopilot of :mod:`musv.control` (eq. 18). ArduPilot's
-guided targets become the autopilot's heading and speed references:
+guided targets become the autopilot's heading and speed references by Rover's
+own rules (``Rover/GCS_MAVLink_Rover.cpp``; ``docs/live.md`` cites them):
 
-* ``SET_POSITION_TARGET_LOCAL_NED`` with velocity (and optionally yaw): speed
-  ``|(vx, vy)|``, heading the yaw when given, else the velocity's direction
-  (body frames are turned by the current heading), as ArduPilot Rover does;
-* ``SET_ATTITUDE_TARGET`` with attitude and thrust: heading the yaw of the
-  quaternion; thrust in [0, 1] spans the voltage range linearly, and the
-  speed reference is the speed of that voltage (the propeller does not
-  reverse, so negative thrust is 0). ArduPilot Rover instead scales its
-  cruise speed by the thrust; over the voltage range both give 0 at 0 and
-  the top speed at 1.
+* ``SET_POSITION_TARGET_LOCAL_NED`` (``handle_set_position_target_local_ned``):
+  a vector counts as ignored when any of its x/y bits is set
+  (``Rover/defines.h``); velocity gives the speed ``|(vx, vy)|`` and the
+  heading ``atan2(vy, vx)``; a yaw replaces that heading, a yaw rate turns
+  the heading at that rate; body frames add the current heading. With the
+  velocity *and* a yaw or yaw rate, ``vx < 0`` means astern (Rover's
+  ``speed_dir = -1``, in every frame): the bow is steered to the heading
+  and the boat goes astern at the speed. A target whose acceleration is not
+  ignored is dropped, as Rover drops it;
+* ``SET_ATTITUDE_TARGET`` (``handle_set_attitude_target``) with thrust: the
+  heading of the quaternion, or a turn rate when the body yaw rate is not
+  ignored; thrust in [-1, 1], its magnitude spanning the voltage range
+  linearly, the speed reference the speed of that voltage, astern when the
+  thrust is negative. Rover instead scales its cruise speed by the thrust;
+  over the voltage range both give 0 at 0 and the top speed at 1.
+
+Astern: Rover's heading controller still steers the bow (``AP_MotorsUGV``
+reverses the rudder when backing up), so astern here is the same heading
+loop with the propeller reversed: the vessel moves along ``-bow`` at the
+speed the voltage gives ahead (Dolphin-I has no identified astern map; this
+is the symmetric one).
 
 Every received target is clamped to the vessel's limits (speed within
-``[0, max_speed]``, heading wrapped) before it reaches the autopilot, whose
-rudder and voltage are saturated by the model; both what was received and what
-was applied are recorded (:class:`CommandRecord`, :class:`ActuatorRecord`).
+``[-max_speed, max_speed]``, heading wrapped) before it reaches the autopilot,
+whose rudder and voltage are saturated by the model; both what was received and
+what was applied are recorded (:class:`CommandRecord`, :class:`ActuatorRecord`).
 
 Frame: project x is north, y is east (:mod:`musv.bridges.mavlink.geo`), so the
 project heading is MAVLink's yaw.
@@ -157,10 +170,14 @@ class CommandRecord:
         accepted: whether the target was acted upon.
         reason: why not, when not accepted ("" otherwise).
         heading_requested: heading asked for [rad] (None when the message had none usable).
-        speed_requested: speed asked for [m/s] (velocity targets).
+        speed_requested: speed asked for [m/s] (velocity targets): ``|(vx, vy)|``,
+            negative when Rover's rules read the target as astern.
         thrust_requested: thrust asked for [-1..1] (attitude targets).
-        heading_applied: heading reference given to the autopilot [rad], wrapped.
-        speed_applied: speed reference given to the autopilot [m/s], within [0, max_speed].
+        turn_rate_requested: turn rate asked for [rad/s] (turn-rate targets).
+        heading_applied: heading reference given to the autopilot [rad], wrapped
+            (for a turn-rate target, where the turn starts).
+        speed_applied: speed reference given to the autopilot [m/s], within
+            [-max_speed, max_speed]; negative: astern.
     """
 
     t: float
@@ -170,6 +187,7 @@ class CommandRecord:
     heading_requested: float | None = None
     speed_requested: float | None = None
     thrust_requested: float | None = None
+    turn_rate_requested: float | None = None
     heading_applied: float | None = None
     speed_applied: float | None = None
 
@@ -183,13 +201,13 @@ class ActuatorRecord:
         mode: Rover mode name.
         armed: armed state.
         heading_ref: heading reference [rad] (None when the actuators are idle).
-        speed_ref: speed reference [m/s] (None when the actuators are idle).
+        speed_ref: speed reference [m/s], negative astern (None when the actuators are idle).
         rudder: applied rudder [rad].
-        voltage: applied propeller voltage [V].
+        voltage: applied propeller voltage [V] (its magnitude: astern reverses the propeller).
         north: x after the cycle [m].
         east: y after the cycle [m].
         heading: heading after the cycle [rad], wrapped.
-        speed: speed over the cycle [m/s].
+        speed: speed through the water along the bow over the cycle [m/s]; negative: astern.
     """
 
     t: float
@@ -240,7 +258,10 @@ class VesselSim:
         self._steps = 0
         self.mode = c.initial_mode
         self.armed = False
-        self._target: tuple[float, float] | None = None  # (heading [rad], speed [m/s])
+        # (heading [rad], speed [m/s], negative astern, turn rate [rad/s] turning the
+        # heading, or None for a heading target)
+        self._target: tuple[float, float, float | None] | None = None
+        self._direction = 1.0  # +1 ahead, -1 astern: the propeller's sense over the last cycle
         self._target_time = -math.inf
         self._hold_heading = c.start_heading
         self.commands: collections.deque[CommandRecord] = collections.deque(maxlen=c.history)
@@ -275,8 +296,8 @@ class VesselSim:
 
     @property
     def speed(self) -> float:
-        """Speed through the water under the applied voltage [m/s]."""
-        return float(self.model.outputs(self._x, self._u).speed[0])
+        """Speed through the water along the bow under the applied voltage [m/s]; negative: astern."""
+        return self._direction * float(self.model.outputs(self._x, self._u).speed[0])
 
     @property
     def guided_active(self) -> bool:
@@ -328,6 +349,13 @@ class VesselSim:
                 result = self._set_mode(msg.param2, now)
         elif cmd == rover.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(msg.param1, msg.param2, now)
+        elif cmd == rover.MAV_CMD_REQUEST_MESSAGE:
+            # ArduPilot (GCS_MAVLINK::handle_command_request_message): ACCEPTED and
+            # the message sent, or FAILED for a message it cannot send.
+            key = int(msg.param1) if _is_finite(msg.param1) else -1
+            if key not in self._intervals:
+                return [self._ack(cmd, rover.MAV_RESULT_FAILED, msg)]
+            return [self._ack(cmd, rover.MAV_RESULT_ACCEPTED, msg), *self._telemetry([key], now)]
         else:
             result = rover.MAV_RESULT_UNSUPPORTED
         return [self._ack(cmd, result, msg)]
@@ -341,54 +369,77 @@ class VesselSim:
         return [self._ack(rover.MSG_ID_SET_MODE, result, msg)]
 
     def _on_position_target(self, msg: Any, now: float) -> list[Any]:
+        """Rover's ``handle_set_position_target_local_ned``, case by case."""
         name = "SET_POSITION_TARGET_LOCAL_NED"
         mask = int(msg.type_mask)
-
-        def ignored(bits: int) -> bool:  # all of a vector's bits set: the vector is ignored
-            return mask & bits == bits
-
-        pos_ignore = ignored(rover.POSITION_TARGET_TYPEMASK_POS_IGNORE)
-        vel_ignore = ignored(rover.POSITION_TARGET_TYPEMASK_VEL_IGNORE)
-        acc_ignore = ignored(rover.POSITION_TARGET_TYPEMASK_ACC_IGNORE)
-        yaw_ignore = bool(mask & rover.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
-        rate_ignore = bool(mask & rover.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
         frame = int(msg.coordinate_frame)
         body = frame in (rover.MAV_FRAME_BODY_NED, rover.MAV_FRAME_BODY_OFFSET_NED)
         if frame not in (rover.MAV_FRAME_LOCAL_NED, rover.MAV_FRAME_LOCAL_OFFSET_NED) and not body:
             return self._reject(now, name, f"unsupported coordinate frame {frame}")
-        if not (pos_ignore and not vel_ignore and acc_ignore and rate_ignore):
-            # Position and turn-rate targets are valid Rover input but not
-            # what the bridge sends; say so instead of guessing.
-            return self._reject(now, name, f"unsupported type_mask {mask:#06x} "
-                                           "(velocity, or velocity and yaw, only)")
-        vx, vy = float(msg.vx), float(msg.vy)
-        yaw = None if yaw_ignore else float(msg.yaw)
-        if not (_is_finite(vx) and _is_finite(vy)) or (yaw is not None and not _is_finite(yaw)):
-            return self._reject(now, name, "non-finite velocity or yaw")
-        speed = math.hypot(vx, vy)
-        if yaw is not None:
-            heading = yaw
-        elif speed > 0.0:
-            heading = math.atan2(vy, vx)
-        else:
-            heading = None  # no direction: keep the current heading, as Rover does
-        if body and heading is not None:
-            heading += self.heading  # body frames are relative to the bow
+        # As Rover reads them: any x/y bit of a vector set means the vector is ignored.
+        pos_ignore = bool(mask & rover.ROVER_POS_IGNORE_BITS)
+        vel_ignore = bool(mask & rover.ROVER_VEL_IGNORE_BITS)
+        acc_ignore = bool(mask & rover.ROVER_ACC_IGNORE_BITS)
+        yaw_ignore = bool(mask & rover.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
+        rate_ignore = bool(mask & rover.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+        if not acc_ignore:
+            # Rover answers "Ignoring SET_POSITION_TARGET_LOCAL_NED; set ACC_IGNORE in mask".
+            return self._reject(now, name, f"type_mask {mask:#06x}: acceleration not ignored "
+                                           "(Rover drops it: set ACC_IGNORE)")
+        if not pos_ignore:
+            # Valid Rover input (a waypoint), but no waypoint navigation is simulated.
+            return self._reject(now, name, f"type_mask {mask:#06x}: position targets are not simulated")
+        vx, vy, yaw, yaw_rate = float(msg.vx), float(msg.vy), float(msg.yaw), float(msg.yaw_rate)
+        used = [v for v, ignored in ((vx, vel_ignore), (vy, vel_ignore), (yaw, yaw_ignore),
+                                     (yaw_rate, rate_ignore)) if not ignored]
+        if not all(_is_finite(v) for v in used):
+            return self._reject(now, name, "non-finite velocity, yaw or yaw rate")
+        turn = self.heading if body else 0.0  # body frames are relative to the bow
+        heading = speed = rate = None
+        if not vel_ignore:
+            speed = math.hypot(vx, vy)  # Rover's constrain to its top speed is _accept's clamp
+            # Rover takes the velocity's direction even for |v| = 0: atan2(0, 0) is north.
+            heading = math.atan2(vy, vx) + turn
+        if not yaw_ignore:
+            heading = yaw + turn
+        if not rate_ignore:
+            rate = yaw_rate
+        if not vel_ignore and (not yaw_ignore or not rate_ignore) and vx <= -rover.FLT_EPSILON:
+            # Rover's speed_dir = -1: with a yaw or yaw rate, vx < 0 means astern, whatever
+            # the frame (its source says so); the bow goes to the yaw, the boat astern.
+            speed = -math.hypot(vx, vy)
+        if vel_ignore:
+            speed = 0.0
+        if not yaw_ignore and not rate_ignore:
+            # Rover's if-chain has no case for both: it sets no target.
+            return self._reject(now, name, f"type_mask {mask:#06x}: yaw and yaw rate both given "
+                                           "(Rover ignores it)")
+        if yaw_ignore and rate_ignore and vel_ignore:
+            return self._reject(now, name, f"type_mask {mask:#06x}: nothing to act on")
+        if rate is not None:
+            return self._accept(now, name, heading=None, speed=speed, thrust=None, rate=rate)
         return self._accept(now, name, heading=heading, speed=speed, thrust=None)
 
     def _on_attitude_target(self, msg: Any, now: float) -> list[Any]:
+        """Rover's ``handle_set_attitude_target``: thrust always, then the quaternion or the yaw rate."""
         name = "SET_ATTITUDE_TARGET"
         mask = int(msg.type_mask)
         if mask & rover.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
             return self._reject(now, name, "thrust ignored by the type_mask (Rover needs it)")
-        if mask & rover.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE or not (
-                mask & rover.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE):
-            return self._reject(now, name, f"unsupported type_mask {mask:#04x} "
-                                           "(attitude and thrust only)")
-        q = [float(v) for v in msg.q]
         thrust = float(msg.thrust)
-        if len(q) != 4 or not all(_is_finite(v) for v in [*q, thrust]):
-            return self._reject(now, name, "non-finite quaternion or thrust")
+        if not _is_finite(thrust):
+            return self._reject(now, name, "non-finite thrust")
+        if not mask & rover.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE:
+            # Rover uses the body yaw rate whenever it is not ignored (the quaternion is not read).
+            rate = float(msg.body_yaw_rate)
+            if not _is_finite(rate):
+                return self._reject(now, name, "non-finite body yaw rate")
+            return self._accept(now, name, heading=None, speed=None, thrust=thrust, rate=rate)
+        # Rover reads the quaternion whenever the yaw rate is ignored, whatever
+        # ATTITUDE_IGNORE says.
+        q = [float(v) for v in msg.q]
+        if len(q) != 4 or not all(_is_finite(v) for v in q):
+            return self._reject(now, name, "non-finite quaternion")
         w, x, y, z = q
         if w * w + x * x + y * y + z * z < 1e-12:
             return self._reject(now, name, "zero quaternion")
@@ -458,9 +509,16 @@ class VesselSim:
         return []
 
     def _accept(self, now: float, name: str, *, heading: float | None, speed: float | None,
-                thrust: float | None) -> list[Any]:
+                thrust: float | None, rate: float | None = None) -> list[Any]:
+        """Apply a decoded target, unless the vessel is not armed in GUIDED.
+
+        ``heading`` [rad] (``None``: the current one, or the turn under way),
+        ``speed`` [m/s] signed (negative astern) or ``thrust`` [-1, 1], and a
+        turn ``rate`` [rad/s] (``None``: a heading target).
+        """
         record = CommandRecord(t=now, message=name, accepted=False, heading_requested=heading,
-                               speed_requested=speed, thrust_requested=thrust)
+                               speed_requested=speed, thrust_requested=thrust,
+                               turn_rate_requested=rate)
         if self.mode != RoverMode.GUIDED:
             reason = f"not in GUIDED (mode {self.mode.name})"
         elif not self.armed:
@@ -473,15 +531,21 @@ class VesselSim:
             return []
         p = self.config.params
         if thrust is not None:
-            # Thrust spans the voltage range; the propeller does not reverse.
-            share = min(max(thrust, 0.0), 1.0)
+            # |thrust| spans the voltage range; negative thrust is astern, as Rover's
+            # thrust x cruise speed is.
+            share = min(abs(thrust), 1.0)
             voltage = p.voltage_min + share * (p.voltage_max - p.voltage_min)
-            speed_ref = float(speed_map(p, voltage))
+            speed_ref = math.copysign(float(speed_map(p, voltage)), thrust)
         else:
             speed_ref = float(speed if speed is not None else 0.0)
-        speed_ref = min(max(speed_ref, 0.0), self.max_speed)
-        heading_ref = float(_wrap(heading)) if heading is not None else self.heading
-        self._target = (heading_ref, speed_ref)
+        speed_ref = min(max(speed_ref, -self.max_speed), self.max_speed)
+        if heading is not None:
+            heading_ref = float(_wrap(heading))
+        elif rate is not None and self._target is not None and self._target[2] is not None:
+            heading_ref = self._target[0]  # the turn goes on: Rover's rate loop keeps its state
+        else:
+            heading_ref = self.heading
+        self._target = (heading_ref, speed_ref, rate)
         self._target_time = now
         self._record_command(dataclasses.replace(record, accepted=True, heading_applied=heading_ref,
                                                  speed_applied=speed_ref))
@@ -507,19 +571,28 @@ class VesselSim:
         heading_ref: float | None
         speed_ref: float | None
         if self.armed and self.mode == RoverMode.GUIDED:
-            heading_ref, speed_ref = self._target or (self._hold_heading, 0.0)
+            heading_ref, speed_ref, rate = self._target or (self._hold_heading, 0.0, None)
+            if rate is not None:
+                # A turn-rate target: the heading reference turns at that rate (the
+                # autopilot has a heading loop, no rate loop).
+                heading_ref = _wrap(heading_ref + rate * dt)
+                self._target = (heading_ref, speed_ref, rate)
+            self._direction = -1.0 if speed_ref < 0.0 else 1.0
+            # The propeller's sense is the direction; the loops see magnitudes, as Rover's
+            # steering does once AP_MotorsUGV has reversed the rudder for going astern.
             measured = self.model.outputs(self._x, self._u)
             rudder, voltage, self._ap_state = autopilot_step(
-                self.autopilot, [heading_ref], [speed_ref], measured, self._ap_state, dt)
+                self.autopilot, [heading_ref], [abs(speed_ref)], measured, self._ap_state, dt)
             command = np.column_stack([rudder, voltage])
         else:
             # Disarmed, or MANUAL / HOLD with no RC transmitter: rudder
             # amidships and the propeller stopped, and the autopilot forgets.
             heading_ref = speed_ref = None
             self._ap_state = AutopilotState()
+            self._direction = 1.0
             command = np.zeros((1, 2))
         self._u = self.model.saturate(command, self._u, dt)
-        self._x = rk4_step(self.model.derivative, self.t, self._x, self._u, dt)
+        self._x = rk4_step(self._derivative, self.t, self._x, self._u, dt)
         self._steps += 1
         t_start, self.t = self.t, self._steps * dt
         out = self.model.outputs(self._x, self._u)
@@ -527,9 +600,16 @@ class VesselSim:
             t=t_start, mode=self.mode.name, armed=self.armed, heading_ref=heading_ref,
             speed_ref=speed_ref, rudder=float(self._u[0, 0]), voltage=float(self._u[0, 1]),
             north=float(out.position[0, 0]), east=float(out.position[0, 1]),
-            heading=float(out.heading[0]), speed=float(out.speed[0]))
+            heading=float(out.heading[0]), speed=self._direction * float(out.speed[0]))
         self.actuators.append(record)
         self._emit("actuator", dataclasses.asdict(record))
+
+    def _derivative(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Eq. 6 with the propeller's sense: astern, the vessel moves along -bow."""
+        dx = self.model.derivative(t, x, u)
+        if self._direction < 0.0:
+            dx[:, :2] *= -1.0
+        return dx
 
     def _enter_stop(self, now: float, why: str) -> None:
         """Drop the guided target and hold the current heading at zero speed."""
@@ -558,11 +638,15 @@ class VesselSim:
             due.append(key)
             nxt = self._next_due[key] + interval
             self._next_due[key] = nxt if nxt > now else now + interval
+        return self._telemetry(due, now)
+
+    def _telemetry(self, due: list[int], now: float) -> list[Any]:
+        """The messages of ids ``due`` describing the vessel at ``now`` [s]."""
         if not due:
             return []
         out = self.model.outputs(self._x, self._u)
         heading = float(out.heading[0])
-        speed = float(out.speed[0])
+        speed = self._direction * float(out.speed[0])  # along the bow: negative astern
         yaw_rate = float(out.yaw_rate[0])
         v_north, v_east = speed * math.cos(heading), speed * math.sin(heading)
         north, east = float(out.position[0, 0]), float(out.position[0, 1])
@@ -595,7 +679,7 @@ class VesselSim:
                 p = self.config.params
                 throttle = 100.0 * float(self._u[0, 1]) / float(p.voltage_max)
                 messages.append(mavlink.MAVLink_vfr_hud_message(
-                    airspeed=speed, groundspeed=speed, heading=int(round(heading_deg)) % 360,
+                    airspeed=abs(speed), groundspeed=abs(speed), heading=int(round(heading_deg)) % 360,
                     throttle=int(round(throttle)), alt=origin.alt_m, climb=0.0))
         return messages
 
