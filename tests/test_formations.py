@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import itertools
+import math
+import time
+import tracemalloc
 
 import numpy as np
 import pytest
 
 from musv.formations import (
+    ASSIGNMENT_GROUP,
+    EXACT_ASSIGNMENT_MAX,
     SHAPES,
     assign_slots,
+    assign_slots_grouped,
     centred,
     column,
     diamond,
@@ -89,3 +95,136 @@ def test_paper_scenarios_fix_usv1_at_the_forward_vertex(paper_dir):
     assert s.formation.assignment == "fixed"
     first = s.slot_offsets()[0]
     assert np.isclose(np.arctan2(first[1], first[0]), s.course())
+
+
+# Large fleets: the exact assignment up to EXACT_ASSIGNMENT_MAX, groups beyond.
+
+
+def _total(positions, offsets):
+    return np.linalg.norm(positions - (positions.mean(axis=0) + offsets), axis=1).sum()
+
+
+def _least_total(positions, offsets):
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
+
+    cost = cdist(positions, positions.mean(axis=0) + offsets)
+    rows, cols = linear_sum_assignment(cost)
+    return cost[rows, cols].sum(), offsets[cols[np.argsort(rows)]]
+
+
+def _is_a_permutation(assigned, offsets):
+    # Every slot taken exactly once: same rows, as sets of exact pairs.
+    return bool(sorted(map(tuple, assigned)) == sorted(map(tuple, offsets)))
+
+
+def test_up_to_the_limit_the_assignment_is_the_exact_one():
+    rng = np.random.default_rng(11)
+    n = EXACT_ASSIGNMENT_MAX
+    positions = rng.uniform(-2000.0, 2000.0, size=(n, 2))
+    offsets = regular_polygon(n, 1500.0)
+    least, expected = _least_total(positions, offsets)
+    assigned = assign_slots(positions, offsets)
+    assert np.isclose(_total(positions, assigned), least, rtol=1e-12)
+    # Plain booleans: pytest's explanation of a failed comparison of large arrays is itself large.
+    same = bool(np.array_equal(assigned, expected))
+    assert same
+
+
+def test_above_the_limit_the_assignment_is_grouped():
+    rng = np.random.default_rng(12)
+    n = EXACT_ASSIGNMENT_MAX + 1
+    positions = rng.uniform(-2000.0, 2000.0, size=(n, 2))
+    offsets = regular_polygon(n, 1500.0)
+    assigned = assign_slots(positions, offsets)
+    grouped = bool(np.array_equal(assigned, assign_slots_grouped(positions, offsets)))
+    assert grouped
+    assert _is_a_permutation(assigned, offsets)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 1500])
+def test_grouped_assignment_of_points_on_a_line_is_the_sorted_matching(n):
+    # On a line the least total |a - b| pairs the k-th smallest start with the
+    # k-th smallest slot; the grouped assignment must find that total.
+    rng = np.random.default_rng(n)
+    positions = np.column_stack([rng.permutation(rng.uniform(-5e3, 5e3, n)), np.zeros(n)])
+    offsets = column(n, 10.0)
+    offsets = offsets - offsets.mean(axis=0)
+    assigned = assign_slots_grouped(positions, offsets, group=64)
+    assert _is_a_permutation(assigned, offsets)
+    sorted_total = np.abs(np.sort(positions[:, 0]) - np.sort(positions.mean(axis=0)[0] + offsets[:, 0])).sum()
+    assert np.isclose(_total(positions, assigned), sorted_total, rtol=1e-12)
+
+
+def test_grouped_assignment_is_exact_for_one_group():
+    rng = np.random.default_rng(13)
+    positions = rng.uniform(-100.0, 100.0, size=(40, 2))
+    offsets = regular_polygon(40, 60.0)
+    least, _ = _least_total(positions, offsets)
+    assert np.isclose(_total(positions, assign_slots_grouped(positions, offsets, group=40)), least)
+
+
+@pytest.mark.parametrize("shape", ["polygon", "diamond"])
+def test_grouped_assignment_is_near_the_least_total(shape):
+    # Not the least total, but close on these shapes from random starts (1.4 %
+    # and 3.6 % above it when written, N = 2000): a guard on the method. A line
+    # abreast is the sorted matching's case, tested above.
+    rng = np.random.default_rng(14)
+    n = 2 * EXACT_ASSIGNMENT_MAX
+    positions = rng.uniform(0.0, 3000.0, size=(n, 2))
+    offsets = SHAPES[shape](n, 10.0 * n / (2 * math.pi))
+    offsets = offsets - offsets.mean(axis=0)
+    least, _ = _least_total(positions, offsets)
+    assigned = assign_slots_grouped(positions, offsets)
+    assert _is_a_permutation(assigned, offsets)
+    assert least <= _total(positions, assigned) <= 1.05 * least
+
+
+def test_a_hundred_thousand_vessels_are_assigned_in_bounded_memory():
+    # The exact assignment would need 10^10 distances (149 GiB); the grouped one
+    # needs the positions, a few index arrays and one group's distances.
+    n = 100_000
+    side = math.ceil(math.sqrt(n))
+    k = np.arange(n)
+    positions = np.column_stack([10.0 * (k // side), 10.0 * (k % side)])
+    offsets = regular_polygon(n, 10.0 * n / (2 * math.pi))
+    tracemalloc.start()
+    try:
+        start = time.perf_counter()
+        assigned = assign_slots(positions, offsets)
+        elapsed = time.perf_counter() - start
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 100e6, f"peak {peak / 1e6:.0f} MB"
+    assert elapsed < 60.0
+    assert assigned.shape == (n, 2)
+    distinct = len(np.unique(assigned, axis=0))
+    assert distinct == n
+    assert ASSIGNMENT_GROUP ** 2 * 8 * 2 < 100e6
+
+
+def test_a_five_thousand_vessel_scenario_validates_in_bounded_memory():
+    from musv.scenario import parse_scenario
+
+    n = 5000
+    side = math.ceil(math.sqrt(n))
+    data = {
+        "mission": {"target_m": [50_000.0, 0.0]},
+        "formation": {"shape": "line_abreast", "spacing_m": 10.0},
+        "vessel": [{"name": f"V{i}", "position_m": [10.0 * (i // side), 10.0 * (i % side)]}
+                   for i in range(n)],
+    }
+    tracemalloc.start()
+    try:
+        s = parse_scenario(data, source="fleet.toml")
+        goals = s.goals()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # The N x N x 2 differences of the exact assignment alone would be 400 MB.
+    assert peak < 200e6, f"peak {peak / 1e6:.0f} MB"
+    assert s.n_vessels == n
+    # Every slot of the line abreast, placed at the target, is one vessel's goal.
+    slots = np.asarray(s.target) + to_inertial(line_abreast(n, 10.0), s.formation_orientation())
+    assert _is_a_permutation(np.round(goals, 6), np.round(slots, 6))

@@ -18,6 +18,12 @@ distance from the start (:func:`assign_slots`). Minimising the sum of straight-
 line distances (not of squares) also means no two vessels' straight paths to
 their slots cross: if two did, swapping their slots would shorten the total
 (triangle inequality).
+
+The exact assignment needs the N x N distances and up to cubic time, so above
+:data:`EXACT_ASSIGNMENT_MAX` vessels :func:`assign_slots` splits the fleet and
+the slots together into groups of at most :data:`ASSIGNMENT_GROUP` and assigns
+each group exactly (:func:`assign_slots_grouped`): memory linear in N, time
+N log N for the splits plus a bounded cost per group.
 """
 
 from __future__ import annotations
@@ -101,8 +107,23 @@ SIZE_KEYS: dict[str, str] = {"line_abreast": "spacing_m", "column": "spacing_m",
 ASSIGNMENTS = ("optimal", "fixed")
 
 
+#: Fleets up to this size get the exact assignment of least total distance.
+#: Beyond it the N x N distances (N^2 memory; 10^5 vessels would need 149 GiB)
+#: and the solver's time (1.3 s for 1000 vessels from a grid onto a line abreast,
+#: 59 s for 4000, growing as N^3) rule it out.
+EXACT_ASSIGNMENT_MAX = 1000
+
+#: Largest group assigned exactly by :func:`assign_slots_grouped`: small enough
+#: that a group's distances (ASSIGNMENT_GROUP^2 floats) and solve are cheap,
+#: large enough that most neighbours share a group.
+ASSIGNMENT_GROUP = 256
+
+
 def assign_slots(positions: FloatArray, offsets: FloatArray) -> FloatArray:
     """Slot offsets reordered so that vessel ``i`` gets the slot of least total distance.
+
+    Up to :data:`EXACT_ASSIGNMENT_MAX` vessels the assignment is exact; above
+    it, it is :func:`assign_slots_grouped`'s, exact within groups only.
 
     Args:
         positions: (N, 2) [m] start positions.
@@ -111,12 +132,63 @@ def assign_slots(positions: FloatArray, offsets: FloatArray) -> FloatArray:
     Returns:
         (N, 2) [m] the offsets, row ``i`` for vessel ``i``.
     """
+    if len(positions) > EXACT_ASSIGNMENT_MAX:
+        return assign_slots_grouped(positions, offsets)
     from scipy.optimize import linear_sum_assignment
 
     slots = positions.mean(axis=0) + offsets
     cost = np.linalg.norm(positions[:, None, :] - slots[None, :, :], axis=-1)
     rows, cols = linear_sum_assignment(cost)
     return offsets[cols[np.argsort(rows)]]
+
+
+def assign_slots_grouped(positions: FloatArray, offsets: FloatArray, *,
+                         group: int = ASSIGNMENT_GROUP) -> FloatArray:
+    """Slot offsets reordered by recursive halving, then exactly within each group.
+
+    The vessels and the slots are split together: both are ranked along the
+    axis (x or y) on which the vessels and slots together spread the most, and
+    the first half of the vessels goes with the first half of the slots, the
+    rest with the rest; each half is split again until it holds at most
+    ``group``, where the assignment of least total distance is solved. Along
+    one axis this is the sorted matching, which is the least total distance
+    for points on a line; in the plane it keeps each vessel's slot on its own
+    side of every split, but the total is no longer the least, and paths from
+    different groups may cross.
+
+    Args:
+        positions: (N, 2) [m] start positions.
+        offsets: (N, 2) [m] slot offsets (inertial frame, averaging zero).
+        group: largest group assigned exactly (>= 1).
+
+    Returns:
+        (N, 2) [m] the offsets, row ``i`` for vessel ``i``.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    positions = np.asarray(positions, dtype=float)
+    offsets = np.asarray(offsets, dtype=float)
+    slots = positions.mean(axis=0) + offsets
+    chosen = np.empty(len(positions), dtype=np.intp)  # vessel i -> slot chosen[i]
+    # An explicit stack, not recursion: log2(N / group) levels, but no limit to hit.
+    pending = [(np.arange(len(positions)), np.arange(len(slots)))]
+    while pending:
+        vessels, places = pending.pop()
+        if len(vessels) <= group:
+            cost = np.linalg.norm(positions[vessels, None, :] - slots[None, places, :], axis=-1)
+            rows, cols = linear_sum_assignment(cost)
+            chosen[vessels[rows]] = places[cols]
+            continue
+        both = np.concatenate([positions[vessels], slots[places]])
+        axis = int(np.argmax(np.ptp(both, axis=0)))
+        other = 1 - axis
+        # Ranked by the axis, ties by the other coordinate, then by index: one order on any machine.
+        by_vessel = vessels[np.lexsort((vessels, positions[vessels, other], positions[vessels, axis]))]
+        by_place = places[np.lexsort((places, slots[places, other], slots[places, axis]))]
+        half = len(vessels) // 2
+        pending.append((by_vessel[:half], by_place[:half]))
+        pending.append((by_vessel[half:], by_place[half:]))
+    return offsets[chosen]
 
 
 def centred(offsets: FloatArray, *, tol: float = 1e-9, what: str = "formation offsets") -> FloatArray:
