@@ -23,7 +23,8 @@ SNIPPETS = [(path.relative_to(ROOT).as_posix(), k, code)
 
 
 def test_the_docs_have_their_snippets():
-    assert {name for name, _, _ in SNIPPETS} >= {"README.md", "docs/outputs.md", "docs/sweeps.md"}
+    assert {name for name, _, _ in SNIPPETS} >= {"README.md", "docs/outputs.md", "docs/sweeps.md",
+                                                 "docs/tutorial-python-fleet.md", "docs/tutorial-own-loop.md"}
 
 
 @pytest.mark.parametrize(("name", "k", "code"), SNIPPETS, ids=[f"{n}-{k + 1}" for n, k, _ in SNIPPETS])
