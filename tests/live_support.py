@@ -9,6 +9,7 @@ subprocess per vessel on loopback and always stops them.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import math
@@ -146,6 +147,62 @@ def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
                 break
         k += 1
     return LoopResult(bridge=bridge, sims=sims, commands=sent)
+
+
+class SimConnection:
+    """A pymavlink-like connection to :class:`VesselSim` cores, for ``musv live``'s network loop.
+
+    What the loop (:class:`musv.bridges.mavlink.session._Session`) uses of a
+    pymavlink ``mavfile``: ``mav`` (sending writes here), ``recv_msg``,
+    ``fd`` and ``close``. Packets go over the wire format both ways, in
+    order; each vessel runs on ``clock()`` (session seconds), advanced as
+    packets pass. ``drop(i, outgoing)`` says whether a packet to
+    (``outgoing``) or from vessel ``i`` is lost.
+    """
+
+    fd = None
+
+    def __init__(self, sims: list[VesselSim], clock: Callable[[], float],
+                 drop: Callable[[int, bool], bool] = lambda i, outgoing: False) -> None:
+        self.sims = sims
+        self.clock = clock
+        self.drop = drop
+        self.mav = mavlink.MAVLink(self, srcSystem=255, srcComponent=190)
+        self._to_sims = mavlink.MAVLink(None)
+        self._from_sims = mavlink.MAVLink(None)
+        self._sides = [mavlink.MAVLink(None, srcSystem=sim.config.sysid, srcComponent=1) for sim in sims]
+        self.inbox: collections.deque = collections.deque()
+
+    def _advance(self) -> float:
+        now = self.clock()
+        for sim in self.sims:
+            sim.advance_to(now)
+        return now
+
+    def write(self, buf: bytes) -> None:
+        """A packet from the bridge: every vessel it reaches acts on it at once."""
+        now = self._advance()
+        for msg in self._to_sims.parse_buffer(bytearray(buf)) or []:
+            target = getattr(msg, "target_system", 0)
+            for i, sim in enumerate(self.sims):
+                if target in (0, sim.config.sysid) and not self.drop(i, True):
+                    for reply in sim.handle(msg, now):
+                        self._deliver(i, reply)
+
+    def _deliver(self, i: int, msg) -> None:  # noqa: ANN001
+        if not self.drop(i, False):
+            self.inbox.extend(self._from_sims.parse_buffer(bytearray(msg.pack(self._sides[i]))) or [])
+
+    def recv_msg(self):  # noqa: ANN201
+        if not self.inbox:
+            now = self._advance()
+            for i, sim in enumerate(self.sims):
+                for msg in sim.outgoing(now):
+                    self._deliver(i, msg)
+        return self.inbox.popleft() if self.inbox else None
+
+    def close(self) -> None:
+        pass
 
 
 # ---------------------------------------------------------------- subprocesses on loopback

@@ -19,7 +19,13 @@ from hypothesis import strategies as st
 os.environ.setdefault("MAVLINK20", "1")
 pytest.importorskip("pymavlink")
 
-from live_support import closed_loop, old_velocity_yaw_message, short_scenario, with_target  # noqa: E402
+from live_support import (  # noqa: E402
+    SimConnection,
+    closed_loop,
+    old_velocity_yaw_message,
+    short_scenario,
+    with_target,
+)
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from musv.bridges.mavlink import rover  # noqa: E402
@@ -45,7 +51,8 @@ from musv.bridges.mavlink.live import (  # noqa: E402
     view_scenario,
     wrap_yaw,
 )
-from musv.bridges.mavlink.vessel_sim import VesselSim, VesselSimConfig  # noqa: E402
+from musv.bridges.mavlink.session import _Link, _Session  # noqa: E402
+from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
 from musv.cli import main  # noqa: E402
 from musv.dynamics import NomotoParams, speed_map  # noqa: E402
 from musv.exceptions import ScenarioError  # noqa: E402
@@ -386,6 +393,90 @@ def _scenario_text(tmp_path: Path, live: str) -> Path:
     path.write_text("[mission]\ntarget_m = [100.0, 0.0]\n[[vessel]]\nposition_m = [0.0, -10.0]\n"
                     "[[vessel]]\nposition_m = [0.0, 10.0]\n" + live)
     return path
+
+
+# ---------------------------------------------------------------- the exit
+
+
+def _sailing_session(tmp_path: Path, drop=lambda i, outgoing: False):  # noqa: ANN001, ANN202
+    """musv live's network loop on five VesselSim cores (armed, GUIDED, sailing at 0.5 m/s), with
+    --guided, at --speedup 1: the exit's rounds (every 0.5 s) and its bound (stale_after, 3 s)
+    are then wall-clock seconds, which a busy machine does not take up."""
+    s = short_scenario(tmp_path)
+    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
+                           attitude_hz=4.0, vfr_hud_hz=0.0)
+    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
+                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
+            for i, v in enumerate(s.vessels)]
+    bridge = Bridge(s, s.live)
+    session: list[_Session] = []
+    conn = SimConnection(sims, lambda: session[0].now(), drop)
+    session.append(_Session(bridge, [_Link(address="sim", connection=conn, vessels=list(range(5)))],
+                            speedup=1.0, wait=30.0, max_time=100.0, out=tmp_path, arm=True, guided=True,
+                            save_every=1e9, events=(tmp_path / "events.log").open("w", buffering=1)))
+    run = session[0]
+    for i in range(len(sims)):  # as --arm does
+        run._command_long(i, rover.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    while bridge.missing() and run.now() < 30.0:  # a heartbeat of each (1 Hz) is all it takes
+        run._read(run.now())
+        run._select(0.01)
+    assert not bridge.missing(), bridge.missing()
+    for i in range(5):
+        run._send(i, command_message(mavlink, clamp_command(i, 0.3, 0.5, 1.0, fallback_heading=0.0),
+                                     "velocity", i + 1, 1, 0))
+    assert all(sim.guided_active for sim in sims)
+    return run, sims
+
+
+def _exit_records(sims: list[VesselSim], marks: list[int]):  # noqa: ANN202
+    return [list(sim.commands)[m:] for sim, m in zip(sims, marks, strict=True)]
+
+
+def test_on_exit_every_stop_arrives_in_guided_and_hold_follows(tmp_path: Path) -> None:
+    run, sims = _sailing_session(tmp_path)
+    marks = [len(sim.commands) for sim in sims]
+    run.stop_all()
+    for sim, records in zip(sims, _exit_records(sims, marks), strict=True):
+        assert records, "no stop arrived"
+        # Every stop applied: none refused as "not in GUIDED" (they all came before HOLD).
+        assert all(r.accepted and r.speed_applied == 0.0 for r in records), [r.reason for r in records]
+        (hold,) = [t for t, text in sim.events if text == "mode HOLD"]
+        assert hold >= records[-1].t
+        assert sim.mode == rover.RoverMode.HOLD
+    text = (tmp_path / "events.log").read_text()
+    assert "every vessel confirmed it" in text and "acknowledged by every vessel" in text
+
+
+def test_on_exit_a_lost_first_round_is_repeated_and_a_silent_vessel_is_named(tmp_path: Path) -> None:
+    """USV 2 hears nothing more; USV 4 loses the first round (two stops and the request). The
+    others are unaffected, USV 4 is stopped by the next round, USV 2 is given up on after
+    stale_after, and HOLD is only requested after the stops."""
+    state = {"exit": False, "lost": 0}
+
+    def drop(i: int, outgoing: bool) -> bool:
+        if not state["exit"]:
+            return False
+        if i == 1:
+            return True
+        if i == 3 and outgoing and state["lost"] < 3:
+            state["lost"] += 1
+            return True
+        return False
+
+    run, sims = _sailing_session(tmp_path, drop)
+    marks = [len(sim.commands) for sim in sims]
+    state["exit"] = True
+    run.stop_all()
+    records = _exit_records(sims, marks)
+    assert records[1] == [] and sims[1].mode == rover.RoverMode.GUIDED
+    assert state["lost"] == 3  # USV 4's first round was lost whole: its stops came from a later one
+    for i in (0, 2, 3, 4):
+        assert records[i] and all(r.accepted and r.speed_applied == 0.0 for r in records[i])
+        (hold,) = [t for t, text in sims[i].events if text == "mode HOLD"]
+        # HOLD after its stops, and without waiting out the silent vessel's bound.
+        assert records[i][-1].t <= hold < records[i][-1].t + run.bridge.config.stale_after
+    text = (tmp_path / "events.log").read_text()
+    assert "no confirmation from USV2" in text and "not acknowledged by USV2" in text
 
 
 def test_live_table_is_read_and_validated(tmp_path: Path) -> None:

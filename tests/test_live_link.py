@@ -97,11 +97,14 @@ def test_the_fleet_reaches_the_target_in_formation_as_offline(tmp_path: Path, of
     assert live.min_obstacle_clearance_m == pytest.approx(offline.min_obstacle_clearance_m, abs=0.5)
     assert (out_dir / "metrics.json").exists() and (out_dir / "report.html").exists()
     assert assert_within_limits(fl.logs) > 5 * 800  # 2 Hz over ~470 s, each vessel
-    # Every simulator's last targets are stops, and it was switched to HOLD.
+    # Every simulator's last targets are stops, every target was taken (the exit's stops
+    # all before HOLD), it was switched to HOLD, and it never went astern.
     for path in fl.logs:
         records = read_jsonl(path)
         assert records["command"][-1]["speed_requested"] == 0.0
+        assert [r["reason"] for r in records["command"] if not r["accepted"]] == []
         assert any(e["text"] == "mode HOLD" for e in records["event"])
+        assert min(a["speed"] for a in records["actuator"]) >= 0.0
 
 
 def _sim_time(path: Path) -> float:
@@ -228,6 +231,7 @@ def test_a_killed_vessel_is_avoided_and_ctrl_c_stops_every_vessel(tmp_path: Path
         records = read_jsonl(path)
         last_cmd = records["command"][-1]
         assert last_cmd["message"] == "SET_ATTITUDE_TARGET" and last_cmd["thrust_requested"] == 0.0
+        assert [r["reason"] for r in records["command"] if not r["accepted"]] == []
         assert any(e["text"] == "mode HOLD" for e in records["event"])
 
 

@@ -285,6 +285,8 @@ class Telemetry:
         lost: excluded from the formation (stale, or back but not yet trusted).
         fresh_count: positions received since it was lost.
         ignored: reason -> count of its messages dropped.
+        acks: command id -> ``(result, session time [s])`` of its last COMMAND_ACK
+            addressed to a ground station (target system 0 or ``acks_for``).
     """
 
     name: str
@@ -302,6 +304,7 @@ class Telemetry:
     lost: bool = False
     fresh_count: int = 0
     ignored: collections.Counter = field(default_factory=collections.Counter)
+    acks: dict[int, tuple[int, float]] = field(default_factory=dict)
 
     @property
     def speed(self) -> float:
@@ -535,6 +538,8 @@ class Bridge:
         self._lost_log: list[dict[str, Any]] = []
         self._thrust = None
         self.commands_sent = 0
+        #: The system id the bridge speaks as: COMMAND_ACKs to it are recorded (Telemetry.acks).
+        self.acks_for = 255
 
     @property
     def period(self) -> float:
@@ -604,7 +609,13 @@ class Bridge:
                 return "non-finite attitude"
             tel.heading, tel.yaw_rate = wrap_yaw(yaw), rate
             return None
-        return None  # a message the bridge has no use for (COMMAND_ACK, VFR_HUD, ...)
+        if kind == "COMMAND_ACK":
+            # Only the answers to this bridge (or to every ground station): another
+            # ground station on the link gets its own.
+            if int(msg.target_system) in (0, self.acks_for):
+                tel.acks[int(msg.command)] = (int(msg.result), now)
+            return None
+        return None  # a message the bridge has no use for (VFR_HUD, ...)
 
     def _ignore(self, reason: str) -> None:
         if self.ignored[reason] == 0:

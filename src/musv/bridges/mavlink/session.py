@@ -33,8 +33,10 @@ GCS_COMPID = 190
 HEARTBEAT_PERIOD_S = 1.0
 #: A udpin link stops answering an address silent for this long [s, wall clock].
 UDP_PEER_TIMEOUT_S = 5.0
-#: Stops sent to each vessel on exit, a few times over, for a lossy radio.
-STOP_REPEATS = 5
+#: Stops sent to each vessel in each round of the exit, back to back before the
+#: round's MAV_CMD_REQUEST_MESSAGE: on a lossy radio one of them is likely to arrive
+#: with the request whose acknowledgement confirms them.
+STOP_REPEATS = 2
 
 
 class LiveCliError(MusvError, ValueError):
@@ -123,6 +125,7 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
     from musv.bridges.mavlink.live import Bridge
 
     bridge = Bridge(scenario, config)
+    bridge.acks_for = GCS_SYSID
     _warm_up(scenario)
     names = [v.name for v in scenario.vessels]
     links = _open_links(mavutil, list(config.connections), names)
@@ -395,19 +398,100 @@ class _Session:
             self._select(min(0.05, max(wake - self.now(), 0.0) / self.speedup))
 
     def stop_all(self) -> None:
-        """Stop every vessel, a few times over; and HOLD when mode changes are allowed (``--guided``)."""
+        """Stop every vessel, and once it has confirmed its stop, HOLD it (with ``--guided``).
+
+        Rover acknowledges no guided target, so a vessel not yet confirmed is
+        sent its stop (:data:`STOP_REPEATS` times) and then a
+        ``MAV_CMD_REQUEST_MESSAGE``, which it does acknowledge: a link delivers
+        in order (a radio's serial stream, UDP between two hosts), so the
+        acknowledgement means the stops before the request have arrived, and
+        were taken if it was in GUIDED, since its HOLD has not been asked for
+        yet. This repeats every guidance period. Each vessel then gets its HOLD
+        request, repeated each period until acknowledged, without waiting for
+        the others. Either phase gives up on a vessel after ``stale_after``
+        (the silence after which the bridge takes a vessel for lost) and names
+        it. No stop is sent after a vessel's HOLD: Rover would refuse it
+        ("not in GUIDED").
+        """
         from musv.bridges.mavlink import rover
 
+        bridge = self.bridge
+        period, bound = bridge.period, bridge.config.stale_after
+        n = len(bridge.telemetry)
+        t_log = bridge.session_time if bridge.started_at is not None else None
+        heard = [i for i, tel in enumerate(bridge.telemetry) if tel.heartbeat_at is not None]
+        silent = [i for i in range(n) if i not in heard]
+        if silent:
+            # Never heard from: one stop round and a HOLD request, nothing to wait for.
+            self._stop_round(silent)
+            if self.guided:
+                self._request_hold(silent)
+        # Per vessel: its phase, when the phase began, when to send again.
+        phase = {i: "stop" for i in heard}
+        began = {i: self.now() for i in heard}
+        due = dict(began)
+        failed: dict[str, list[int]] = {"stop": [], "hold": []}
+        acked = {"stop": rover.MAV_CMD_REQUEST_MESSAGE, "hold": rover.MAV_CMD_DO_SET_MODE}
+        while phase:
+            now = self.now()
+            for i in sorted(phase):
+                if now < due[i]:
+                    continue
+                if now - began[i] > bound:
+                    failed[phase[i]].append(i)
+                    self._next_phase(phase, began, due, i, now)
+                    continue
+                (self._stop_round if phase[i] == "stop" else self._request_hold)([i])
+                due[i] = now + period
+            self._read(self.now())
+            for i in sorted(phase):
+                # An acknowledgement counts when it came after the phase's first request.
+                if bridge.telemetry[i].acks.get(acked[phase[i]], (0, -math.inf))[1] >= began[i]:
+                    self._next_phase(phase, began, due, i, self.now())
+            if phase:
+                wake = min(due.values())
+                self._select(min(0.05, max(wake - self.now(), 0.0) / self.speedup))
+
+        def names(vessels: list[int]) -> str:
+            return ", ".join(bridge.telemetry[i].name for i in sorted(vessels))
+
+        self.say("musv live: stop sent to every vessel; " + (
+            f"no confirmation from {names(failed['stop'])} within {bound:g} s" if failed["stop"]
+            else "every vessel confirmed it"), t_log)
+        if self.guided:
+            refused = [i for i in heard if i not in failed["hold"]
+                       and bridge.telemetry[i].acks.get(rover.MAV_CMD_DO_SET_MODE, (0,))[0]
+                       != rover.MAV_RESULT_ACCEPTED]
+            self.say("musv live: HOLD requested" + (
+                f"; not acknowledged by {names(failed['hold'])} within {bound:g} s" if failed["hold"]
+                else " and acknowledged by every vessel") + (
+                f"; refused by {names(refused)}" if refused else ""), t_log)
+
+    def _next_phase(self, phase: dict[int, str], began: dict[int, float], due: dict[int, float],
+                    i: int, now: float) -> None:
+        """Vessel ``i`` is done with its phase: on to HOLD (with ``--guided``), or finished."""
+        if phase[i] == "stop" and self.guided:
+            phase[i], began[i], due[i] = "hold", now, now
+        else:
+            del phase[i]
+
+    def _stop_round(self, vessels: list[int]) -> None:
+        """Stops to ``vessels``, then a request each acknowledges once they have arrived."""
+        from musv.bridges.mavlink import rover
+
+        stops = self.bridge.stop_commands()
         now = self.now()
-        for k in range(STOP_REPEATS):
-            self._send_commands(self.bridge.stop_commands(), now)
-            if self.guided and k == 0:
-                for i in range(len(self.bridge.telemetry)):
-                    self._command_long(i, rover.MAV_CMD_DO_SET_MODE,
-                                       rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(rover.RoverMode.HOLD))
-            time.sleep(0.02)
-        self.say("musv live: stop sent to every vessel" + (" and HOLD requested" if self.guided else ""),
-                 self.bridge.session_time if self.bridge.started_at is not None else None)
+        for _ in range(STOP_REPEATS):
+            self._send_commands([stops[i] for i in vessels], now)
+        for i in vessels:
+            self._command_long(i, rover.MAV_CMD_REQUEST_MESSAGE, float(rover.MSG_ID_HEARTBEAT))
+
+    def _request_hold(self, vessels: list[int]) -> None:
+        from musv.bridges.mavlink import rover
+
+        for i in vessels:
+            self._command_long(i, rover.MAV_CMD_DO_SET_MODE, rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                               float(rover.RoverMode.HOLD))
 
     # ------------------------------------------------------------ the log
 
