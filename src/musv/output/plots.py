@@ -18,6 +18,7 @@ Every function takes an optional ``ax`` and returns the matplotlib
 from __future__ import annotations
 
 import math
+import textwrap
 
 import matplotlib
 
@@ -44,7 +45,7 @@ SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
 VIEWS = ("chart", "paper")
 #: Each view's axis labels, (horizontal, vertical): they name the frame.
 VIEW_LABELS = {"chart": ("east, y (to starboard) [m]", "north, x (forward) [m]"),
-               "paper": ("x (forward, north) [m]", "y, to starboard [m] (chart mirrored)")}
+               "paper": ("x (forward, north) [m]", "y, to starboard [m]\n(chart mirrored)")}
 
 
 def on_page(points: np.ndarray, view: str = "chart") -> np.ndarray:
@@ -76,17 +77,31 @@ def vessel_label(log: SimLog, i: int, what: str = "") -> str | None:
     return f"{name} {what}".strip()
 
 
-def page_size(width: float, height: float) -> tuple[float, float]:
-    """A figure size [in] for a chart ``width`` x ``height`` [m] at equal scale, with its legend beside.
+def chart_box(width: float, height: float) -> tuple[float, float]:
+    """The size [in] of the box for a chart ``width`` x ``height`` [m] at equal scale.
 
-    The chart's box takes about 40 square inches in the chart's own
-    proportions (each side 2.5-10 in), so a long narrow track is not drawn in
-    a wide figure that is mostly blank.
+    About 40 square inches in the chart's own proportions, no side longer
+    than 10 in, so that a long narrow track is not drawn in a wide figure that
+    is mostly blank; no side shorter than 1.8 in either (room for the axis's
+    label), so that a chart over 5.6 times as long as it is wide is widened
+    (:func:`plot_paths` widens its limits to match).
     """
     aspect = max(width, 1e-9) / max(height, 1e-9)
-    box_w = min(max(math.sqrt(40.0 * aspect), 2.5), 10.0)
-    box_h = min(max(math.sqrt(40.0 / aspect), 2.5), 10.0)
-    return box_w + 2.6, box_h + 1.1
+    box_w, box_h = math.sqrt(40.0 * aspect), math.sqrt(40.0 / aspect)
+    if box_w > 10.0:
+        box_w, box_h = 10.0, 10.0 / aspect
+    if box_h > 10.0:
+        box_w, box_h = 10.0 * aspect, 10.0
+    return max(box_w, 1.8), max(box_h, 1.8)
+
+
+def page_size(width: float, height: float, legend: float = 2.6) -> tuple[float, float]:
+    """A figure size [in] for a chart ``width`` x ``height`` [m] (:func:`chart_box`), with its legend beside.
+
+    ``legend`` [in] is the room beside the chart for the legend and the axis labels.
+    """
+    box_w, box_h = chart_box(width, height)
+    return box_w + legend, box_h + 1.1
 
 
 def _axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
@@ -121,20 +136,43 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     extent = np.vstack([p.reshape(-1, 2), on_page(log.waypoints, view), *fixed,
                         *(() if path is None else (path,))])
     lo, hi = extent.min(axis=0), extent.max(axis=0)
-    pad = 0.08 * max(float(np.max(hi - lo)), 10.0)
+    # Each side padded for its own length (6 %), at least 2 % of the longer side
+    # and 5 m: one pad for both, 8 % of the longer, left a long narrow track's
+    # chart up to 40 % blank across it.
+    span = hi - lo
+    pad = np.maximum(np.maximum(0.06 * span, 0.02 * float(np.max(span))), 5.0)
     lo, hi = lo - pad, hi + pad
+    # Limits in the proportions of the chart's box, widened about their middle
+    # where the box had to be (chart_box), so that the box is all chart.
+    box_w, box_h = chart_box(*(hi - lo))
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    half = np.maximum(half, half[::-1] * np.array([box_w / box_h, box_h / box_w]))
+    lo, hi = mid - half, mid + half
+    owned = ax is None
     fig, ax = _axes(ax, page_size(*(hi - lo)))
     loops = [np.append(o, o[0]) for o in (formation_order(off) for off in log.leg_offsets)]
-    for k in [*range(0, log.n_steps, max(1, formation_every)), log.n_steps - 1]:
+    # A moving obstacle is drawn where it came closest to the fleet, with the
+    # formation at that sample, so that the chart shows the encounter.
+    movers = [k for k, o in enumerate(log.obstacle_specs) if spec_moves(o)]
+    closest = {k: int(np.argmin(log.obstacle_distance[:, :, k].min(axis=1))) for k in movers}
+    snapshots = sorted({*range(0, log.n_steps, max(1, formation_every)), log.n_steps - 1, *closest.values()})
+    every_s = f"every {formation_every * log.dt:g} s" if log.dt > 0 else f"every {formation_every} samples"
+    for n, k in enumerate(snapshots):
         loop = loops[int(log.leg[k])]  # the outline of the leg's own formation
         ax.plot(p[k, loop, 0], p[k, loop, 1], ":", color="black", lw=0.7, zorder=1,
-                label="formation" if k == 0 else None)
+                label=f"formation, {every_s}" if n == 0 else None)
     for i in range(len(log.vessel_names)):
         c = COLOURS[i % len(COLOURS)]
         ax.plot(p[:, i, 0], p[:, i, 1], "-", color=c, lw=1.2, label=vessel_label(log, i), zorder=2)
         ax.plot(p[0, i, 0], p[0, i, 1], "o", color=c, ms=4, zorder=3)
+    # One legend entry for the starts, drawn in each vessel's colour.
+    ax.plot([], [], "o", color="0.3", ms=4, label="start")
+    first_fixed = next((k for k, o in enumerate(log.obstacle_specs) if not spec_moves(o)), None)
     for k, o in enumerate(log.obstacle_specs):
-        draw_obstacle(ax, o, log.obstacle_centres[:, k], view)
+        at = closest.get(k, -1)
+        draw_obstacle(ax, o, log.obstacle_centres[:, k], view,
+                      label=k == first_fixed or (bool(movers) and k == movers[0]),
+                      at=at, when=float(log.time[at]) if k in closest else None)
     for k, wp in enumerate(on_page(log.waypoints[:-1], view)):
         ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
     if path is not None:
@@ -146,14 +184,29 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     label_axes(ax, view)
     ax.grid(True, lw=0.3)
     # Beside the chart, where it hides no track and no start.
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
+    legend = ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     every = f"formation every {formation_every} iterations"
-    ax.set_title(title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})",
-                 fontsize=10)
+    text = title or f"{log.scenario}: planned paths ({log.method.upper()}; {every})"
+    if owned:
+        width, height = fig.get_size_inches()
+        # Room beside the chart for the legend's longest label (about 0.07 in a
+        # character at 8 pt, 0.6 in for its handle and the padding) and the y
+        # axis's label and ticks (0.8 in), so that the legend never crowds the
+        # chart; below a legend taller than the chart (about 0.17 in a row); and
+        # for a title wrapped to the page's width.
+        labels = [t.get_text() for t in legend.get_texts()]
+        width += 0.07 * max(map(len, labels), default=0) + 0.6 + 0.8 - 2.6
+        lines = textwrap.wrap(text, width=max(20, int(width / 0.09)))
+        fig.set_size_inches(width, max(height, 0.17 * len(labels) + 0.6) + 0.17 * (len(lines) - 1))
+        # Over the whole figure, chart and legend: over a narrow chart alone it would be cut.
+        fig.suptitle("\n".join(lines), fontsize=10)
+    else:
+        ax.set_title(text, fontsize=10)
     return fig
 
 
-def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "chart") -> None:
+def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "chart", *,
+                  label: bool = False, at: int = -1, when: float | None = None) -> None:
     """An obstacle (filled) and its influence margin (dashed); a moving one's track too.
 
     Args:
@@ -161,25 +214,41 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "ch
         obstacle: the fields of :class:`musv.obstacles.Obstacle`.
         centres: (T, 2) [m] its centre at each logged sample.
         view: one of :data:`VIEWS`.
+        label: give the legend its entries (the obstacle, its margin, a
+            moving one's track and where it is drawn); for one obstacle of
+            each kind, so that the legend names each once.
+        at: the sample at which a moving circle is drawn (the last by default).
+        when: that sample's time [s], named in the legend.
     """
     margin = obstacle["influence_radius"]
+    moves = obstacle["shape"] != "polygon" and spec_moves(obstacle)
+    body = ("moving obstacle" + ("" if when is None else f" at t = {when:.0f} s (closest)")
+            if moves else "obstacle")
+    body_label, margin_label = (body, "its influence margin") if label else (None, None)
     if obstacle["shape"] == "polygon":
         from shapely import Polygon as ShapelyPolygon
 
         outline = np.asarray(obstacle["vertices"], dtype=float)
-        ax.add_patch(MplPolygon(on_page(outline, view), closed=True, color="0.35", alpha=0.6, zorder=0))
+        ax.add_patch(MplPolygon(on_page(outline, view), closed=True, color="0.35", alpha=0.6, zorder=0,
+                                label=body_label))
         if margin > 0:
             ring = on_page(np.asarray(ShapelyPolygon(outline).buffer(margin).exterior.coords), view)
-            ax.plot(ring[:, 0], ring[:, 1], "--", color="0.35", lw=0.8, zorder=0)
+            ax.plot(ring[:, 0], ring[:, 1], "--", color="0.35", lw=0.8, zorder=0, label=margin_label)
         return
     r = obstacle["radius"]
     centres = on_page(centres, view)
-    if spec_moves(obstacle):
-        ax.plot(centres[:, 0], centres[:, 1], ":", color="0.35", lw=1.0, zorder=0)
+    if moves:
+        # Dash-dot: the formation snapshots are the dotted lines.
+        ax.plot(centres[:, 0], centres[:, 1], "-.", color="0.35", lw=0.9, zorder=0,
+                label="moving obstacle's track" if label else None)
         ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
-    cx, cy = centres[-1]
-    ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0))
-    ax.add_patch(Circle((cx, cy), r + margin, fill=False, ls="--", color="0.35", lw=0.8, zorder=0))
+    cx, cy = centres[at]
+    ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0, label=body_label))
+    if margin > 0:
+        # A line, not a patch, for the legend's sake: it shows a dashed line, as drawn.
+        theta = np.linspace(0.0, 2.0 * np.pi, 181)
+        ax.plot(cx + (r + margin) * np.cos(theta), cy + (r + margin) * np.sin(theta), "--",
+                color="0.35", lw=0.8, zorder=0, label=margin_label)
 
 
 def plot_speed(log: SimLog, *, vessel: int = 0, ax: Axes | None = None,
