@@ -444,7 +444,20 @@ def test_on_exit_every_stop_arrives_in_guided_and_hold_follows(tmp_path: Path) -
         assert hold >= records[-1].t
         assert sim.mode == rover.RoverMode.HOLD
     text = (tmp_path / "events.log").read_text()
-    assert "every vessel confirmed it" in text and "acknowledged by every vessel" in text
+    assert "every vessel confirmed it" in text and "acknowledged by every vessel in GUIDED" in text
+    assert "not in GUIDED" not in text
+
+
+def test_on_exit_a_vessel_the_operator_took_over_is_named(tmp_path: Path) -> None:
+    run, sims = _sailing_session(tmp_path)
+    sims[2].handle(mavlink.MAVLink_set_mode_message(3, rover.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                    rover.RoverMode.MANUAL), run.now())
+    run.stop_all()
+    assert sims[2].commands[-1].reason == "not in GUIDED (mode MANUAL)"
+    assert sims[2].mode == rover.RoverMode.MANUAL  # not switched to HOLD: the operator's choice
+    assert all(sim.mode == rover.RoverMode.HOLD for k, sim in enumerate(sims) if k != 2)
+    text = (tmp_path / "events.log").read_text()
+    assert "not in GUIDED, so not taken: USV3" in text and "left in the operator's mode: USV3" in text
 
 
 def test_on_exit_a_lost_first_round_is_repeated_and_a_silent_vessel_is_named(tmp_path: Path) -> None:

@@ -431,6 +431,9 @@ class _Session:
         began = {i: self.now() for i in heard}
         due = dict(began)
         failed: dict[str, list[int]] = {"stop": [], "hold": []}
+        # Each vessel's mode as last heard when its stop phase ended: before its
+        # HOLD was asked for, so HOLD there is not ours.
+        mode_at_stop: dict[int, int | None] = {}
         acked = {"stop": rover.MAV_CMD_REQUEST_MESSAGE, "hold": rover.MAV_CMD_DO_SET_MODE}
         while phase:
             now = self.now()
@@ -439,7 +442,9 @@ class _Session:
                     continue
                 if now - began[i] > bound:
                     failed[phase[i]].append(i)
-                    self._next_phase(phase, began, due, i, now)
+                    if phase[i] == "stop":
+                        mode_at_stop[i] = bridge.telemetry[i].mode
+                    self._next_phase(phase, began, due, i, now, mode_at_stop)
                     continue
                 (self._stop_round if phase[i] == "stop" else self._request_hold)([i])
                 due[i] = now + period
@@ -447,7 +452,9 @@ class _Session:
             for i in sorted(phase):
                 # An acknowledgement counts when it came after the phase's first request.
                 if bridge.telemetry[i].acks.get(acked[phase[i]], (0, -math.inf))[1] >= began[i]:
-                    self._next_phase(phase, began, due, i, self.now())
+                    if phase[i] == "stop":
+                        mode_at_stop[i] = bridge.telemetry[i].mode
+                    self._next_phase(phase, began, due, i, self.now(), mode_at_stop)
             if phase:
                 wake = min(due.values())
                 self._select(min(0.05, max(wake - self.now(), 0.0) / self.speedup))
@@ -455,22 +462,34 @@ class _Session:
         def names(vessels: list[int]) -> str:
             return ", ".join(bridge.telemetry[i].name for i in sorted(vessels))
 
+        # Rover takes a stop only in GUIDED: one that arrived in another mode (the
+        # operator took the boat over) was dropped, whatever its confirmation says.
+        manual = [i for i in heard if mode_at_stop.get(i) != rover.RoverMode.GUIDED]
         self.say("musv live: stop sent to every vessel; " + (
             f"no confirmation from {names(failed['stop'])} within {bound:g} s" if failed["stop"]
-            else "every vessel confirmed it"), t_log)
+            else "every vessel confirmed it") + (
+            f"; not in GUIDED, so not taken: {names(manual)}" if manual else ""), t_log)
         if self.guided:
-            refused = [i for i in heard if i not in failed["hold"]
+            held = [i for i in heard if i not in manual]
+            refused = [i for i in held if i not in failed["hold"]
                        and bridge.telemetry[i].acks.get(rover.MAV_CMD_DO_SET_MODE, (0,))[0]
                        != rover.MAV_RESULT_ACCEPTED]
             self.say("musv live: HOLD requested" + (
                 f"; not acknowledged by {names(failed['hold'])} within {bound:g} s" if failed["hold"]
-                else " and acknowledged by every vessel") + (
-                f"; refused by {names(refused)}" if refused else ""), t_log)
+                else " and acknowledged by every vessel in GUIDED") + (
+                f"; refused by {names(refused)}" if refused else "") + (
+                f"; left in the operator's mode: {names(manual)}" if manual else ""), t_log)
 
     def _next_phase(self, phase: dict[int, str], began: dict[int, float], due: dict[int, float],
-                    i: int, now: float) -> None:
-        """Vessel ``i`` is done with its phase: on to HOLD (with ``--guided``), or finished."""
-        if phase[i] == "stop" and self.guided:
+                    i: int, now: float, mode_at_stop: dict[int, int | None]) -> None:
+        """Vessel ``i`` is done with its phase: on to HOLD, or finished.
+
+        HOLD only with ``--guided`` and for a vessel last heard in GUIDED: one
+        in another mode was taken over by its operator, whose choice stands.
+        """
+        from musv.bridges.mavlink import rover
+
+        if phase[i] == "stop" and self.guided and mode_at_stop.get(i) == rover.RoverMode.GUIDED:
             phase[i], began[i], due[i] = "hold", now, now
         else:
             del phase[i]
