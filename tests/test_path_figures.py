@@ -110,3 +110,45 @@ def test_a_long_title_is_wrapped_to_the_figure(crossing_log):
     assert title is not None and title.get_text().count("\n") >= 1
     box = title.get_window_extent()
     assert box.x0 >= -1 and box.x1 <= fig.bbox.x1 + 1
+
+
+def test_current_regions_are_shaded_with_an_arrow_of_their_set_and_a_uniform_current_named(
+        tmp_path, monkeypatch):
+    from matplotlib.patches import Polygon
+    from matplotlib.text import Annotation
+
+    region = [[40.0, -100.0], [80.0, -100.0], [80.0, 100.0], [40.0, 100.0]]
+    s = parse_scenario({
+        "simulation": {"max_time_s": 400.0},
+        "mission": {"target_m": [120.0, 0.0]},
+        "environment": {"current_mps": [0.1, 0.1],
+                        "current_region": [{"vertices_m": region, "current_mps": [0.0, -0.3]}]},
+        "vessel": [{"name": "A", "position_m": [0.0, -5.0]}, {"name": "B", "position_m": [0.0, 5.0]}],
+    }, source="currents")
+    log = simulate(s)
+    for view in ("chart", "paper"):
+        fig = plot_paths(log, formation_every=20, view=view, currents=s.environment)
+        ax = fig.axes[0]
+        labels = _labels(fig)
+        assert "current region" in labels
+        # (0.1, 0.1) m/s: 0.14 m/s toward 045 deg, from x (north) toward y (east).
+        assert "current 0.14 m/s toward 045 deg elsewhere" in labels
+        shaded = next(p for p in ax.patches if isinstance(p, Polygon) and p.get_label() == "current region")
+        assert np.allclose(shaded.get_xy()[:-1], on_page(np.array(region), view))
+        arrow = next(a for a in ax.texts if isinstance(a, Annotation) and a.arrow_patch is not None)
+        direction = np.subtract(arrow.xy, arrow.xyann)
+        expected = on_page(np.array([0.0, -0.3]), view)
+        assert np.allclose(direction / np.linalg.norm(direction), expected / np.linalg.norm(expected))
+    # musv run's figure draws them (the scenario's environment passed on).
+    from musv.output import figures
+
+    drawn = []
+    real = figures.plot_paths
+
+    def spy(*args, **kwargs):
+        drawn.append(kwargs.get("currents"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(figures, "plot_paths", spy)
+    figures.write_run_figures(log, s, tmp_path, formats=("png",), stems=("paths",))
+    assert drawn == [s.environment]

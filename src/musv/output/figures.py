@@ -298,7 +298,7 @@ def write_run_figures(log: SimLog, scenario: Scenario, out_dir: str | Path,
     # Drawn one at a time, and only those asked for: each figure is released once written.
     specs = {
         "paths": (f"Tracks with the formation every {every * log.dt:g} s, obstacles and target",
-                  lambda: plot_paths(log, formation_every=every, title=(
+                  lambda: plot_paths(log, formation_every=every, currents=scenario.environment, title=(
                       f"{log.scenario}: tracks ({method}; formation every {every * log.dt:g} s)"))),
         "speed-usv1": (f"{first}: {speed_what} against its maximum speed", lambda: plot_speed(log)),
         "speeds": ("Every vessel's speed", lambda: plot_speeds(log)),

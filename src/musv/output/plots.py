@@ -31,6 +31,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
 
+from musv.disturbances import Disturbance  # noqa: E402
 from musv.log import SimLog  # noqa: E402
 from musv.obstacles import spec_moves  # noqa: E402
 
@@ -117,13 +118,16 @@ def formation_order(slot_offsets: np.ndarray) -> np.ndarray:
 
 
 def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None,
-               title: str | None = None, view: str = "chart") -> Figure:
+               title: str | None = None, view: str = "chart",
+               currents: Disturbance | None = None) -> Figure:
     """Planned paths, the formation every ``formation_every`` samples, obstacles and target.
 
     As Figs. 7, 9, 11, 13, 15 and 17 of the paper: each vessel's path in
     colour, the formation as a dotted black polygon at regular intervals, the
     obstacle (filled) with its safe distance (dashed), and the target; drawn
-    in ``view`` (:data:`VIEWS`).
+    in ``view`` (:data:`VIEWS`). ``currents`` (the scenario's
+    ``environment``): its current regions shaded, each with an arrow of its
+    set and drift, and a uniform current named in the legend.
     """
     p = on_page(log.positions, view)
     path = None if log.path_points is None else on_page(log.path_points, view)
@@ -173,6 +177,8 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
         draw_obstacle(ax, o, log.obstacle_centres[:, k], view,
                       label=k == first_fixed or (bool(movers) and k == movers[0]),
                       at=at, when=float(log.time[at]) if k in closest else None)
+    if currents is not None:
+        draw_currents(ax, currents, lo, hi, view)
     for k, wp in enumerate(on_page(log.waypoints[:-1], view)):
         ax.plot(*wp, "D", color="red", ms=5, zorder=4, label="waypoints" if k == 0 else None)
     if path is not None:
@@ -196,13 +202,54 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
         # for a title wrapped to the page's width.
         labels = [t.get_text() for t in legend.get_texts()]
         width += 0.07 * max(map(len, labels), default=0) + 0.6 + 0.8 - 2.6
-        lines = textwrap.wrap(text, width=max(20, int(width / 0.09)))
+        lines = textwrap.wrap(text, width=max(20, int(width / 0.08)))
         fig.set_size_inches(width, max(height, 0.17 * len(labels) + 0.6) + 0.17 * (len(lines) - 1))
         # Over the whole figure, chart and legend: over a narrow chart alone it would be cut.
         fig.suptitle("\n".join(lines), fontsize=10)
     else:
         ax.set_title(text, fontsize=10)
     return fig
+
+
+def draw_currents(ax: Axes, currents: Disturbance, lo: np.ndarray, hi: np.ndarray,
+                  view: str = "chart") -> None:
+    """Current regions shaded, each with an arrow of its current, and a uniform current in the legend.
+
+    Args:
+        ax: the axes to draw on.
+        currents: the scenario's environment.
+        lo: (2,) the page's lower limits; a region's arrow is put inside them.
+        hi: (2,) the page's upper limits.
+        view: one of :data:`VIEWS`.
+    """
+    from shapely import Polygon as ShapelyPolygon
+    from shapely import box as shapely_box
+
+    length = 0.08 * float(np.max(hi - lo))  # the arrows' length on the page [m]
+    page = shapely_box(lo[0], lo[1], hi[0], hi[1])
+    for n, region in enumerate(currents.regions):
+        outline = on_page(np.asarray(region.vertices, dtype=float), view)
+        ax.add_patch(MplPolygon(outline, closed=True, color="tab:cyan", alpha=0.15, lw=0, zorder=0,
+                                label="current region" if n == 0 else None))
+        seen = ShapelyPolygon(outline).intersection(page)
+        velocity = on_page(np.asarray(region.velocity, dtype=float), view)
+        speed = float(np.hypot(*velocity))
+        if seen.is_empty or speed == 0.0:
+            continue
+        point = seen.representative_point()
+        tail = np.array([point.x, point.y]) - 0.5 * length * velocity / speed
+        ax.annotate("", xy=tuple(tail + length * velocity / speed), xytext=tuple(tail),
+                    arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.2}, zorder=1)
+        ax.annotate(f"{speed:.2g} m/s", xy=tuple(tail + 0.5 * length * velocity / speed), xytext=(0, 3),
+                    textcoords="offset points", fontsize=7, color="tab:blue", ha="center", va="bottom",
+                    zorder=1, bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 0.5})
+    # A uniform current has no place to be drawn: the legend names it, the bearing
+    # measured from x toward y (a compass bearing when x is north).
+    vx, vy = currents.current
+    if (vx, vy) != (0.0, 0.0):
+        bearing = math.degrees(math.atan2(vy, vx)) % 360.0
+        ax.plot([], [], " ", label=f"current {math.hypot(vx, vy):.2g} m/s toward {bearing:03.0f} deg"
+                + (" elsewhere" if currents.regions else ""))
 
 
 def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "chart", *,
