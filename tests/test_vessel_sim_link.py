@@ -192,6 +192,48 @@ def test_guided_velocity_targets_move_the_boat_and_the_timeout_stops_it(tmp_path
         assert a["speed"] <= PARAMS.max_speed + 1e-12
 
 
+def test_heading_south_the_old_velocity_and_yaw_form_goes_astern_and_velocity_only_ahead(
+        tmp_path: Path) -> None:
+    """Headed south, a ground station sends 0.8 m/s south first as velocity and yaw (0x09C7,
+    what musv live used to send), then as velocity only (0x0DC7, what it sends now). By
+    Rover's rules the first goes astern, north; the second ahead, south. Judged from the
+    simulator's log, in its own time."""
+    log = tmp_path / "sim.jsonl"
+    with vessel_sim(tmp_path, "--speedup", "4", "--heading", "180", "--log", str(log)) as (port, _), \
+            ground_station(port) as gcs:
+        wait_for(gcs, "HEARTBEAT", 10)
+        arm_and_guide(gcs)
+        wait_for(gcs, "HEARTBEAT", 5, lambda m: m.custom_mode == rover.RoverMode.GUIDED)
+        for mask in (rover.TYPE_MASK_VELOCITY_YAW, rover.TYPE_MASK_VELOCITY):
+            t_end = time.monotonic() + 3.0  # 12 s simulated
+            while time.monotonic() < t_end:
+                gcs.mav.set_position_target_local_ned_send(
+                    0, 1, 1, rover.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, -0.8, 0.0, 0, 0, 0, 0, math.pi, 0)
+                time.sleep(0.1)
+    records = read_log(log)
+    accepted = [r for r in records["command"] if r["accepted"]]
+    switch = min(r["t"] for r in accepted if r["speed_applied"] > 0.0)  # the first velocity-only
+    old = [r for r in accepted if r["t"] < switch]
+    assert old and all(r["speed_applied"] == pytest.approx(-0.8) for r in old)
+    phases = {"old": (old[0]["t"], switch), "new": (switch, max(r["t"] for r in accepted))}
+    moved = {}
+    for name, (t0, t1) in phases.items():
+        # From a second in (the turn of the propeller) to a cycle before the next phase's
+        # first target, which may act on the cycle under way when it arrives.
+        cycles = [a for a in records["actuator"]
+                  if t0 + 1.0 <= a["t"] <= t1 - 2 * 0.1 and a["speed_ref"] is not None]
+        assert len(cycles) > 50, name  # several seconds of guided sailing in each phase
+        speeds = [a["speed"] for a in cycles]
+        assert (max(speeds) < 0.0) if name == "old" else (min(speeds) > 0.0), (name, min(speeds),
+                                                                              max(speeds))
+        assert all(abs(abs(a["heading"]) - math.pi) < math.radians(2.0) for a in cycles)  # bow south
+        moved[name] = cycles[-1]["north"] - cycles[0]["north"]
+        # Along the bow at the speeds logged: astern north, ahead south.
+        expected = -sum(a["speed"] for a in cycles[1:]) * 0.1
+        assert moved[name] == pytest.approx(expected, abs=0.2), name
+    assert moved["old"] > 3.0 and moved["new"] < -3.0
+
+
 def test_global_position_is_the_projection_of_the_local_one(tmp_path: Path) -> None:
     origin = GeoOrigin.parse(ORIGIN)
     with vessel_sim(tmp_path, "--start", "120,-45") as (port, _), ground_station(port) as gcs:
