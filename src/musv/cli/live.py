@@ -58,8 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cmd.add_argument("--arm", action="store_true",
                      help="arm every vessel that is disarmed (never done without this flag)")
     cmd.add_argument("--guided", action="store_true",
-                     help="switch every vessel to GUIDED at the start and to HOLD on exit (never "
-                          "done without this flag)")
+                     help="switch every vessel to GUIDED at the start and, once it has confirmed "
+                          "its stop (or --stale-after has passed), to HOLD on exit, unless its "
+                          "operator took it out of GUIDED (never done without this flag)")
     safety = parser.add_argument_group("staleness")
     safety.add_argument("--stale-after", type=float, metavar="S",
                         help="a vessel with no position for this long is lost [s] (default 3)")
