@@ -152,3 +152,32 @@ def test_current_regions_are_shaded_with_an_arrow_of_their_set_and_a_uniform_cur
     monkeypatch.setattr(figures, "plot_paths", spy)
     figures.write_run_figures(log, s, tmp_path, formats=("png",), stems=("paths",))
     assert drawn == [s.environment]
+
+
+def test_a_small_obstacle_on_a_long_chart_gets_an_inset(fixed_log):
+    from musv.output.plots import INSET_BELOW
+
+    s = parse_scenario({
+        "simulation": {"max_time_s": 2500.0},
+        "mission": {"target_m": [2000.0, 800.0]},
+        "formation": {"shape": "polygon", "size_m": 8.0},
+        "obstacles": [{"centre_m": [150.0, 50.0], "radius_m": 10.0, "influence_radius_m": 4.0}],
+        "vessel": [{"name": f"USV{k + 1}", "position_m": [0.0, 8.0 * (k - 1)]} for k in range(3)],
+    }, source="long")
+    log = simulate(s)
+    for view in ("chart", "paper"):
+        ax = plot_paths(log, formation_every=20, view=view).axes[0]
+        assert 14.0 < INSET_BELOW * max(np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()))
+        (inset,) = ax.child_axes
+        centre = on_page(np.array([150.0, 50.0]), view)
+        assert np.mean(inset.get_xlim()) == pytest.approx(centre[0])
+        assert np.mean(inset.get_ylim()) == pytest.approx(centre[1])
+        assert np.ptp(inset.get_xlim()) == pytest.approx(6 * 14.0)
+        assert len([line for line in inset.get_lines() if line.get_linestyle() == "-"]) == 3  # the tracks
+        # The inset does not cover the obstacle it magnifies (its box in the chart's coordinates).
+        ax.figure.draw_without_rendering()
+        corner, far = ax.transData.inverted().transform(inset.get_window_extent().get_points())
+        assert not np.all((centre > corner) & (centre < far))
+    # A 13 m reach on a 400 m chart is large enough to read: no inset.
+    assert plot_paths(fixed_log, formation_every=20).axes[0].child_axes == []
+

@@ -42,6 +42,9 @@ COLOURS = ("tab:blue", "tab:orange", "goldenrod", "tab:green", "tab:purple",
 NAMED_UP_TO = 12
 #: Formation snapshots in the paper's path figures: every 200 (NSB) or 20 (ANSB) iterations.
 SNAPSHOT_EVERY = {"nsb": 200, "ansb": 20}
+#: A fixed circle whose radius and margin are less than this share of the path
+#: figure's longer side gets an inset zoomed on it (:func:`plot_paths`).
+INSET_BELOW = 0.015
 #: How tracks are drawn (the module docstring): a chart, or the paper's axes.
 VIEWS = ("chart", "paper")
 #: Each view's axis labels, (horizontal, vertical): they name the frame.
@@ -189,6 +192,8 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     ax.set_aspect("equal", adjustable="box")
     label_axes(ax, view)
     ax.grid(True, lw=0.3)
+    if owned:
+        _inset_at_obstacle(ax, log, p, lo, hi, view, (box_w, box_h))
     # Beside the chart, where it hides no track and no start.
     legend = ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     every = f"formation every {formation_every} iterations"
@@ -209,6 +214,53 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     else:
         ax.set_title(text, fontsize=10)
     return fig
+
+
+def _inset_at_obstacle(ax: Axes, log: SimLog, p: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                       view: str, box: tuple[float, float]) -> None:
+    """An inset zoomed on the fixed circle the fleet came closest to, when it is too small to read.
+
+    A circle whose reach (radius and margin) is under :data:`INSET_BELOW` of
+    the chart's longer side (the paper's 20 m obstacle on condition 3's 2 km
+    chart) is a dot; the inset shows the tracks round it at a scale where
+    the avoidance can be seen. It goes in the corner of the chart that hides
+    the fewest track points, and only where the chart's box leaves it at
+    least 1.2 in a side.
+    """
+    span = float(np.max(hi - lo))
+    small = [k for k, o in enumerate(log.obstacle_specs)
+             if o["shape"] == "circle" and not spec_moves(o)
+             and o["radius"] + o["influence_radius"] < INSET_BELOW * span]
+    side = 0.34 * min(box)  # [in], square
+    if not small or side < 1.2:
+        return
+    k = min(small, key=lambda j: float(log.obstacle_distance[:, :, j].min()))
+    o = log.obstacle_specs[k]
+    centre = on_page(np.asarray(o["centre"], dtype=float), view)
+    half = 3.0 * (o["radius"] + o["influence_radius"])  # the window's half side [m]
+    w, h = side / box[0], side / box[1]  # in axes fractions
+    points = p.reshape(-1, 2)
+
+    def hidden(corner: tuple[float, float]) -> int:
+        low = lo + np.array(corner) * (hi - lo)
+        high = low + np.array([w, h]) * (hi - lo)
+        # The inset must not hide what it magnifies: its window is ruled out, whatever else is hidden.
+        if np.all((centre + half > low) & (centre - half < high)):
+            return 10**9
+        return int(np.all((points >= low) & (points <= high), axis=1).sum())
+
+    corner = min(((0.02, 0.02), (0.98 - w, 0.02), (0.02, 0.98 - h), (0.98 - w, 0.98 - h)), key=hidden)
+    inset = ax.inset_axes((corner[0], corner[1], w, h))
+    for i in range(len(log.vessel_names)):
+        inset.plot(p[:, i, 0], p[:, i, 1], "-", color=COLOURS[i % len(COLOURS)], lw=1.0)
+    draw_obstacle(inset, o, log.obstacle_centres[:, k], view)
+    inset.set_xlim(centre[0] - half, centre[0] + half)
+    inset.set_ylim(centre[1] - half, centre[1] + half)
+    inset.set_aspect("equal", adjustable="box")
+    inset.tick_params(labelsize=6)
+    inset.grid(True, lw=0.3)
+    inset.set_title(f"at obstacle {k + 1}", fontsize=7, pad=2)
+    ax.indicate_inset_zoom(inset, edgecolor="0.3")
 
 
 def draw_currents(ax: Axes, currents: Disturbance, lo: np.ndarray, hi: np.ndarray,
