@@ -10,10 +10,12 @@ minute moved less than 2 m and came no closer). These are the figures issue
 16 (avoidance a boat can follow) starts from.
 
 Run: ``python benchmarks/conduct.py [--activation paper|set-based]
-[--only TEXT] [--passes]``. ``--activation`` sets the collision avoidance's
-activation of every run (by default each scenario's own: the paper's files
-and the gallery use the paper's); ``--only`` keeps the runs whose label holds
-TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
+[--heading-rate-limit off|model] [--only TEXT] [--passes]``. ``--activation``
+sets the collision avoidance's activation of every run (by default each
+scenario's own: the paper's files and the gallery use the paper's);
+``--heading-rate-limit`` sets ``[simulation] heading_rate_limit`` of every
+run (by default each scenario's own: off); ``--only`` keeps the runs whose
+label holds TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
 obstacle (radius 10 m, influence 2 m) at (100, y) for y = 8, 3 and 0 m, under
 both activations and both methods, kinematic (1 s) and Dolphin-I (0.1 s):
 the passes of ``tests/test_set_based_avoidance.py``.
@@ -42,6 +44,13 @@ def with_activation(scenario: Scenario, activation: str | None) -> Scenario:
     avoid = replace(params["collision_avoidance"], activation=activation)
     return replace(scenario, guidance=replace(scenario.guidance,
                                               params={**params, "collision_avoidance": avoid}))
+
+
+def with_heading_limit(scenario: Scenario, limit: str | None) -> Scenario:
+    """``scenario`` with its ``[simulation] heading_rate_limit`` set (unchanged for ``None``)."""
+    if limit is None:
+        return scenario
+    return replace(scenario, simulation=replace(scenario.simulation, heading_rate_limit=limit))
 
 
 def passing(offset: float, method: str, model: str, dt: float, activation: str) -> Scenario:
@@ -80,6 +89,7 @@ def main() -> None:
     """One line per run, then its holds."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--activation", choices=("paper", "set-based"))
+    parser.add_argument("--heading-rate-limit", choices=("off", "model"))
     parser.add_argument("--only", default="")
     parser.add_argument("--passes", action="store_true")
     args = parser.parse_args()
@@ -91,7 +101,8 @@ def main() -> None:
     for label, scenario in runs():
         if args.only not in label:
             continue
-        m = compute_metrics(simulate(with_activation(scenario, args.activation)))
+        scenario = with_heading_limit(with_activation(scenario, args.activation), args.heading_rate_limit)
+        m = compute_metrics(simulate(scenario))
         rudder = " ".join(f"{r:.1f}" for r in m.rudder_reversals_per_100s) or "-"
         arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
         closest = f"{m.min_inter_vessel_distance_m:.2f}, {m.min_obstacle_clearance_m:.2f}"

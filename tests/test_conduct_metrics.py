@@ -90,8 +90,20 @@ def test_heading_jumps_are_counted_across_the_wrap(straight):
     # Vessel 2: 29 deg steps (none), then one of 31 deg.
     heading[:, 1] = np.minimum(np.arange(len(heading)), 5) * math.radians(29.0)
     heading[40:, 1] += math.radians(31.0)
-    log = replace(straight, heading=heading)
+    log = replace(straight, heading_reference=heading)
     assert heading_jumps(log) == [3, 1]  # vessel 1: 0->40, 40->0, 0->179
+    # A log without the autopilot's reference (a live session's): eq. 7's heading is counted.
+    assert heading_jumps(replace(straight, heading=heading, heading_reference=None)) == [3, 1]
+
+
+def test_heading_jumps_count_what_the_autopilot_was_handed(straight):
+    """Under a turn-rate limit eq. 7's heading may jump while the reference does not."""
+    jumping = np.zeros_like(straight.heading)
+    jumping[10:, :] = math.radians(90.0)
+    limited = np.minimum(np.arange(len(jumping))[:, None] * math.radians(5.0), math.radians(90.0))
+    log = replace(straight, heading=jumping, heading_reference=np.broadcast_to(limited, jumping.shape))
+    assert heading_jumps(log) == [0, 0]
+    assert heading_jumps(replace(log, heading_reference=None)) == [1, 1]
 
 
 def test_rudder_reversals_count_swings_beyond_5_deg_from_side_to_side(straight):

@@ -39,8 +39,8 @@ from musv.simulate import simulate
 
 #: The log's columns compared, floats to ATOL, the rest exactly.
 FLOAT_COLUMNS = ("positions", "velocity", "unbounded_velocity", "heading", "task_velocity", "contribution",
-                 "actual_heading", "actual_speed", "yaw_rate", "command", "obstacle_distance",
-                 "obstacle_centres")
+                 "actual_heading", "actual_speed", "yaw_rate", "command", "heading_reference",
+                 "obstacle_distance", "obstacle_centres")
 EXACT_COLUMNS = ("time", "active", "arrived", "leg")
 #: [m, m/s, rad, V]: round-off only (on the machine this was written on they are equal).
 ATOL = 1e-9
@@ -58,6 +58,25 @@ RUNS = [
     ("scenarios/examples/reconfigure-gap.toml", None, None),
     ("scenarios/examples/survey-wedge.toml", None, None),
 ]
+#: Runs with the heading reference's turn rate limited (``[simulation] heading_rate_limit``):
+#: (path, method, max_time, the limit, the stated rate [deg/s]).
+LIMITED = [
+    ("scenarios/paper/nominal/ansb-10m.toml", None, 200.0, "model", None),
+    ("scenarios/examples/crossing-vessel.toml", None, None, "stated", 4.0),
+    ("scenarios/examples/current-transit.toml", None, 300.0, "model", None),
+    ("scenarios/paper/condition1.toml", "ansb", None, "stated", 20.0),
+]
+
+
+def _compare(s):
+    ours, ref = simulate(s), reference_simulate(s)
+    assert ours.completed == ref.completed and ours.labels == ref.labels
+    for column in EXACT_COLUMNS:
+        assert np.array_equal(getattr(ours, column), getattr(ref, column)), column
+    for column in FLOAT_COLUMNS:
+        np.testing.assert_allclose(getattr(ours, column), getattr(ref, column), rtol=0, atol=ATOL,
+                                   err_msg=column)
+    return ours
 
 
 @pytest.mark.parametrize(("path", "method", "max_time"), RUNS)
@@ -67,13 +86,26 @@ def test_the_compiled_loop_logs_what_the_numpy_loop_logs(path, method, max_time)
         s = s.with_method(method)
     if max_time is not None:
         s = replace(s, simulation=replace(s.simulation, max_time=max_time))
-    ours, ref = simulate(s), reference_simulate(s)
-    assert ours.completed == ref.completed and ours.labels == ref.labels
-    for column in EXACT_COLUMNS:
-        assert np.array_equal(getattr(ours, column), getattr(ref, column)), column
-    for column in FLOAT_COLUMNS:
-        np.testing.assert_allclose(getattr(ours, column), getattr(ref, column), rtol=0, atol=ATOL,
-                                   err_msg=column)
+    _compare(s)
+
+
+@pytest.mark.parametrize(("path", "method", "max_time", "limit", "rate_deg_s"), LIMITED)
+def test_the_compiled_loop_limits_the_heading_rate_as_the_numpy_loop(path, method, max_time, limit,
+                                                                     rate_deg_s):
+    s = load_scenario(path)
+    if method is not None:
+        s = s.with_method(method)
+    sim = replace(s.simulation, heading_rate_limit=limit,
+                  heading_rate=math.inf if rate_deg_s is None else math.radians(rate_deg_s))
+    if max_time is not None:
+        sim = replace(sim, max_time=max_time)
+    limited = replace(s, simulation=sim)
+    log = _compare(limited)
+    # The limit held, and had something to hold: no reference turned by more than
+    # rate x dt in a step, where eq. 7's heading did.
+    allowed = limited.heading_rates() * sim.dt
+    assert np.all(np.abs(wrap_angle(np.diff(log.heading_reference, axis=0))) <= allowed + 1e-12)
+    assert np.any(np.abs(wrap_angle(np.diff(log.heading, axis=0))) > 2 * allowed)
 
 
 def test_the_examples_exercise_what_the_loop_steps():

@@ -89,7 +89,9 @@ class GuidanceOutput:
         leg: the mission leg this plan was made for.
         left_out: (N,) avoidance instances each vessel had to leave out for want
             of slots (:mod:`musv.engine.plan`; 0 unless more than 16 obstacles
-            or 16 vessels are inside its safe distances at once).
+            act at once, or more than 16 vessels it avoids are within its safe
+            distance, plus the release margin under the set-based activation:
+            the lowest-numbered 16 are the ones considered).
 
     There is no per-vessel "arrived" flag, on purpose. Arrival is judged against
     ``scenario.simulation.arrival_tolerance``, a setting of the run rather than

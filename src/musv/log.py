@@ -70,6 +70,12 @@ class SimLog:
             leg's (``leg_offsets``); None: not recorded (then the leg's).
         path_points: (P, 2) [m] the vertices of the path the fleet's centre
             followed (``[mission.path]``), None without one.
+        heading_reference: (T, N) [rad] the heading handed to the autopilot (or
+            sailed by the kinematic vessel) over the following step: ``heading``
+            steered against the vessel's drift estimate when it compensates a
+            current, and turned at no more than its turn rate under
+            ``[simulation] heading_rate_limit``; None: not recorded (a live
+            session's, where the boat's own autopilot takes ``heading``).
     """
 
     scenario: str
@@ -107,6 +113,7 @@ class SimLog:
     meta: dict[str, Any] = field(default_factory=dict)
     formation_offsets: FloatArray | None = None
     path_points: FloatArray | None = None
+    heading_reference: FloatArray | None = None
 
     @property
     def n_steps(self) -> int:

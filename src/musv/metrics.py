@@ -84,8 +84,8 @@ class Metrics:
         voltage_effort_v2_s: per vessel, integral of the squared propeller voltage.
         avoidance_switches: per vessel, how often an avoidance level switched
             on or off between samples (empty without the levels in the log).
-        heading_jumps: per vessel, expected headings (eq. 7) that jumped by
-            more than :data:`HEADING_JUMP_DEG` from the sample before.
+        heading_jumps: per vessel, heading commands (:func:`heading_jumps`) that
+            jumped by more than :data:`HEADING_JUMP_DEG` from the sample before.
         rudder_reversals_per_100s: per vessel, rudder swings from beyond
             +-:data:`RUDDER_REVERSAL_DEG` to beyond the other side, per 100 s
             of the run (Nomoto model; empty without rudder commands).
@@ -300,8 +300,14 @@ def avoidance_switches(log: SimLog) -> list[int]:
 
 
 def heading_jumps(log: SimLog, threshold_deg: float = HEADING_JUMP_DEG) -> list[int]:
-    """Per vessel, the expected headings (eq. 7) that jumped by more than ``threshold_deg`` from the last."""
-    turn = np.abs(np.angle(np.exp(1j * np.diff(log.heading, axis=0))))
+    """Per vessel, the heading commands that jumped by more than ``threshold_deg`` from the last sample.
+
+    The command is what the autopilot was handed (``log.heading_reference``:
+    eq. 7's heading after the drift compensation and any turn-rate limit), or
+    eq. 7's heading itself in a log without it (a live session's).
+    """
+    heading = log.heading if log.heading_reference is None else log.heading_reference
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=0))))
     return [int(x) for x in np.sum(turn > math.radians(threshold_deg), axis=0)]
 
 

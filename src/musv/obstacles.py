@@ -310,3 +310,88 @@ def boundary(obstacles: tuple[Obstacle, ...], points: FloatArray, t: float
     dist, normal = _boundary_fleet(np.ascontiguousarray(points, dtype=float).reshape(-1, 2),
                                    shapes, circles, poly, index)
     return dist, normal, velocities
+
+
+# ---------------------------------------------------------------- obstacles met as one
+
+def enclosing_circle(circles: FloatArray) -> tuple[float, float, float]:
+    """``(x, y, r)`` [m] of a circle that holds every one of ``circles`` (K, 3) ``(x, y, r)``.
+
+    The smallest such circle for two (the segment through both centres,
+    from the far side of one to the far side of the other); for more, the
+    first two's, grown by each next circle it does not hold yet in the same
+    way: it holds them all, and is at most a little larger than the smallest.
+    """
+    c = np.asarray(circles, dtype=float)
+    x, y, r = float(c[0, 0]), float(c[0, 1]), float(c[0, 2])
+    for x2, y2, r2 in c[1:]:
+        d = math.hypot(x2 - x, y2 - y)
+        if d + r2 <= r:
+            continue  # already inside
+        if d + r <= r2:
+            x, y, r = float(x2), float(y2), float(r2)  # the next holds this one
+            continue
+        grown = 0.5 * (d + r + r2)
+        t = (grown - r) / d
+        x, y, r = x + t * (x2 - x), y + t * (y2 - y), grown
+    return float(x), float(y), float(r)
+
+
+def merge_overlapping(obstacles: tuple[Obstacle, ...], keep_clear: FloatArray | None = None
+                      ) -> tuple[Obstacle | None, ...]:
+    """Each obstacle as collision avoidance meets it: fixed circles whose safe circles overlap as one.
+
+    Between two obstacles whose safe circles (radius plus influence) overlap
+    there is no way through that stays outside both, and the two escape
+    directions oppose each other in the gap: a vessel whose mission leads
+    between them is held there (the local minimum of eq. 12 times two). Met
+    as one circle, the :func:`enclosing_circle` of the group (connected by
+    overlaps) with the group's largest influence radius, it is gone round
+    instead.
+
+    Args:
+        obstacles: the M obstacles, in scenario order.
+        keep_clear: (P, 2) [m] points no merged safe circle may hold (the
+            vessels' starts and goals): a group whose circle would is left
+            as it is.
+
+    Returns:
+        M entries: the obstacle itself (a polygon, a moving circle, a circle
+        whose safe circle overlaps no other's, or one of a group left as it
+        is); for the first of a merged group, the group's circle; for the
+        rest of the group, None (met through the first).
+    """
+    out: list[Obstacle | None] = list(obstacles)
+    fixed = [k for k, o in enumerate(obstacles) if o.shape == "circle" and not o.moving]
+    if len(fixed) < 2:
+        return tuple(out)
+    parent = {k: k for k in fixed}
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    centres = np.array([obstacles[k].centre for k in fixed], dtype=float)
+    safe = np.array([obstacles[k].safe_distance for k in fixed])
+    for a in range(len(fixed)):
+        gap = np.hypot(*(centres[a + 1:] - centres[a]).T) - safe[a + 1:] - safe[a]
+        for b in np.flatnonzero(gap < 0.0) + a + 1:
+            ra, rb = root(fixed[a]), root(fixed[b])
+            parent[max(ra, rb)] = min(ra, rb)
+    groups: dict[int, list[int]] = {}
+    for k in fixed:
+        groups.setdefault(root(k), []).append(k)
+    points = np.zeros((0, 2)) if keep_clear is None else np.asarray(keep_clear, dtype=float).reshape(-1, 2)
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        x, y, r = enclosing_circle(np.array([(*obstacles[k].centre, obstacles[k].radius) for k in members]))
+        influence = float(max(obstacles[k].influence_radius for k in members))
+        if np.any(np.hypot(points[:, 0] - x, points[:, 1] - y) < r + influence):
+            continue  # it would swallow a start or a goal: met one by one
+        out[members[0]] = Obstacle(centre=(x, y), radius=r, influence_radius=influence)
+        for k in members[1:]:
+            out[k] = None
+    return tuple(out)

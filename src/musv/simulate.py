@@ -64,7 +64,7 @@ _RECORDED = {"time": "time", "positions": "positions", "velocity": "velocity",
              "unbounded_velocity": "unbounded", "heading": "heading", "task_velocity": "task",
              "contribution": "contrib", "active": "active", "arrived": "arrived",
              "actual_heading": "actual_heading", "actual_speed": "actual_speed", "yaw_rate": "yaw_rate",
-             "command": "command", "obstacle_distance": "obstacle_distance",
+             "command": "command", "heading_reference": "reference", "obstacle_distance": "obstacle_distance",
              "obstacle_centres": "obstacle_centres", "leg": "leg", "formation_offsets": "formation"}
 
 
@@ -96,7 +96,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     n, m = scenario.n_vessels, len(scenario.obstacles)
     # Chunks of steps: from FIRST_CHUNK steps, doubled while a chunk takes less than
     # CHUNK_SECONDS, up to CHUNK_ENTRIES log entries.
-    largest = max(1, CHUNK_ENTRIES // (n * (18 + m + 5 * loop.levels) + 2 * m + 4))
+    largest = max(1, CHUNK_ENTRIES // (n * (19 + m + 5 * loop.levels) + 2 * m + 4))
     chunk = min(FIRST_CHUNK, largest)
     # The log's chunks, each (its first step, its columns), appended whole (one list
     # append, so that a Ctrl-C leaves either all of a chunk's columns or none).

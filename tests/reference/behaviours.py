@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import shapely
 
+from musv.obstacles import merge_overlapping
 from reference.linalg import pinv
 
 #: Distances at or below this count as zero where a direction is needed [m] (docs/theory.md).
@@ -62,7 +63,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "formation": {"gain_per_s": 0.020, "threshold_m": 10.0},
     "collision_avoidance": {"gain_per_s": 0.025, "vessel_safe_distance_m": 5.0,
                             "inter_vessel_rule": "logical", "compensate_vessel_motion": True,
-                            "activation": "paper", "release_margin_m": 1.0, "push_depth_m": 2.0},
+                            "activation": "paper", "release_margin_m": 1.0, "push_depth_m": 2.0,
+                            "merge_overlapping_obstacles": True},
 }
 
 #: An avoidance instance: ``("obstacle", k)`` or ``("vessel", j)``.
@@ -83,6 +85,11 @@ class Level:
         kept: (N,) what an acting avoidance instance keeps in the memory: its
             onset error (eq. 13), or under set-based activation the side it goes
             round on (+1 port, -1 starboard of the approach).
+        gain: (N,) [1/s] an avoidance instance's gain ``lambda_a`` where active (0
+            elsewhere): how much its task velocity moves per metre of error.
+        lever: (N,) [m] the distance its direction ``u`` is taken over where active
+            (to a circle's centre, a polygon's nearest point, the other vessel; inf
+            elsewhere): ``u`` turns by about (an error in position) / ``lever``.
     """
 
     label: str
@@ -92,6 +99,8 @@ class Level:
     instance: Instance | None = None
     error: np.ndarray | None = None
     kept: np.ndarray | None = None
+    gain: np.ndarray | None = None
+    lever: np.ndarray | None = None
 
 
 def task_params(scenario: Any, kind: str) -> SimpleNamespace:
@@ -275,6 +284,7 @@ def avoidance_level(label: str, instance: Instance, method: str, params: SimpleN
     jac = np.zeros((n, 1, 2))
     rate = np.zeros((n, 1))
     kept = error.copy()
+    gains = np.zeros(n)
     extra = np.zeros((n, 2))
     for i in np.flatnonzero(active):
         key = (int(i), instance)
@@ -291,13 +301,15 @@ def avoidance_level(label: str, instance: Instance, method: str, params: SimpleN
         else:
             e0 = onset.get((int(i), instance), e)
             lam = v_max[i] / max(e0, e)
+        gains[i] = lam
         r = lam * e
         if params.compensate_vessel_motion:
             r += max(0.0, float(u[i] @ other_velocity[i]))
             if method == "ansb":
                 r = min(r, v_max[i])  # an ANSB law promises |v_a| <= v_max, feed-forward included
         rate[i, 0] = r
-    return Level(label, jac, eq8(jac, rate) + extra, active, instance, error, kept)
+    lever = np.where(active, np.abs(sigma), np.inf)
+    return Level(label, jac, eq8(jac, rate) + extra, active, instance, error, kept, gains, lever)
 
 
 def go_round(side: float, u: np.ndarray, r: np.ndarray) -> tuple[float, np.ndarray]:
@@ -347,7 +359,14 @@ def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.nd
         elif kind == "formation":
             levels.append(formation_level(spec.method, params, positions, leg.slot_offsets(), v_max))
         elif kind == "collision_avoidance":
-            geometry = [obstacle_geometry(o, positions, t) for o in scenario.obstacles]
+            met = tuple(scenario.obstacles)
+            if params.merge_overlapping_obstacles:
+                # Fixed circles whose safe circles overlap, met as one (the grouping is
+                # musv.obstacles.merge_overlapping's, a property-tested preprocessing step).
+                met = merge_overlapping(met, np.concatenate([leg.initial_positions(), leg.goals()]))
+            # An obstacle met through the first of its group never acts of its own.
+            never = (np.full(n, np.inf), np.zeros((n, 2)), 0.0, np.zeros(2))
+            geometry = [never if o is None else obstacle_geometry(o, positions, t) for o in met]
             acting = np.zeros((n, len(geometry)), dtype=bool)  # (N, M): vessel i acting on obstacle k
             for k, (sigma, u, safe, velocity) in enumerate(geometry):
                 acting[:, k] = would_act(params, ("obstacle", k), sigma, u, safe, free,
@@ -361,12 +380,17 @@ def stack_levels(scenario: Any, leg: Any, positions: np.ndarray, headings: np.nd
             safe = float(params.vessel_safe_distance_m)
             pairs = [vessel_geometry(positions, j) for j in range(n)]
             own = speeds[:, None] * np.column_stack([np.cos(headings), np.sin(headings)])
-            acting = np.array([avoids(params.inter_vessel_rule, numbers, j)
-                               & would_act(params, ("vessel", j), pairs[j][0], pairs[j][1], safe, free,
-                                           np.broadcast_to(own[j], (n, 2)), onset)
-                               for j in range(n)]).T  # (N, N): vessel i avoids vessel j
-            kept = acting & (np.cumsum(acting, axis=1) <= max_neighbours)
-            left_out += (acting & ~kept).sum(axis=1)
+            # The vessels each one considers: the lowest-numbered max_neighbours it avoids
+            # within reach (the safe distance, plus the release margin when set-based:
+            # where an instance may act at all); the others within reach are left out.
+            reach = safe + (params.release_margin_m if params.activation == "set-based" else 0.0)
+            within = np.array([avoids(params.inter_vessel_rule, numbers, j) & (pairs[j][0] < reach)
+                               for j in range(n)]).T  # (N, N): vessel j within vessel i's reach
+            considered = within & (np.cumsum(within, axis=1) <= max_neighbours)
+            left_out += (within & ~considered).sum(axis=1)
+            kept = considered & np.array([
+                would_act(params, ("vessel", j), pairs[j][0], pairs[j][1], safe, free,
+                          np.broadcast_to(own[j], (n, 2)), onset) for j in range(n)]).T
             for j, (dist, u) in enumerate(pairs):
                 levels.append(avoidance_level(
                     f"avoid_usv_{j + 1}", ("vessel", j), spec.method, params, dist, u, safe, kept[:, j],

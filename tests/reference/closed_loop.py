@@ -24,6 +24,7 @@ from musv.dynamics import KinematicModel, NomotoModel, euler_step, rk4_step, sta
 from musv.dynamics.base import VesselModel
 from musv.exceptions import MusvWarning
 from musv.fleet import FleetState
+from musv.geometry import wrap_angle
 from musv.guidance import Guidance
 from musv.log import SimLog
 from musv.obstacles import boundary
@@ -39,7 +40,19 @@ LEVELS_LOGGED_UP_TO = 20_000
 
 _RECORDED = ("time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity",
              "contribution", "active", "arrived", "actual_heading", "actual_speed", "yaw_rate",
-             "command", "obstacle_distance", "obstacle_centres", "leg")
+             "command", "heading_reference", "obstacle_distance", "obstacle_centres", "leg")
+
+
+def turn_toward(previous: np.ndarray, wanted: np.ndarray, max_turn: np.ndarray) -> np.ndarray:
+    """``wanted`` where within ``max_turn`` of ``previous``, else ``previous`` turned by ``max_turn``.
+
+    The signed turn the short way round is ``wrap_angle(wanted - previous)`` (NumPy's,
+    which tests/test_sim_loop.py holds equal to the loop's compiled one: the paper's
+    kinematic runs turn round-off into millimetres within minutes).
+    """
+    turn = wrap_angle(wanted - previous)
+    turned = wrap_angle(previous + np.copysign(max_turn, turn))
+    return np.where(np.abs(turn) <= max_turn, wanted, turned)
 
 
 def vessel_model(scenario: Scenario) -> VesselModel:
@@ -119,6 +132,8 @@ def reference_simulate(scenario: Scenario, *, progress: ProgressFn | None = None
     drift = np.zeros((scenario.n_vessels, 2))  # the vessels' own estimate of the current
     compensate = sim.drift_compensation and env.active
     arrived = np.zeros(scenario.n_vessels, dtype=bool)
+    reference = model.outputs(x, u).heading
+    max_turn = scenario.heading_rates() * dt
     rec: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
     interrupted = False
     try:
@@ -146,14 +161,21 @@ def reference_simulate(scenario: Scenario, *, progress: ProgressFn | None = None
                 # ground is the plan's: w = v - c_hat.
                 heading_ref, speed_ref = heading_speed_command(
                     plan.velocity - drift, plan.heading, scenario.guidance.heading_hold_speed)
+            if not kinematic and sim.speed_reference == "projected":
+                # Sail the part of the plan the hull points along: a boat
+                # cannot move sideways, and slowing while it turns toward
+                # a plan behind it keeps it from looping off at full speed.
+                speed_ref = np.maximum(0.0, speed_ref * np.cos(heading_ref - meas.heading))
+            if sim.heading_rate_limit != "off":
+                # Turn the reference toward the wanted heading by at most the rate's
+                # turn a cycle, the short way round (a reversal of pi: to starboard).
+                reference = turn_toward(reference, heading_ref, max_turn)
+            else:
+                reference = heading_ref
+            heading_ref = reference
             if kinematic:
                 command = np.column_stack([heading_ref, speed_ref])
             else:
-                if sim.speed_reference == "projected":
-                    # Sail the part of the plan the hull points along: a boat
-                    # cannot move sideways, and slowing while it turns toward
-                    # a plan behind it keeps it from looping off at full speed.
-                    speed_ref = np.maximum(0.0, speed_ref * np.cos(heading_ref - meas.heading))
                 rudder, voltage, ap_state = autopilot_step(
                     autopilot, heading_ref, speed_ref, meas, ap_state, dt)
                 command = np.column_stack([rudder, voltage])
@@ -169,7 +191,8 @@ def reference_simulate(scenario: Scenario, *, progress: ProgressFn | None = None
                 ("contribution", plan.contribution), ("active", plan.active),
                 ("arrived", arrived), ("actual_heading", meas.heading),
                 ("actual_speed", meas.speed), ("yaw_rate", meas.yaw_rate),
-                ("command", command), ("obstacle_distance", obstacle_distance),
+                ("command", command), ("heading_reference", heading_ref),
+                ("obstacle_distance", obstacle_distance),
                 ("obstacle_centres", centres), ("leg", np.asarray(plan.leg)),
             ):
                 rec[key].append(value)

@@ -63,6 +63,10 @@ class ReferencePlan:
             floating-point root would be off by up to ``sqrt(SATURATED) v_max``.
         left_out: (N,) avoidance instances each vessel left out (more than 16
             obstacles or 16 vessels inside its safe distances at once).
+        gain: (N, L) [1/s] each acting avoidance level's gain (0 for the other
+            levels): how far its task velocity moves per metre its error is off.
+        lever: (N, L) [m] the distance each acting avoidance level's direction is
+            taken over (inf for the other levels).
     """
 
     velocity: np.ndarray
@@ -77,6 +81,8 @@ class ReferencePlan:
     leg: int = 0
     touching: np.ndarray | None = None
     left_out: np.ndarray | None = None
+    gain: np.ndarray | None = None
+    lever: np.ndarray | None = None
 
 
 def initial_memory(headings: np.ndarray) -> ReferenceMemory:
@@ -149,5 +155,9 @@ def reference_step(scenario: Any, positions: np.ndarray, headings: np.ndarray, s
     plan = ReferencePlan(velocity=velocity, heading=heading, speed=speed, unbounded_velocity=unbounded,
                          task_velocity=task_velocity, contribution=scaled, active=active, scale=scale,
                          labels=tuple(lv.label for lv in levels), leg=memory.leg,
-                         touching=touching, left_out=left_out)
+                         touching=touching, left_out=left_out,
+                         gain=np.stack([np.zeros(len(positions)) if lv.gain is None else lv.gain
+                                        for lv in levels], axis=1),
+                         lever=np.stack([np.full(len(positions), np.inf) if lv.lever is None else lv.lever
+                                         for lv in levels], axis=1))
     return plan, ReferenceMemory(onset=onset, heading=heading, leg=next_leg, free=free)

@@ -24,6 +24,9 @@ from reference.cases import Case, cases
 from reference.fusion import SATURATED
 
 BEFORE = 1e-12  # [m/s] before the bound
+#: [m] how far two correct computations of one task value (a distance; a polygon's by two
+#: algorithms) may differ at the cases' scale (tens of metres: about ten units in the last place).
+SIGMA_ROUNDING = 1e-13
 AFTER = 1e-9  # [m/s, rad] after the bound
 
 # Derandomized: the same examples every run (no flakiness), still drawn at random.
@@ -67,7 +70,13 @@ def compare(out, ref, v_max: np.ndarray, hold_speed: float, previous_heading: np
     assert out.leg == ref.leg
     assert np.array_equal(out.active, ref.active), f"activity differs at {where(out.active != ref.active)}"
     assert np.array_equal(out.left_out, ref.left_out)
-    check_close("task velocity", out.task_velocity, ref.task_velocity, BEFORE)
+    # An avoidance level's task velocity moves by lambda_a per metre of error (eq. 13's gain
+    # v_max / max(e0, e) is large after a shallow onset; the error and the onset error are each
+    # known to SIGMA_ROUNDING), and its direction u turns by SIGMA_ROUNDING / lever (a vessel a
+    # few millimetres from a polygon's corner).
+    speed = np.linalg.norm(ref.task_velocity, axis=-1)
+    tol = BEFORE + 2.0 * SIGMA_ROUNDING * ref.gain + speed * SIGMA_ROUNDING / np.maximum(ref.lever, 1e-300)
+    check_close("task velocity", out.task_velocity, ref.task_velocity, tol[..., None])
     check_close("unbounded velocity", out.unbounded_velocity, ref.unbounded_velocity, BEFORE)
     whole = (ref.scale == 1.0) & (out.scale == 1.0)  # contributions the bound left alone
     check_close("contribution (whole)", out.contribution[whole], ref.contribution[whole], BEFORE)

@@ -96,6 +96,14 @@ BAD = [
      .replace("position_m = [0.0, 10.0]", 'position_m = [0.0, 10.0]\nname = "A"')),
     ("guidance.task_set", "which has neither",
      GOOD + '[guidance]\ntask_set = "barycentre"\npriority = ["collision_avoidance"]\n'),
+    ("simulation.heading_rate_limit", "one of 'off', 'model', 'stated'",
+     GOOD + '[simulation]\nheading_rate_limit = "on"\n'),
+    ("simulation.heading_rate_limit", "expected heading_rate_deg_s beside",
+     GOOD + '[simulation]\nheading_rate_limit = "stated"\n'),
+    ("simulation.heading_rate_deg_s", "read only with heading_rate_limit = \"stated\"",
+     GOOD + '[simulation]\nheading_rate_limit = "model"\nheading_rate_deg_s = 5\n'),
+    ("simulation.heading_rate_deg_s", "> 0",
+     GOOD + '[simulation]\nheading_rate_limit = "stated"\nheading_rate_deg_s = 0\n'),
 ]
 
 
@@ -165,3 +173,20 @@ def test_a_file_that_is_not_utf8_is_refused_with_a_reason(tmp_path, content, fra
         load_scenario(path)
     assert info.value.field == "(file)"
     assert fragment in str(info.value) and str(path) in str(info.value)
+
+
+def test_the_heading_rate_limit_reads_in_degrees_and_from_the_model(tmp_path):
+    assert load_scenario(write(tmp_path, GOOD)).heading_rates().tolist() == [math.inf, math.inf]
+    stated = load_scenario(write(tmp_path, GOOD + '[simulation]\nheading_rate_limit = "stated"\n'
+                                                 "heading_rate_deg_s = 9\n"))
+    assert np.allclose(stated.heading_rates(), math.radians(9.0))
+    model = load_scenario(write(tmp_path, GOOD + '[simulation]\nheading_rate_limit = "model"\n'
+                                                "[vessel.nomoto]\nK_per_s = 0.5\nalpha_s2_per_deg2 = 0.0\n"))
+    # Without the cubic term the steady yaw rate at full rudder is K delta_max (eq. 6):
+    # Dolphin-I's for the first vessel, the second's own K = 0.5 1/s at 35 deg.
+    rates = model.heading_rates()
+    assert math.isclose(rates[1], 0.5 * math.radians(35.0), rel_tol=1e-12)
+    p = model.vessels[0].nomoto
+    r = rates[0]
+    assert math.isclose(r + p.alpha_rad * r**3, p.K * p.rudder_limit, rel_tol=1e-9)
+    assert math.isclose(math.degrees(r), 6.98, abs_tol=0.01)  # Dolphin-I: 7.0 deg/s

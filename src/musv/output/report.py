@@ -226,6 +226,9 @@ def _scenario_section(scenario: Scenario, log: SimLog) -> str:
         rows += [("Heading PID (Kp, Ki, Kd)", _value(sim.heading_pid)),
                  ("Speed PID (Kp, Ki, Kd)", _value(sim.speed_pid)),
                  ("Speed reference", sim.speed_reference)]
+    if sim.heading_rate_limit != "off":
+        rates = ", ".join(f"{math.degrees(r):.2f}" for r in scenario.heading_rates())
+        rows.append(("Heading-reference turn-rate limit", f"{sim.heading_rate_limit}: {rates} deg/s"))
     parts = ["<h2>Scenario</h2>",
              _table(["Setting", "Value"], [(_esc(k), _esc(v)) for k, v in rows], row_headers=True)]
 

@@ -53,6 +53,7 @@ TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "flee
 MODELS = ("kinematic", "nomoto")
 OBSTACLE_SHAPES = ("circle", "polygon")
 SPEED_REFERENCES = ("planned", "projected")
+HEADING_RATE_LIMITS = ("off", "model", "stated")
 
 #: ``[fleet.nomoto]`` / ``[vessel.nomoto]`` key -> (NomotoParams field, factor to SI/radians).
 NOMOTO_KEYS: dict[str, tuple[str, float]] = {
@@ -328,7 +329,16 @@ def _simulation(r: _Reader) -> SimulationSpec:
         speed_reference=r.text("speed_reference", "planned", choices=SPEED_REFERENCES),
         drift_compensation=r.flag("drift_compensation", True),
         drift_time_constant=r.number("drift_time_constant_s", 5.0, low=0.0),
+        heading_rate_limit=r.text("heading_rate_limit", "off", choices=HEADING_RATE_LIMITS),
+        heading_rate=math.radians(r.number("heading_rate_deg_s", math.inf, low=0.0, low_open=True)),
     )
+    stated = r.has("heading_rate_deg_s")
+    if (spec.heading_rate_limit == "stated") != stated:
+        if stated:
+            raise r.error("heading_rate_deg_s", 'is read only with heading_rate_limit = "stated", '
+                          f'got heading_rate_limit = "{spec.heading_rate_limit}"')
+        raise r.error("heading_rate_limit", 'expected heading_rate_deg_s beside "stated" (the turn '
+                      "rate [deg/s])")
     r.finish()
     if spec.max_time < spec.dt:
         raise r.error("max_time_s", f"expected at least one step (>= dt_s = {spec.dt:g}), "

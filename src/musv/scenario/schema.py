@@ -8,6 +8,7 @@ Units are SI and angles radians here; the TOML file uses ``*_m``, ``*_s``,
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -15,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 
 from musv.disturbances import Disturbance
-from musv.dynamics.nomoto import NomotoParams
+from musv.dynamics.nomoto import NomotoParams, steady_yaw_rate
 from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
 from musv.obstacles import Obstacle as ObstacleSpec
@@ -235,6 +236,13 @@ class SimulationSpec:
             its velocity over ground follows the plan; the guidance itself
             never sees the current.
         drift_time_constant: smoothing of that estimate [s].
+        heading_rate_limit: how fast the heading reference handed to the
+            autopilot (or to the kinematic vessel) may turn toward eq. 7's
+            expected heading (:func:`musv.commands.limit_heading_rate`):
+            ``"off"`` (eq. 7 as it is, the paper's), ``"model"`` (each vessel's
+            steady yaw rate at full rudder, from its eq. 6 parameters) or
+            ``"stated"`` (``heading_rate``).
+        heading_rate: [rad/s] the stated turn rate (``heading_rate_limit = "stated"``).
     """
 
     model: str = "kinematic"
@@ -247,6 +255,8 @@ class SimulationSpec:
     speed_reference: str = "planned"
     drift_compensation: bool = True
     drift_time_constant: float = 5.0
+    heading_rate_limit: str = "off"
+    heading_rate: float = math.inf
 
 
 #: What ``musv live`` sends each vessel: velocity and yaw, or heading and thrust.
@@ -332,6 +342,20 @@ class Scenario:
     def v_max(self) -> FloatArray:
         """(N,) [m/s] each vessel's maximum speed."""
         return np.array([v.v_max for v in self.vessels], dtype=float)
+
+    def heading_rates(self) -> FloatArray:
+        """(N,) [rad/s] how fast each vessel's heading reference may turn (inf: no limit).
+
+        ``[simulation] heading_rate_limit``: ``"model"`` takes each vessel's
+        steady yaw rate at full rudder from its eq. 6 parameters (its
+        ``[vessels.nomoto]``, Dolphin-I's by default; 7.0 deg/s for
+        Dolphin-I), whichever model the run steps.
+        """
+        sim = self.simulation
+        if sim.heading_rate_limit == "model":
+            return np.array([float(steady_yaw_rate(v.nomoto, v.nomoto.rudder_limit)) for v in self.vessels])
+        rate = sim.heading_rate if sim.heading_rate_limit == "stated" else math.inf
+        return np.full(self.n_vessels, rate)
 
     def course(self) -> float:
         """[rad] bearing from the fleet's initial centre to the target."""

@@ -17,7 +17,8 @@ Each step, at time ``t = k dt``:
    makes); the plan is held between;
 4. arrivals and the step's metrics;
 5. the command: the plan's heading and speed (eq. 7), steered against the
-   vessel's own drift estimate when it compensates the current; the kinematic
+   vessel's own drift estimate when it compensates the current, the heading
+   turned at no more than the vessel's turn rate when limited; the kinematic
    vessel sails it, the Nomoto vessel's autopilot (eq. 18) turns it into rudder
    and voltage; then saturated;
 6. the step's log row (when logging);
@@ -38,6 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from musv.commands import limit_heading_one
 from musv.compiled import kernel
 from musv.control.autopilot import autopilot_one
 from musv.disturbances import PackedDrift, drift_at
@@ -116,6 +118,8 @@ class Course(NamedTuple):
         drifting: whether any drift acts; compensate: the vessels steer against their
             own estimate of it, filtered with time constant ``drift_tau`` [s].
         hold_speed: [m/s] the guidance's heading-hold speed (eq. 7), for the compensated command.
+        limit_heading: the heading reference turns by at most ``max_turn`` (B, N)
+            [rad] a step (``[simulation] heading_rate_limit``).
     """
 
     dt: float
@@ -133,6 +137,8 @@ class Course(NamedTuple):
     compensate: bool
     drift_tau: float
     hold_speed: float
+    limit_heading: bool
+    max_turn: np.ndarray
 
 
 class Sailing(NamedTuple):
@@ -145,6 +151,8 @@ class Sailing(NamedTuple):
             or ``(heading, speed)``).
         autopilot: (B, N, 3) the autopilot's memory (:func:`musv.control.autopilot.autopilot_one`).
         drift: (B, N, 2) [m/s] each vessel's estimate of its drift.
+        reference: (B, N) [rad] the heading reference handed to the autopilot (or
+            sailed by the kinematic vessel) over the last step.
         arrived: (B, N) whether each vessel has reached its goal.
         previous: (B, N, 2) [m] the positions at the last sample (for closest approaches
             between samples).
@@ -158,6 +166,7 @@ class Sailing(NamedTuple):
     u: np.ndarray
     autopilot: np.ndarray
     drift: np.ndarray
+    reference: np.ndarray
     arrived: np.ndarray
     previous: np.ndarray
     step: np.ndarray
@@ -205,6 +214,7 @@ class Record(NamedTuple):
     actual_speed: np.ndarray
     yaw_rate: np.ndarray
     command: np.ndarray
+    reference: np.ndarray
     obstacle_distance: np.ndarray
     obstacle_centres: np.ndarray
     leg: np.ndarray
@@ -398,10 +408,14 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
                 speed_ref = math.sqrt(wx * wx + wy * wy)
                 if speed_ref >= course.hold_speed:
                     heading_ref = atan2(wy, wx)
+            if nomoto and vessels.projected:
+                # Sail the part of the plan the hull points along (the plan's, not the
+                # rate-limited reference's: the speed follows where the plan leads).
+                speed_ref = max(0.0, speed_ref * math.cos(heading_ref - head[b, i]))
+            if course.limit_heading:
+                heading_ref = limit_heading_one(sailing.reference[b, i], heading_ref, course.max_turn[b, i])
+            sailing.reference[b, i] = heading_ref
             if nomoto:
-                if vessels.projected:
-                    # Sail the part of the plan the hull points along.
-                    speed_ref = max(0.0, speed_ref * math.cos(heading_ref - head[b, i]))
                 p = vessels.nomoto[b, i]
                 rudder, voltage = autopilot_one(p, vessels.heading_pid[b, i], vessels.speed_pid[b, i],
                                                 sailing.autopilot[b, i], heading_ref, speed_ref, head[b, i],
@@ -527,6 +541,7 @@ def _log_row(record, b, t, planner, sailing, yaw):
         record.actual_heading[r, i], record.actual_speed[r, i] = head[i], spd[i]
         record.yaw_rate[r, i] = yaw[i]
         record.command[r, i, 0], record.command[r, i, 1] = u[i, 0], u[i, 1]
+        record.reference[r, i] = sailing.reference[b, i]
         for q in range(m):
             d, _, _ = obstacle_boundary(pos[i, 0], pos[i, 1], world.shapes[q], world.circles[b, q, 0],
                                         world.circles[b, q, 1], world.circles[b, q, 2], world.poly[b],

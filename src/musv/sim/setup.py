@@ -54,7 +54,7 @@ def batch_traits(scenario: Scenario) -> dict[str, tuple]:
         "[guidance] priority or task set": tuple(g.stack),
         "obstacle shapes": tuple((o.shape, len(o.vertices), len(o.track)) for o in scenario.obstacles),
         "[simulation] settings": (sim.dt, sim.max_time, sim.guidance_every, sim.arrival_tolerance, sim.model,
-                                  sim.speed_reference),
+                                  sim.speed_reference, sim.heading_rate_limit),
         "[guidance] method, projection or heading hold speed": (g.bounded, g.projection,
                                                                 g.heading_hold_speed),
         "[guidance.collision_avoidance] rule or motion compensation": (
@@ -115,6 +115,7 @@ class Loop:
                       contrib=e((rows, n, levels, 2)), active=e((rows, n, levels), dtype=np.bool_),
                       arrived=e((rows, n), dtype=np.bool_), actual_heading=e((rows, n)),
                       actual_speed=e((rows, n)), yaw_rate=e((rows, n)), command=e((rows, n, 2)),
+                      reference=e((rows, n)),
                       obstacle_distance=e((rows, n, m)), obstacle_centres=e((rows, m, 2)),
                       leg=e(rows, dtype=np.int64), formation=e((rows, n, 2)),
                       rows=np.zeros(1, dtype=np.int64), leg_number=int(leg))
@@ -182,10 +183,13 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
                     motion=pack_motion(obstacles),
                     drift=pack_drift([s.environment for s in scenarios]), drifting=bool(env.active),
                     compensate=bool(sim.drift_compensation and env.active),
-                    drift_tau=float(sim.drift_time_constant), hold_speed=float(spec.heading_hold_speed))
+                    drift_tau=float(sim.drift_time_constant), hold_speed=float(spec.heading_hold_speed),
+                    limit_heading=sim.heading_rate_limit != "off",
+                    max_turn=np.stack([s.heading_rates() * s.simulation.dt for s in scenarios]))
     autopilot = np.zeros((b, n, 3))
     autopilot[:, :, 2] = math.nan  # no speed measured yet
     sailing = Sailing(x=x, u=u, autopilot=autopilot, drift=np.zeros((b, n, 2)),
+                      reference=first_memory.heading.copy(),
                       arrived=np.zeros((b, n), dtype=np.bool_), previous=np.zeros((b, n, 2)),
                       step=np.zeros(b, dtype=np.int64), plans=np.zeros(b, dtype=np.int64),
                       status=np.full(b, int(Status.RUNNING), dtype=np.int64),

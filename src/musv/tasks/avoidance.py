@@ -83,7 +83,14 @@ from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
 from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket
 from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_constraint
-from musv.obstacles import CIRCLE, ON_BOUNDARY, Obstacle, circle_boundary, polygon_boundary_point
+from musv.obstacles import (
+    CIRCLE,
+    ON_BOUNDARY,
+    Obstacle,
+    circle_boundary,
+    merge_overlapping,
+    polygon_boundary_point,
+)
 from musv.tasks.base import STACKED, Limits, Task, TaskFunction, task_velocity
 from musv.tasks.gains import CONSTANT, DepthGain, GainLaw, OnsetGain, gain_value, method_gain
 
@@ -150,6 +157,12 @@ class AvoidanceData(NamedTuple):
         compensate: add the closing speed of moving vessels and obstacles.
         set_based: the set-based activation (else the paper's, on exactly while ``D_a < d``).
         max_obstacles: obstacle instances a vessel carries at once.
+        met_as: (B, M, 4) ``(x, y, r, d)`` [m] of the circle an obstacle is met
+            as when fixed circles whose safe circles overlap are met as one
+            (:func:`musv.obstacles.merge_overlapping`; the first of the group),
+            NaN where an obstacle is met as itself.
+        met_through: (B, M) an obstacle met through the first of its group
+            (it acts through that one's instance, never its own).
     """
 
     gains: np.ndarray
@@ -160,6 +173,8 @@ class AvoidanceData(NamedTuple):
     compensate: bool
     set_based: bool
     max_obstacles: int
+    met_as: np.ndarray
+    met_through: np.ndarray
 
 
 @kernel(inline="always")
@@ -351,6 +366,9 @@ def avoidance_level(data, dense, slot, block):
     n_slots_max = data.max_obstacles + near_j.shape[1]
     free_in = block.memory_in.free
     set_based = data.set_based
+    met_as = data.met_as
+    met_through = data.met_through
+    n_met = met_through.shape[1]
     neighbours_block(w, state, index, block.near, data.vessel_reach, data.rule, pos, block.grid)
     for k in range(w):
         fb, i = index[FLEET + k], index[VESSEL + k]
@@ -371,6 +389,12 @@ def avoidance_level(data, dense, slot, block):
             q = cand[fb, i, c] if n_cand[fb, i] >= 0 else c
             cx, cy = circles[fb, q, 0], circles[fb, q, 1]
             radius, safe = circles[fb, q, 2], circles[fb, q, 3]
+            if q < n_met:  # (a task may know fewer obstacles than the world holds)
+                if met_through[fb, q]:
+                    continue  # its group is met as one, through its first
+                if not math.isnan(met_as[fb, q, 3]):
+                    cx, cy = met_as[fb, q, 0], met_as[fb, q, 1]
+                    radius, safe = met_as[fb, q, 2], met_as[fb, q, 3]
             reach = safe + margin
             if shapes[q] == CIRCLE:
                 rx, ry = px - cx, py - cy
@@ -515,6 +539,9 @@ class CollisionAvoidance(Task):
         activation: ``"paper"`` or ``"set-based"`` (:data:`ACTIVATIONS`, the module docstring).
         release_margin: [m] past the safe distance, a set-based instance lets go
             whatever the free plan.
+        met_as: each obstacle as it is met (:func:`musv.obstacles.merge_overlapping`:
+            a group of fixed circles whose safe circles overlap is met as one
+            circle, through its first; None for the others); ``()``: each as itself.
     """
 
     kind = "collision_avoidance"
@@ -540,6 +567,8 @@ class CollisionAvoidance(Task):
         """Set-based: past the safe distance by this much [m], an instance lets go in any case."""
         push_depth_m: float = 2.0
         """Set-based under ANSB: the depth inside the safe distance [m] at which the push reaches v_max."""
+        merge_overlapping_obstacles: bool = True
+        """Meet fixed circles whose safe circles overlap as one circle holding them all."""
 
     obstacles: tuple[Obstacle, ...]
     vessel_safe_distance: float
@@ -549,6 +578,7 @@ class CollisionAvoidance(Task):
     compensate_vessel_motion: bool = True
     activation: str = "paper"
     release_margin: float = 1.0
+    met_as: tuple[Obstacle | None, ...] = ()
 
     def __post_init__(self) -> None:
         """Refuse an inter-vessel rule or activation not in their lists, and a negative margin."""
@@ -559,17 +589,30 @@ class CollisionAvoidance(Task):
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if not self.release_margin >= 0.0:
             raise ValueError(f"release margin must be >= 0 m, got {self.release_margin!r}")
+        if self.met_as and len(self.met_as) != len(self.obstacles):
+            raise ValueError(f"met_as must have one entry per obstacle ({len(self.obstacles)}), "
+                             f"got {len(self.met_as)}")
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, params: CollisionAvoidance.Params) -> CollisionAvoidance:
         """Avoid ``scenario``'s obstacles and vessels with its method's gain law.
 
         Under ANSB: eq. 13 with the paper's activation, :class:`DepthGain` with the set-based one.
+        Overlapping fixed circles are met as one unless that circle would hold a
+        vessel's start or goal (``merge_overlapping_obstacles``).
         """
         set_based = params.activation == "set-based"
         adaptive = DepthGain(params.push_depth_m) if set_based else OnsetGain()
+        obstacles = tuple(scenario.obstacles)
+        met_as: tuple[Obstacle | None, ...] = ()
+        if params.merge_overlapping_obstacles:
+            keep_clear = np.concatenate([scenario.initial_positions(), scenario.goals()])
+            met_as = merge_overlapping(obstacles, keep_clear)
+            if met_as == obstacles:
+                met_as = ()
         return cls(
-            obstacles=tuple(scenario.obstacles),
+            obstacles=obstacles,
+            met_as=met_as,
             vessel_safe_distance=params.vessel_safe_distance_m,
             n_vessels=len(scenario.vessels),
             rule=params.inter_vessel_rule,
@@ -590,8 +633,19 @@ class CollisionAvoidance(Task):
         return self.set_based
 
     def obstacle_margin(self) -> float:
-        """How far past an obstacle's safe distance [m] an instance may still act (the release margin)."""
-        return self.release_margin if self.set_based else 0.0
+        """How far past an obstacle's safe distance [m] an instance may still act.
+
+        The release margin, and, for the first of a group met as one, how far
+        the group's safe circle reaches past its own.
+        """
+        margin = self.release_margin if self.set_based else 0.0
+        extra = 0.0
+        for own, met in zip(self.obstacles, self.met_as, strict=False):
+            if met is not None and met is not own:
+                # |p - c_own| <= |p - c_met| + |c_met - c_own|: within the group's reach.
+                shift = math.hypot(met.centre[0] - own.centre[0], met.centre[1] - own.centre[1])
+                extra = max(extra, met.safe_distance + shift - own.safe_distance)
+        return margin + extra
 
     @property
     def rule_code(self) -> int:
@@ -622,7 +676,8 @@ class CollisionAvoidance(Task):
         zero = np.zeros(n_batch)
         return AvoidanceData(gains=np.zeros((n_batch, 2)), vessel_safe=zero, vessel_reach=zero.copy(),
                              margin=zero.copy(), rule=LOGICAL, compensate=False, set_based=False,
-                             max_obstacles=int(limits.max_obstacles))
+                             max_obstacles=int(limits.max_obstacles), met_as=np.zeros((n_batch, 0, 4)),
+                             met_through=np.zeros((n_batch, 0), dtype=np.bool_))
 
     @classmethod
     def pack(cls, tasks: Sequence[Task], n_vessels: int, limits: Limits) -> AvoidanceData:
@@ -634,6 +689,9 @@ class CollisionAvoidance(Task):
         gains = np.zeros((len(tasks), 2))
         safe = np.zeros(len(tasks))
         margin = np.zeros(len(tasks))
+        m = max([len(getattr(t, "obstacles", ())) for t in tasks], default=0)
+        met_as = np.full((len(tasks), m, 4), np.nan)
+        met_through = np.zeros((len(tasks), m), dtype=np.bool_)
         rules = set()
         for b, task in enumerate(tasks):
             if not isinstance(task, CollisionAvoidance):
@@ -643,7 +701,12 @@ class CollisionAvoidance(Task):
                                  f"has {n_vessels}")
             gains[b] = (task.gain_law.code, task.gain_law.parameter)
             safe[b] = task.vessel_safe_distance
-            margin[b] = task.obstacle_margin()
+            margin[b] = task.release_margin if task.set_based else 0.0
+            for q, (own, met) in enumerate(zip(task.obstacles, task.met_as, strict=False)):
+                if met is None:
+                    met_through[b, q] = True
+                elif met is not own:
+                    met_as[b, q] = (met.centre[0], met.centre[1], met.radius, met.safe_distance)
             rules.add((task.rule, task.compensate_vessel_motion, task.activation))
         if len(rules) > 1:
             raise ValueError("every fleet of a batch must have the same inter-vessel rule, motion "
@@ -651,7 +714,8 @@ class CollisionAvoidance(Task):
         rule, compensate, activation = rules.pop()
         return AvoidanceData(gains=gains, vessel_safe=safe, vessel_reach=safe + margin, margin=margin,
                              rule=INTER_VESSEL_RULES.index(rule), compensate=bool(compensate),
-                             set_based=activation == "set-based", max_obstacles=int(limits.max_obstacles))
+                             set_based=activation == "set-based", max_obstacles=int(limits.max_obstacles),
+                             met_as=met_as, met_through=met_through)
 
     def labels(self) -> tuple[str, ...]:
         """``avoid_obstacle_1 ...`` in scenario order, then ``avoid_usv_1 ...`` by vessel number."""
@@ -673,6 +737,8 @@ class CollisionAvoidance(Task):
         ``sigma < sigma_d``; with motion compensation a moving obstacle or
         vessel that closes in along ``J`` adds that speed as a feed-forward.
         Activity ignores :class:`Limits` (the engine's cap on instances acting at once).
+        An obstacle met as one with others (:attr:`met_as`) is the group's circle
+        for the first of the group, and never acts for the rest (``sigma`` NaN).
         """
         p = np.asarray(positions, dtype=float)
         n, m = len(p), self.n_obstacles
@@ -683,8 +749,10 @@ class CollisionAvoidance(Task):
         active = np.zeros((n, k_all), dtype=bool)
         ff = np.zeros((n, k_all))
         t = float(fleet.time)
-        for q, obstacle in enumerate(self.obstacles):
+        for q, obstacle in enumerate(self.met_as or self.obstacles):
             velocity = np.zeros(2)
+            if obstacle is None:
+                continue  # met through the first of its group
             if obstacle.shape == "polygon":
                 dist, u = polygon_signed_distance(p, np.asarray(obstacle.vertices, dtype=float))
             else:

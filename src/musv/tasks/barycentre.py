@@ -248,7 +248,9 @@ def barycentre_level(data, dense, slot, block):  # noqa: ARG001 - the interface'
         vy = data.centre_velocity[fb, 1] + turn * data.offsets[fb, i, 0]
         gx, gy, s = stack_one(state, k, 1.0, 0.0, 0.0, 1.0, f * vx, f * vy, projection)
         if keep_records:
-            record_level(k, index, records, dense + 1, vx, vy, gx, gy, f * s)
+            # (gx, gy) holds f already: the bound's own factor s is what the record scales
+            # it by once a level was cut (f s would scale by f twice).
+            record_level(k, index, records, dense + 1, vx, vy, gx, gy, s)
     return STACKED
 
 
