@@ -18,7 +18,11 @@ run (by default each scenario's own: off); ``--only`` keeps the runs whose
 label holds TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
 obstacle (radius 10 m, influence 2 m) at (100, y) for y = 8, 3 and 0 m, under
 both activations and both methods, kinematic (1 s) and Dolphin-I (0.1 s):
-the passes of ``tests/test_set_based_avoidance.py``.
+the passes of ``tests/test_set_based_avoidance.py``; ``--pentagon`` runs a
+20 m pentagon from (0, 0) to (400, 0) m whose leader sails straight at an
+obstacle (radius 10 m, influence 2 m) at (200, 0) m, set-based, both
+methods and readings, kinematic and Dolphin-I with and without the
+heading-rate limit.
 Not a speed benchmark: every figure is a property of the runs, the same on
 every machine.
 """
@@ -85,6 +89,44 @@ def passes() -> None:
                           f"{y:.1f} | {m.min_obstacle_clearance_m:.2f}", flush=True)
 
 
+def pentagon() -> None:
+    """The pentagon pass: arrival, each vessel's track over its straight line and y abeam, clearances."""
+    from musv.formations import SHAPES
+
+    body = SHAPES["polygon"](5, 20.0)
+    body = body - body.mean(axis=0)
+    print("model | limit | method | reading | arrived (s) | clearance, closest pair (m) | "
+          "per vessel: track / straight @ y abeam (m) | switches")
+    for model, dt, limits in (("kinematic", 1.0, ("off",)), ("nomoto", 0.1, ("off", "model"))):
+        for limit in limits:
+            for method in ("nsb", "ansb"):
+                for reading in ("per-vessel", "barycentre"):
+                    s = parse_scenario({
+                        "scenario": {"name": "pentagon-pass"},
+                        "mission": {"target_m": [400.0, 0.0]},
+                        "simulation": {"model": model, "dt_s": dt, "heading_rate_limit": limit},
+                        "formation": {"shape": "polygon", "size_m": 20.0},
+                        "guidance": {"method": method, "task_set": reading,
+                                     "collision_avoidance": {"activation": "set-based"}},
+                        "vessel": [{"position_m": [float(x), float(y)]} for x, y in body],
+                        "obstacles": [{"centre_m": [200.0, 0.0], "radius_m": 10.0,
+                                       "influence_radius_m": 2.0}],
+                    })
+                    log = simulate(s)
+                    m = compute_metrics(log)
+                    cells = []
+                    for i in range(s.n_vessels):
+                        track = log.positions[:, i]
+                        length = float(np.sum(np.linalg.norm(np.diff(track, axis=0), axis=1)))
+                        straight = float(np.linalg.norm(log.goals[i] - track[0]))
+                        y = float(track[np.argmin(np.abs(track[:, 0] - 200.0)), 1])
+                        cells.append(f"{length / straight:.3f} @ {y:+.1f}")
+                    arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
+                    print(f"{model} | {limit} | {method.upper()} | {reading} | {arrived} | "
+                          f"{m.min_obstacle_clearance_m:.2f}, {m.min_inter_vessel_distance_m:.2f} | "
+                          f"{'; '.join(cells)} | {' '.join(map(str, m.avoidance_switches))}", flush=True)
+
+
 def main() -> None:
     """One line per run, then its holds."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -92,9 +134,13 @@ def main() -> None:
     parser.add_argument("--heading-rate-limit", choices=("off", "model"))
     parser.add_argument("--only", default="")
     parser.add_argument("--passes", action="store_true")
+    parser.add_argument("--pentagon", action="store_true")
     args = parser.parse_args()
     if args.passes:
         passes()
+        return
+    if args.pentagon:
+        pentagon()
         return
     print("run | reading | arrived (s) | closest vessels, obstacle (m) | avoidance switches | "
           "heading jumps > 30 deg | rudder reversals / 100 s | held (s)")

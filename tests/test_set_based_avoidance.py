@@ -203,3 +203,31 @@ def test_a_boat_goes_round_to_starboard_under_the_nominal_model():
 
 def test_the_paper_activation_is_still_the_default():
     assert TASK_TYPES["collision_avoidance"].Params().activation == "paper"
+
+
+@pytest.mark.parametrize("method", ["nsb", "ansb"])
+@pytest.mark.parametrize("task_set", ["per-vessel", "barycentre"])
+def test_a_pentagon_goes_round_an_obstacle_on_its_course(method, task_set):
+    """Issue 16: a pentagon (20 m) sailing 400 m with an obstacle (radius 10 m, influence 2 m)
+    on the course of its centre and of its leading vessel. Every vessel arrives within 1.3 times
+    its straight line; the leader, straight at the obstacle's centre, goes round to starboard
+    (+y), the others the short way round or clear of it; nobody enters the obstacle. Kinematic,
+    1 s steps, set-based."""
+    from musv.formations import SHAPES
+
+    body = SHAPES["polygon"](5, 20.0)
+    body = body - body.mean(axis=0)
+    s = make_scenario(body.tolist(), target=(400.0, 0.0), obstacles=[((200.0, 0.0), 10.0, 2.0)],
+                      method=method, size=20.0)
+    s = set_based(replace(s, guidance=replace(s.guidance, task_set=task_set)))
+    log = simulate(s)
+    m = compute_metrics(log)
+    assert log.completed
+    assert m.min_obstacle_clearance_m > 0.0
+    for i in range(5):
+        track = log.positions[:, i]
+        length = float(np.sum(np.linalg.norm(np.diff(track, axis=0), axis=1)))
+        assert length <= 1.3 * float(np.linalg.norm(log.goals[i] - track[0]))
+    abeam = log.positions[np.argmin(np.abs(log.positions[:, 0, 0] - 200.0)), 0]
+    assert abeam[1] > 10.0  # the leader (slot 1, ahead of the centre) round the starboard side
+    assert max(m.avoidance_switches) <= 4
