@@ -385,6 +385,43 @@ def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path
     assert back_cmds and all(r.speed_requested == 0.0 for r in back_cmds)
 
 
+def test_every_vessel_silent_at_once_is_stopped_waited_for_and_the_mission_completes(
+        tmp_path: Path) -> None:
+    """Every link dead from 100 s to 105 s (as if every simulator were paused): the guidance has
+    no vessel to plan for, so every vessel gets stops until it is back (it used to end in
+    ``ValueError: matmul`` building a guidance of no vessel); then every vessel arrives."""
+    s = short_scenario(tmp_path)
+    dead = (100.0, 105.0)
+    seen: list[list[bool]] = []  # per tick, which vessels were lost
+
+    def on_tick(bridge: Bridge, t: float) -> None:
+        seen.append([tel.lost for tel in bridge.telemetry])
+
+    result = closed_loop(s, LiveSpec(), t_end=1000.0, link_up=lambda i, t: not (dead[0] <= t < dead[1]),
+                         on_tick=on_tick)
+    bridge = result.bridge
+    log = bridge.session_log()
+    assert bridge.done and log.completed
+    events = log.meta["live"]["lost_events"]
+    assert sorted(e["vessel"] for e in events if e["lost"]) == [v.name for v in s.vessels]
+    assert sorted(e["vessel"] for e in events if not e["lost"]) == [v.name for v in s.vessels]
+    all_lost = [cmds for lost, cmds in zip(seen, result.commands, strict=True) if all(lost)]
+    assert all_lost, "no tick saw every vessel lost"
+    assert all(c.stop and c.speed == 0.0 for cmds in all_lost for c in cmds)
+    m = compute_metrics(log)
+    assert math.isfinite(m.sailing_time_s) and m.min_inter_vessel_distance_m > 2.0
+
+
+def test_a_session_interrupted_with_every_vessel_lost_still_has_its_metrics(tmp_path: Path) -> None:
+    s = short_scenario(tmp_path)
+    result = closed_loop(s, LiveSpec(), t_end=60.0, link_up=lambda i, t: t < 50.0)
+    assert all(tel.lost for tel in result.bridge.telemetry)
+    log = result.bridge.session_log(interrupted=True)
+    assert log.interrupted and not log.completed
+    m = compute_metrics(log)
+    assert math.isfinite(m.min_inter_vessel_distance_m)
+
+
 # ---------------------------------------------------------------- [live] table and command line
 
 

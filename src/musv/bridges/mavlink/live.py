@@ -730,7 +730,14 @@ class Bridge:
         obstacles = tuple(lost_obstacle(self.telemetry[j], now, self._safe, self.config.stale_horizon)
                           for j in lost)
         previous = self._plan
-        if previous is not None and previous.view == view and not lost:
+        if not members:
+            # Every vessel lost at once: there is no formation to plan for (a
+            # scenario of no vessel is no scenario: the guidance cannot be built
+            # for it), so every vessel is stopped and the last plan is kept. When
+            # vessels come back, the view differs from the kept plan's, so the
+            # guidance is rebuilt for them on the leg being sailed.
+            plan = previous
+        elif previous is not None and previous.view == view and not lost:
             plan = previous  # the same fleet as last time: the same guidance
         else:
             plan = self._plan = self._make_plan(view, obstacles)
@@ -746,6 +753,7 @@ class Bridge:
         leg = self._memory.leg if self._memory is not None else 0
         commands: dict[int, Command] = {}
         if members:
+            assert plan is not None  # built above for these members
             rows = list(members)
             fleet = FleetState(positions[rows], headings[rows], speeds[rows], time=t)
             if self._memory is None:
