@@ -31,6 +31,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 from musv.bridges.mavlink import rover  # noqa: E402
 from musv.bridges.mavlink.geo import GeoOrigin  # noqa: E402
 from musv.bridges.mavlink.live import (  # noqa: E402
+    REBOOT_CONFIRM,
     Bridge,
     FleetView,
     LiveError,
@@ -179,9 +180,39 @@ def test_positions_are_refused_when_not_finite_or_out_of_order_and_a_reboot_is_t
     assert "older" in accept_position(tel, 3.0, 2.0, 0.5, 0.0, 900, now=1.2)
     assert "older" in accept_position(tel, 3.0, 2.0, 0.5, 0.0, 1000, now=1.2)  # repeated
     assert tel.position.tolist() == [1.0, 2.0] and tel.position_at == 1.0
+    # A rebooted autopilot: its clock restarts near zero and goes on, packet after packet.
     tel.boot_ms = 50_000
-    assert accept_position(tel, 5.0, 6.0, 0.0, 0.0, 10, now=2.0) is None  # rebooted autopilot
-    assert tel.position.tolist() == [5.0, 6.0]
+    assert "far behind" in accept_position(tel, 5.0, 6.0, 0.0, 0.0, 10, now=2.0, seq=3)
+    assert "far behind" in accept_position(tel, 5.0, 6.5, 0.0, 0.0, 260, now=2.25, seq=9)
+    assert tel.position.tolist() == [1.0, 2.0] and tel.reboots == 0
+    assert accept_position(tel, 5.0, 7.0, 0.0, 0.0, 510, now=2.5, seq=14) is None
+    assert tel.position.tolist() == [5.0, 7.0] and tel.reboots == 1 and tel.boot_ms == 510
+    assert accept_position(tel, 5.0, 7.5, 0.0, 0.0, 760, now=2.75, seq=20) is None
+
+
+def test_replayed_positions_are_not_taken_for_a_reboot() -> None:
+    tel = Telemetry(name="USV1", sysid=1)
+    for k in range(4):
+        assert accept_position(tel, 100.0 + k, 0.0, 1.0, 0.0, 600_000 + 250 * k, now=600.0 + 0.25 * k,
+                               seq=k * 5) is None
+    # Old packets of this boot, far into it: replayed, never a reboot.
+    assert "replayed" in accept_position(tel, 0.0, 0.0, 0.0, 0.0, 400_000, now=601.0, seq=200)
+    # Old packets from early in this boot, one by one: each time the live clock goes on.
+    for k in range(5):
+        assert "far behind" in accept_position(tel, 0.0, 0.0, 0.0, 0.0, 1000 + 250 * k,
+                                               now=601.0 + 0.5 * k, seq=100 + k)
+        assert accept_position(tel, 104.0 + k, 0.0, 1.0, 0.0, 601_000 + 500 * k,
+                               now=601.1 + 0.5 * k, seq=20 + 5 * k) is None
+    # A burst of them, in order, arriving at once: old packets, not a clock going on.
+    for k in range(REBOOT_CONFIRM + 2):
+        assert "far behind" in accept_position(tel, 0.0, 0.0, 0.0, 0.0, 1000 + 250 * k, now=604.0,
+                                               seq=(100 + k) % 256)
+    # Out of sequence (the packet counter jumps back), though on time.
+    tel.reboot_run.clear()
+    for k, seq in enumerate((50, 40, 30, 20)):
+        assert "far behind" in accept_position(tel, 0.0, 0.0, 0.0, 0.0, 1000 + 250 * k,
+                                               now=605.0 + 0.25 * k, seq=seq)
+    assert tel.reboots == 0 and tel.position.tolist() == [108.0, 0.0]
 
 
 def test_staleness_rule_lost_then_back_after_fresh_samples() -> None:
@@ -410,6 +441,51 @@ def test_every_vessel_silent_at_once_is_stopped_waited_for_and_the_mission_compl
     assert all(c.stop and c.speed == 0.0 for cmds in all_lost for c in cmds)
     m = compute_metrics(log)
     assert math.isfinite(m.sailing_time_s) and m.min_inter_vessel_distance_m > 2.0
+
+
+@pytest.mark.parametrize("position", ["local", "global"])
+def test_a_replayed_position_is_ignored(tmp_path: Path, position: str) -> None:
+    """At 100 s, USV1's first position of the session comes again (time_boot_ms 0.25 s), alone
+    and then as a burst of the first few: counted and ignored, so the session is the very one
+    without it. It was taken for a reboot: USV1 jumped back to its start."""
+    s = short_scenario(tmp_path)
+    origin = GeoOrigin()  # VesselSim's
+    config = LiveSpec(position=position, origin=(origin.lat_deg, origin.lon_deg, origin.alt_m)
+                      if position == "global" else None)
+    x0, y0 = s.vessels[0].position
+    old = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)  # its packet counter, as then
+    receiver = mavlink.MAVLink(None)
+
+    def old_sample(k: int):  # noqa: ANN202
+        boot = 250 * (k + 1)
+        if position == "local":
+            msg = mavlink.MAVLink_local_position_ned_message(boot, x0, y0, 0.0, 0.0, 0.0, 0.0)
+        else:
+            lat, lon = origin.to_geodetic(x0, y0)
+            msg = mavlink.MAVLink_global_position_int_message(boot, int(lat * 1e7), int(lon * 1e7), 0, 0,
+                                                              0, 0, 0, 0)
+        return receiver.parse_char(bytearray(msg.pack(old)))
+
+    def replay(bridge: Bridge, t: float) -> None:
+        if 100.0 <= t < 100.4:
+            bridge.handle(old_sample(0), t, (0,))
+        elif 110.0 <= t < 110.4:
+            for k in range(REBOOT_CONFIRM + 1):
+                bridge.handle(old_sample(k), t, (0,))
+
+    replayed = closed_loop(s, config, t_end=1000.0, on_tick=replay).bridge
+    plain = closed_loop(s, config, t_end=1000.0).bridge
+    log, ref = replayed.session_log(), plain.session_log()
+    assert log.completed and ref.completed
+    assert replayed.telemetry[0].reboots == 0 and not log.meta["live"]["lost_events"]
+    ignored = log.meta["live"]["ignored"]
+    assert sum(n for reason, n in ignored.items() if reason.startswith("USV1: position")) == (
+        1 + REBOOT_CONFIRM + 1)
+    np.testing.assert_array_equal(log.time, ref.time)
+    np.testing.assert_array_equal(log.positions, ref.positions)
+    m, m_ref = compute_metrics(log), compute_metrics(ref)
+    assert m.sailing_time_s == m_ref.sailing_time_s
+    assert m.min_inter_vessel_distance_m == m_ref.min_inter_vessel_distance_m
 
 
 def test_a_session_interrupted_with_every_vessel_lost_still_has_its_metrics(tmp_path: Path) -> None:

@@ -62,8 +62,15 @@ from musv.scenario.schema import (
 
 #: A lost vessel's obstacle: influence radius as a share of its radius (IV.A's r_in = 0.2 r).
 LOST_INFLUENCE_SHARE = 0.2
-#: A ``time_boot_ms`` this far behind the last one is a reboot, not a late packet [ms].
+#: A ``time_boot_ms`` this far behind the last one may be a reboot, not a late packet [ms].
 REBOOT_JUMP_MS = 10_000
+#: A reboot is taken after this many positions on the new clock in a row (:func:`accept_position`):
+#: one sample far back cannot tell a reboot from a packet replayed from long ago; a reboot goes on.
+REBOOT_CONFIRM = 3
+#: The first position of a reboot is at most this long after the autopilot's start [ms]:
+#: ArduPilot streams telemetry within seconds of booting, so a "reboot" far into its new
+#: clock is an old packet of the old one.
+REBOOT_BOOT_MS_MAX = 300_000
 #: ``GLOBAL_POSITION_INT.hdg`` when the heading is unknown [cdeg].
 HDG_UNKNOWN = 65535
 
@@ -284,6 +291,10 @@ class Telemetry:
         heading: [rad]; ``yaw_rate``: [rad/s].
         lost: excluded from the formation (stale, or back but not yet trusted).
         fresh_count: positions received since it was lost.
+        seq: MAVLink packet sequence number of the last accepted position (``None``: unknown).
+        reboot_run: ``(time_boot_ms, seq, session time)`` of the positions on a new,
+            earlier clock received in a row, not yet taken as a reboot.
+        reboots: reboots taken.
         ignored: reason -> count of its messages dropped.
         acks: command id -> ``(result, session time [s])`` of its last COMMAND_ACK
             addressed to a ground station (target system 0 or ``acks_for``).
@@ -303,6 +314,9 @@ class Telemetry:
     yaw_rate: float = 0.0
     lost: bool = False
     fresh_count: int = 0
+    seq: int | None = None
+    reboot_run: list[tuple[int, int | None, float]] = field(default_factory=list)
+    reboots: int = 0
     ignored: collections.Counter = field(default_factory=collections.Counter)
     acks: dict[int, tuple[int, float]] = field(default_factory=dict)
 
@@ -325,25 +339,74 @@ class Telemetry:
 
 
 def accept_position(tel: Telemetry, north: float, east: float, v_north: float, v_east: float,
-                    boot_ms: int, now: float) -> str | None:
+                    boot_ms: int, now: float, seq: int | None = None) -> str | None:
     """Take one position sample; the reason it was refused, or ``None``.
 
     Refused: a non-finite value, or a ``time_boot_ms`` not after the last
-    one (a packet delayed past its successor, or repeated). A jump back by
-    more than :data:`REBOOT_JUMP_MS` is a reboot of the autopilot and is taken.
+    one (a packet delayed past its successor, or repeated). A sample more
+    than :data:`REBOOT_JUMP_MS` behind the last is either a reboot of the
+    autopilot or a packet replayed from long ago (a radio or a router
+    re-sending old frames), and one sample cannot tell them apart; it was
+    taken as a reboot, and a replayed packet then put the vessel back where it
+    was. It is now held, and a reboot is taken only once
+    :data:`REBOOT_CONFIRM` such samples have come in a row that go on like a
+    freshly booted autopilot: the first within :data:`REBOOT_BOOT_MS_MAX` of
+    its start, each after the one before by ``time_boot_ms`` and by packet
+    sequence ``seq`` (MAVLink's 8-bit counter, mod 256; skipped when ``None``),
+    and their ``time_boot_ms`` advancing with the session clock (between half
+    and twice its pace, 0.2 s of slack: a burst of old packets arrives at
+    once). A sample on the old clock in between shows the run was replayed.
     """
     values = (north, east, v_north, v_east)
     if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
         return "non-finite position or velocity"
-    if tel.boot_ms is not None and boot_ms <= tel.boot_ms and tel.boot_ms - boot_ms < REBOOT_JUMP_MS:
-        return "position older than the last one (time_boot_ms)"
+    boot_ms = int(boot_ms)
+    if tel.boot_ms is not None and boot_ms <= tel.boot_ms:
+        if tel.boot_ms - boot_ms < REBOOT_JUMP_MS:
+            return "position older than the last one (time_boot_ms)"
+        if not _continues_reboot(tel.reboot_run, boot_ms, seq, now):
+            tel.reboot_run = []
+        if not tel.reboot_run and boot_ms > REBOOT_BOOT_MS_MAX:
+            return "position replayed (time_boot_ms far behind the last one, not a reboot)"
+        tel.reboot_run.append((boot_ms, seq, now))
+        if len(tel.reboot_run) < REBOOT_CONFIRM:
+            return "position far behind the last one (time_boot_ms): replayed, or a reboot not yet confirmed"
+        tel.reboot_run = []
+        tel.reboots += 1
+    elif tel.reboot_run:
+        # The old clock goes on: what came on the earlier one was replayed, not a reboot.
+        tel.reboot_run = []
     tel.position = np.array([float(north), float(east)])
     tel.velocity = np.array([float(v_north), float(v_east)])
     tel.position_at = now
-    tel.boot_ms = int(boot_ms)
+    tel.boot_ms = boot_ms
+    tel.seq = seq
     if tel.lost:
         tel.fresh_count += 1
     return None
+
+
+def _continues_reboot(run: list[tuple[int, int | None, float]], boot_ms: int, seq: int | None,
+                      now: float) -> bool:
+    """Whether a sample at ``boot_ms``, ``seq``, ``now`` goes on from ``run`` as a booted autopilot would."""
+    if not run:
+        return False
+    first_ms, _, first_now = run[0]
+    last_ms, last_seq, _ = run[-1]
+    if boot_ms <= last_ms:
+        return False
+    if seq is not None and last_seq is not None and not 1 <= (seq - last_seq) % 256 <= 128:
+        return False
+    vessel_s, session_s = (boot_ms - first_ms) / 1000.0, now - first_now
+    return 0.5 * session_s - 0.2 <= vessel_s <= 2.0 * session_s + 0.2
+
+
+def _seq_of(msg: Any) -> int | None:
+    """The MAVLink packet sequence number of ``msg`` (0-255), or ``None`` if it has none."""
+    try:
+        return int(msg.get_seq()) & 0xFF
+    except Exception:  # noqa: BLE001 - a message made in code, not received
+        return None
 
 
 def update_lost(tel: Telemetry, now: float, config: LiveSpec) -> str | None:
@@ -598,11 +661,18 @@ class Bridge:
             sample = local_from_message(msg, self.config)
             if sample is None:
                 return None  # the other position source
+            reboots = tel.reboots
+            reason = accept_position(tel, *sample, now, seq=_seq_of(msg))
+            if reason:
+                return reason  # and its heading too: a replayed sample's is as old as its position
+            if tel.reboots != reboots:
+                self._event(now, f"{tel.name}: rebooted (time_boot_ms back to {tel.boot_ms} ms); "
+                            "its positions are taken on its new clock")
             if kind == "GLOBAL_POSITION_INT" and msg.hdg != HDG_UNKNOWN:
                 heading = math.radians(msg.hdg * 0.01)
                 if math.isfinite(heading):
                     tel.heading = wrap_yaw(heading)
-            return accept_position(tel, *sample, now)
+            return None
         if kind == "ATTITUDE":
             yaw, rate = float(msg.yaw), float(msg.yawspeed)
             if not (math.isfinite(yaw) and math.isfinite(rate)):
@@ -658,6 +728,7 @@ class Bridge:
         self.scenario = scenario
         self.started_at = now
         self._boot0 = [int(t.boot_ms) for t in self.telemetry]
+        self._reboots = [t.reboots for t in self.telemetry]
         self._fleet_time = 0.0
         self._last_now = now
         self._full = Guidance.from_scenario(scenario)
@@ -805,8 +876,10 @@ class Bridge:
         for i, tel in enumerate(self.telemetry):
             if tel.lost or tel.boot_ms is None:
                 continue
-            if tel.boot_ms < self._boot0[i]:  # rebooted: anchor its new clock to the fleet's
+            if tel.reboots != self._reboots[i] or tel.boot_ms < self._boot0[i]:
+                # Rebooted: anchor its new clock to the fleet's.
                 self._boot0[i] = tel.boot_ms - int(self._fleet_time * 1000.0)
+                self._reboots[i] = tel.reboots
             elapsed.append((tel.boot_ms - self._boot0[i]) / 1000.0)
         if elapsed:
             t = max(self._fleet_time, float(np.median(elapsed)))
