@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--rate, send each one its velocity (or heading and thrust) in GUIDED mode, avoid "
         "vessels whose telemetry goes stale, stop every vessel on exit, and log the session as "
         "musv run logs a simulation. Nothing is armed or switched to GUIDED without --arm / "
-        "--guided. See docs/live.md.")
+        "--guided. Before opening any link it compiles everything the session runs; --warm-up does "
+        "only that and exits (an install-time step). See docs/live.md.")
     parser.add_argument("scenario", help="scenario file (TOML); its [live] table gives defaults")
     link = parser.add_argument_group("vessels")
     link.add_argument("--connect", action="append", metavar="URL",
@@ -85,6 +86,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 "(default 10)")
     run_group.add_argument("--report", action="store_true",
                            help="also write the figures and report.html at the end, as musv run")
+    run_group.add_argument("--warm-up", action="store_true",
+                           help="compile everything a session of this scenario runs (offline, "
+                                "with the other options' settings), print how long it took and exit "
+                                "without opening any link; --connect is optional (an install-time "
+                                "step: musv live SCENARIO --warm-up)")
 
 
 def settings(args: argparse.Namespace, scenario: Any) -> Any:
@@ -95,7 +101,8 @@ def settings(args: argparse.Namespace, scenario: Any) -> Any:
 
     Returns:
         A :class:`~musv.scenario.schema.LiveSpec` with one address and one
-        system id per vessel, checked (:func:`musv.bridges.mavlink.live.check_live`).
+        system id per vessel, checked (:func:`musv.bridges.mavlink.live.check_live`);
+        with ``--warm-up`` and no address given, no address.
     """
     from musv.bridges.mavlink.address import address_problem
     from musv.bridges.mavlink.geo import GeoOrigin
@@ -106,10 +113,11 @@ def settings(args: argparse.Namespace, scenario: Any) -> Any:
     n = scenario.n_vessels
     names = ", ".join(v.name for v in scenario.vessels)
     addresses = list(args.connect) if args.connect else list(spec.connections)
-    if not addresses:
+    # --warm-up opens no link: the addresses may be left out (those given are checked).
+    if not addresses and not getattr(args, "warm_up", False):
         raise LiveCliError(f"live: --connect: no vessel addresses; give --connect URL once per vessel "
                            f"({n}: {names}) or [live] connections in the scenario")
-    if len(addresses) != n:
+    if addresses and len(addresses) != n:
         raise LiveCliError(f"live: --connect: {len(addresses)} address(es) for {n} vessels ({names}); "
                            "give one per [[vessel]], in order")
     for k, text in enumerate(addresses):
@@ -153,9 +161,12 @@ def settings(args: argparse.Namespace, scenario: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Run one live session until every vessel has arrived, ``--max-time``, Ctrl-C or SIGTERM.
 
+    With ``--warm-up``, only compile what a session runs
+    (:func:`musv.bridges.mavlink.warm_up.warm_up`), opening no link.
+
     Returns:
-        0 when the session ended (arrived or at the time limit), 130 when it
-        was interrupted. A user's mistake raises a :class:`~musv.exceptions.MusvError`,
+        0 when the session ended (arrived or at the time limit) or the warm-up
+        is done, 130 when it was interrupted. A user's mistake raises a :class:`~musv.exceptions.MusvError`,
         which ``musv``'s ``main`` prints as one line.
     """
     # ArduPilot speaks MAVLink 2; pymavlink picks the wire version from this
@@ -179,6 +190,13 @@ def run(args: argparse.Namespace) -> int:
     for name, value in (("--max-time", max_time), ("--save-every", args.save_every)):
         if not (math.isfinite(value) and value > 0):
             raise LiveCliError(f"live: {name}: expected a finite value > 0 [s], got {value}")
+    if args.warm_up:
+        from musv.bridges.mavlink.warm_up import warm_up
+
+        seconds = warm_up(scenario, config)
+        print(f"musv live: {scenario.name}: compiled everything the session runs in {seconds:.1f} s "
+              "(no link opened)", flush=True)
+        return 0
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-live"
     outcome = run_session(scenario, config, speedup=speedup, max_time=max_time, out=out,
                           arm=args.arm, guided=args.guided, save_every=args.save_every)
