@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -43,11 +44,14 @@ from musv.bridges.mavlink.live import (  # noqa: E402
     full_label,
     level_key,
     local_from_message,
+    lost_after,
     lost_obstacle,
     lost_radius,
+    position_period,
     quaternion_from_yaw,
     stop_command,
     thrust_function,
+    unseen_closing,
     update_lost,
     view_scenario,
     wrap_yaw,
@@ -234,6 +238,33 @@ def test_staleness_rule_lost_then_back_after_fresh_samples() -> None:
     assert "rejoins" in update_lost(tel, 12.0, cfg) and not tel.lost
 
 
+def test_a_vessel_is_lost_after_missing_a_few_of_its_own_position_periods() -> None:
+    """At 4 Hz, 5 missed positions: lost after 1.25 s of silence, not 3 s; at 0.5 Hz, 5 periods
+    would be 10 s, so stale_after (3 s) bounds it; until the rate is known, stale_after; with
+    lost_after_missed = 0, stale_after only; never sooner than the guidance period."""
+    cfg = LiveSpec(stale_after=3.0, lost_after_missed=5)
+
+    def streamed(hz: float, n: int) -> Telemetry:
+        tel = Telemetry(name="USV1", sysid=1)
+        for k in range(n):
+            accept_position(tel, 0.0, 0.0, 1.0, 0.0, 1000 + int(k * 1000 / hz), now=k / hz)
+        return tel
+
+    fast, slow, new = streamed(4.0, 20), streamed(0.5, 20), streamed(4.0, 3)
+    assert position_period(fast) == pytest.approx(0.25) and position_period(new) is None
+    assert lost_after(fast, cfg) == pytest.approx(1.25)
+    assert lost_after(slow, cfg) == 3.0 and lost_after(new, cfg) == 3.0
+    assert lost_after(fast, replace(cfg, lost_after_missed=0)) == 3.0
+    assert lost_after(streamed(50.0, 20), cfg, period=0.5) == 0.5
+    last = 19 / 4.0
+    assert update_lost(fast, last + 1.2, cfg) is None and not fast.lost
+    text = update_lost(fast, last + 1.3, cfg)
+    assert fast.lost and "lost: no position for 1.3 s (5 of its 4 Hz positions missed)" in text
+    # Until it is seen lost, the others plan on its last position: two vessels of 1 m/s close
+    # by at most (1 + 1) m/s x (1.25 s + one 0.5 s period) unseen.
+    assert unseen_closing(1.25, 1.0, 1.0, 0.5) == pytest.approx(3.5)
+
+
 def test_global_position_is_projected_into_the_scenario_frame() -> None:
     origin = GeoOrigin(47.0, 8.0, 400.0)
     cfg = LiveSpec(position="global", origin=(47.0, 8.0, 400.0))
@@ -288,6 +319,74 @@ def test_the_bridge_ignores_what_is_malformed_unexpected_or_from_another_system(
     assert tel.position.tolist() == [1.0, 2.0] and tel.heartbeat_at == 1.0 and tel.armed
     with pytest.raises(LiveError, match="cannot start"):
         bridge.start(1.0)
+
+
+def test_a_second_sender_of_a_vessels_system_id_is_refused(tmp_path: Path) -> None:
+    """Messages of system 1 from a second UDP peer are not USV1's: ignored and counted; its
+    HEARTBEAT is reported as a duplicate id; a ground station's is not; a sender silent past
+    stale_after hands over to a new one (a restarted radio on another port)."""
+    s = short_scenario(tmp_path)
+    bridge = Bridge(s, LiveSpec())
+    a, b, gcs = ("127.0.0.1", 40001), ("127.0.0.1", 40002), ("127.0.0.1", 14550)
+    pos = mavlink.MAVLink_local_position_ned_message
+    bridge.handle(_from(_heartbeat(), 1), 1.0, (0,), a)
+    bridge.handle(_from(pos(100, 1.0, 2.0, 0.0, 0.0, 0.0, 0.0), 1), 1.0, (0,), a)
+    bridge.handle(_from(_heartbeat(kind=rover.MAV_TYPE_GCS), 1), 1.1, (0,), gcs)
+    assert bridge.duplicates() == []
+    bridge.handle(_from(pos(200, 50.0, 60.0, 0.0, 0.0, 0.0, 0.0), 1), 1.2, (0,), b)
+    assert bridge.duplicates() == []  # a position alone claims no vehicle, but is not taken
+    bridge.handle(_from(_heartbeat(), 1), 1.3, (0,), b)
+    tel = bridge.telemetry[0]
+    assert tel.position.tolist() == [1.0, 2.0] and tel.boot_ms == 100
+    assert bridge.duplicates() == ["USV1: 2 vehicles send heartbeats as system 1 (127.0.0.1:40001, "
+                                   "127.0.0.1:40002): give each boat its own SYSID_THISMAV"]
+    assert sum(n for r, n in tel.ignored.items() if "duplicate system id" in r) == 2
+    assert any("warning: USV1: 2 vehicles" in text for _, text in bridge.events)
+    # USV2's own sender is not affected.
+    bridge.handle(_from(pos(100, 5.0, 6.0, 0.0, 0.0, 0.0, 0.0), 2), 1.3, (1,), b)
+    assert bridge.telemetry[1].position.tolist() == [5.0, 6.0]
+    # a silent for longer than stale_after (3 s): b's messages are now USV1's.
+    bridge.handle(_from(pos(5000, 7.0, 8.0, 0.0, 0.0, 0.0, 0.0), 1), 1.0 + 3.5, (0,), b)
+    assert tel.source == b and tel.position.tolist() == [7.0, 8.0]
+    assert any("now heard from 127.0.0.1:40002" in text for _, text in bridge.events)
+
+
+def test_two_vehicles_with_one_system_id_on_a_link_stop_the_start(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture) -> None:
+    import socket
+    import threading
+
+    from live_support import free_udp_port
+
+    path = _scenario_text(tmp_path, "")
+    ports = [free_udp_port(), free_udp_port()]
+    senders = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for sock in senders:
+        sock.bind(("127.0.0.1", 0))
+    stop = threading.Event()
+
+    def beat() -> None:
+        frame = bytes(_heartbeat().pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1)))
+        while not stop.is_set():
+            for sock in senders:
+                sock.sendto(frame, ("127.0.0.1", ports[0]))
+            stop.wait(0.05)
+
+    thread = threading.Thread(target=beat, daemon=True)
+    thread.start()
+    try:
+        code = main(["live", str(path), "--out", str(tmp_path / "out"), "--wait", "20",
+                     *[a for p in ports for a in ("--connect", f"udpin:127.0.0.1:{p}")]])
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+    err = capsys.readouterr().err.strip()
+    first, second = (f"127.0.0.1:{sock.getsockname()[1]}" for sock in senders)
+    for sock in senders:
+        sock.close()
+    assert code == 2 and "\n" not in err, err
+    assert err.startswith("musv: error: live: cannot start: USV1: 2 vehicles send heartbeats as system 1")
+    assert first in err and second in err and "SYSID_THISMAV" in err
 
 
 # ---------------------------------------------------------------- the fleet the guidance sees
@@ -398,7 +497,8 @@ def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path
     events = log.meta["live"]["lost_events"]
     assert [(e["vessel"], e["lost"]) for e in events] == [("USV3", True), ("USV3", False)]
     lost_at, back_at = events[0]["t"], events[1]["t"]
-    assert lost_at == pytest.approx(dead[0] + 3.0, abs=0.6)  # --stale-after 3 s
+    # Positions at 4 Hz, lost after 5 missed (1.25 s), seen at the next 2 Hz step.
+    assert dead[0] + 1.0 < lost_at <= dead[0] + 1.25 + 0.5
     assert dead[1] < back_at <= dead[1] + 1.5  # three positions at 4 Hz
     # While lost, the others keep clear of where it really was.
     sim3 = {round(a.t, 1): (a.north, a.east) for a in result.sims[2].actuators}
@@ -541,6 +641,67 @@ def _sailing_session(tmp_path: Path, drop=lambda i, outgoing: False):  # noqa: A
     return run, sims
 
 
+def test_a_ground_station_sees_every_vessel_and_the_bridges_status(tmp_path: Path) -> None:
+    """--ground-station: a listener on UDP gets every vessel's own messages (its system id,
+    component 1) and the bridge's STATUSTEXT as each vessel's companion computer (component
+    191): the fleet line in the guiding phase and each vessel's line with its active levels."""
+    import socket
+    import time
+
+    from musv.bridges.mavlink.ground_station import GroundStation
+
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.0)
+    station = GroundStation(f"udpout:127.0.0.1:{listener.getsockname()[1]}", sysids=range(1, 6))
+    s = short_scenario(tmp_path)
+    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
+                           attitude_hz=4.0, vfr_hud_hz=0.0)
+    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
+                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
+            for i, v in enumerate(s.vessels)]
+    for i, sim in enumerate(sims):
+        sim.handle(mavlink.MAVLink_command_long_message(i + 1, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                        0, 1, 0, 0, 0, 0, 0, 0), 0.0)
+    session: list[_Session] = []
+    conn = SimConnection(sims, lambda: session[0].now())
+    link = _Link(address="sim", connection=conn, vessels=list(range(5)))
+    session.append(_Session(Bridge(s, s.live), [link],
+                            speedup=20.0, wait=30.0, max_time=1e9, out=tmp_path, arm=False, guided=False,
+                            save_every=1e9, events=(tmp_path / "events.log").open("w", buffering=1),
+                            station=station))
+    run = session[0]
+    # Until 40 s of session time (2 s of wall clock) of guidance.
+    run.run(lambda: run.bridge.started_at is not None and run.bridge.session_time >= 40.0)
+    station.close()
+    time.sleep(0.2)
+    parser = mavlink.MAVLink(None)
+    received = []
+    while True:
+        try:
+            data = listener.recv(65536)
+        except BlockingIOError:
+            break
+        received += parser.parse_buffer(bytearray(data)) or []
+    listener.close()
+    beats = {(m.get_srcSystem(), m.get_srcComponent()) for m in received if m.get_type() == "HEARTBEAT"}
+    assert beats == {(i, 1) for i in range(1, 6)}
+    kinds = {m.get_type() for m in received if m.get_srcComponent() == 1}
+    assert {"LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT"} <= kinds
+    chunks: dict[tuple, list] = {}
+    for m in received:
+        if m.get_type() == "STATUSTEXT":
+            # A long text comes in chunks of one id (MAVLink 2); id 0 is a text of one chunk.
+            key = (m.get_srcSystem(), m.get_srcComponent(), m.id or object())
+            chunks.setdefault(key, []).append((m.chunk_seq, m.text))
+    texts = [(sysid, comp, "".join(t for _, t in sorted(parts)))
+             for (sysid, comp, _), parts in chunks.items()]
+    assert texts and all(c == 191 for _, c, _ in texts)
+    assert {sysid for sysid, _, _ in texts} == {1, 2, 3, 4, 5}
+    assert any(t.startswith("musv guiding: 5/5 GUIDED, none lost") for _, _, t in texts)
+    assert any(sysid == 1 and "USV1 GUIDED armed: target_reaching formation" in t for sysid, _, t in texts)
+
+
 def _exit_records(sims: list[VesselSim], marks: list[int]):  # noqa: ANN202
     return [list(sim.commands)[m:] for sim, m in zip(sims, marks, strict=True)]
 
@@ -608,8 +769,10 @@ def test_on_exit_a_lost_first_round_is_repeated_and_a_silent_vessel_is_named(tmp
 def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
     ok = _scenario_text(tmp_path, '[live]\nconnections = ["udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600"]\n'
                         'sysids = [3, 4]\nrate_hz = 4\ncommand = "attitude"\nposition = "global"\n'
-                        'origin_lat_deg = 47.0\norigin_lon_deg = 8.0\nstale_after_s = 2.0\n')
+                        'origin_lat_deg = 47.0\norigin_lon_deg = 8.0\nstale_after_s = 2.0\n'
+                        'lost_after_missed = 8\nground_station = "udpout:127.0.0.1:14550"\n')
     live = load_scenario(ok).live
+    assert live.lost_after_missed == 8 and live.ground_station == "udpout:127.0.0.1:14550"
     assert live.connections == ("udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600")
     assert live.sysids == (3, 4) and live.rate_hz == 4.0 and live.command == "attitude"
     assert live.origin == (47.0, 8.0, 0.0) and live.stale_after == 2.0 and live.fresh_samples == 3
@@ -621,6 +784,8 @@ def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
         'position = "global"': "live.position",
         'comand = "velocity"': "did you mean 'command'",
         "rate_hz = 0": "live.rate_hz",
+        "lost_after_missed = -1": "live.lost_after_missed: expected an integer >= 0",
+        "ground_station = 14550": "live.ground_station",
     }
     for line, message in bad.items():
         with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
@@ -640,6 +805,10 @@ def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
     (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--position", "global"],
      "needs the frame's origin"),
     (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:203.0.113.300:14551"], "cannot open"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551",
+      "--lost-after-missed", "-1"], "lost-after-missed: expected an integer >= 0"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551",
+      "--ground-station", "udpout:127.0.0.1:x"], "--ground-station: expected a port"),
 ])
 def test_command_line_mistakes_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture, args: list,
                                             message: str) -> None:

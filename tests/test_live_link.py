@@ -141,7 +141,7 @@ def _garbage(ports: list[int], stop: threading.Event, sent: list[int]) -> None:
         # An unknown message id (0xABCDEF) in a well-formed MAVLink 2 frame, random CRC.
         frames.append(bytes([0xFD, 4, 0, 0, 0, 1, 1, 0xEF, 0xCD, 0xAB, 1, 2, 3, 4, 0x55, 0xAA]))
         frames.append(bytes(good.pack(mav_other)))  # a valid position from the wrong system
-        frames.append(bytes(nan.pack(mav_vessel)))  # the vessel's system id, NaN fields
+        frames.append(bytes(nan.pack(mav_vessel)))  # the vessel's system id (another sender), NaN
         frames.append(bytes(bad_crc[:7]))  # truncated
         frames.append(b"\xfe\xff" + bytes(20))  # a MAVLink 1 start with an absurd length
         for port in ports:
@@ -186,7 +186,11 @@ def test_loss_latency_and_garbage_leave_the_vessels_apart_and_the_run_completes(
     assert sent[0] > 1000
     ignored = log.meta["live"]["ignored"]
     assert sum(ignored.values()) > 1000
-    assert any("system 42" in k for k in ignored) and any("non-finite" in k for k in ignored)
+    assert any("system 42" in k for k in ignored)
+    # The flood's packets of USV1's system id (NaN positions) come from another UDP peer
+    # than USV1's simulator: refused as a second sender, whatever they hold (the NaN case
+    # from the vessel's own sender is tests/test_live_core.py's).
+    assert any(k.startswith("USV1: system 1 from a second sender") for k in ignored)
     assert assert_within_limits(fl.logs) > 0
 
 

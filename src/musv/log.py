@@ -23,7 +23,7 @@ from musv.geometry import FloatArray
 COMMAND_UNITS = {"heading": "deg", "speed": "mps", "rudder": "deg", "voltage": "V"}
 
 #: Rows of ``log.csv`` formatted at once (a bound on the memory it takes).
-CSV_ROWS_AT_ONCE = 50_000
+CSV_ROWS_AT_ONCE = 4096
 #: zlib level of ``log.npz``: 1, five times as fast as NumPy's ``savez_compressed`` (6)
 #: for files about a fifth larger.
 NPZ_LEVEL = 1

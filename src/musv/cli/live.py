@@ -64,12 +64,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "operator took it out of GUIDED (never done without this flag)")
     safety = parser.add_argument_group("staleness")
     safety.add_argument("--stale-after", type=float, metavar="S",
-                        help="a vessel with no position for this long is lost [s] (default 3)")
+                        help="a vessel with no position for this long is lost [s]: the longest "
+                             "silence allowed (default 3)")
+    safety.add_argument("--lost-after-missed", type=int, metavar="N",
+                        help="a vessel is lost sooner, once N of its own position periods pass "
+                             "without one (its measured rate); 0: --stale-after only (default 5)")
     safety.add_argument("--stale-horizon", type=float, metavar="S",
                         help="a lost vessel's radius grows with its last speed for at most this "
                              "long [s] (default 5)")
     safety.add_argument("--fresh-samples", type=int, metavar="N",
                         help="positions a lost vessel must send before it rejoins (default 3)")
+    gcs = parser.add_argument_group("ground station")
+    gcs.add_argument("--ground-station", metavar="URL",
+                     help="forward every vessel's telemetry to this MAVLink address (e.g. "
+                          "udpout:127.0.0.1:14550 for QGroundControl or MAVProxy) and send the "
+                          "bridge's status there as STATUSTEXT (default: [live] ground_station)")
     run_group = parser.add_argument_group("session")
     run_group.add_argument("--speedup", type=float, default=1.0, metavar="K",
                            help="session seconds per wall-clock second, for a dry run against "
@@ -150,9 +159,15 @@ def settings(args: argparse.Namespace, scenario: Any) -> Any:
         rate_hz=pick(args.rate, spec.rate_hz), stale_after=pick(args.stale_after, spec.stale_after),
         stale_horizon=pick(args.stale_horizon, spec.stale_horizon),
         fresh_samples=pick(args.fresh_samples, spec.fresh_samples),
+        lost_after_missed=pick(args.lost_after_missed, spec.lost_after_missed),
+        ground_station=pick(args.ground_station, spec.ground_station),
         command=pick(args.command, spec.command), position=pick(args.position, spec.position),
         thrust_map=pick(args.thrust_map, spec.thrust_map),
         cruise_speed=pick(args.cruise_speed, spec.cruise_speed), wait=pick(args.wait, spec.wait))
+    if changed.ground_station is not None:
+        problem = address_problem(changed.ground_station)
+        if problem:
+            raise LiveCliError(f"live: --ground-station: {problem}")
     if not (math.isfinite(changed.wait) and changed.wait > 0):
         raise LiveCliError(f"live: --wait: expected a finite value > 0 [s], got {changed.wait}")
     return check_live(changed)

@@ -629,17 +629,25 @@ def _live(r: _Reader, n_vessels: int) -> LiveSpec:
     cruise = r.number("cruise_speed_mps", None, low=0.0, low_open=True) if r.has(
         "cruise_speed_mps") else None
     r.used.add("cruise_speed_mps")
+    station = None
+    if r.has("ground_station"):
+        station = r.raw("ground_station")
+        problem = address_problem(station)
+        if problem:
+            raise r.error("ground_station", problem)
     spec = LiveSpec(
         connections=connections, sysids=sysids,
         rate_hz=r.number("rate_hz", 2.0, low=0.0, low_open=True, high=50.0),
         command=r.text("command", "velocity", choices=LIVE_COMMANDS),
         position=position, origin=origin,
         stale_after=r.number("stale_after_s", 3.0, low=0.0, low_open=True),
+        lost_after_missed=r.integer("lost_after_missed", 5, low=0),
         stale_horizon=r.number("stale_horizon_s", 5.0, low=0.0),
         fresh_samples=r.integer("fresh_samples", 3),
         thrust_map=r.text("thrust_map", "rover", choices=LIVE_THRUST_MAPS),
         cruise_speed=cruise,
         wait=r.number("wait_s", 30.0, low=0.0, low_open=True),
+        ground_station=station,
     )
     r.finish()
     return spec

@@ -282,7 +282,11 @@ class LiveSpec:
             same) or ``"global"`` (GLOBAL_POSITION_INT about ``origin``).
         origin: ``(lat [deg], lon [deg], alt [m])`` of the scenario frame's
             origin, x north and y east (needed by ``"global"``).
-        stale_after: telemetry older than this makes a vessel lost [s].
+        stale_after: telemetry older than this makes a vessel lost [s]; the
+            longest a vessel may be silent (``lost_after_missed`` may make it shorter).
+        lost_after_missed: a vessel is lost once this many of its own position
+            periods have passed without one (the median interval of its last
+            positions), if sooner than ``stale_after``; 0: ``stale_after`` only.
         stale_horizon: a lost vessel's radius grows with its last speed for at
             most this long [s].
         fresh_samples: positions a lost vessel must send before it rejoins.
@@ -291,6 +295,9 @@ class LiveSpec:
         cruise_speed: speed at thrust 1 for ``"rover"`` [m/s] (Rover's
             ``WP_SPEED``; ``None``: each vessel's ``v_max``).
         wait: how long to wait for every vessel's heartbeat and position [s, wall clock].
+        ground_station: a MAVLink address (``udpout:127.0.0.1:14550``) to which
+            every vessel's telemetry is forwarded and the bridge's status sent
+            as STATUSTEXT (:mod:`musv.bridges.mavlink.ground_station`); ``None``: none.
     """
 
     connections: tuple[str, ...] = ()
@@ -300,11 +307,13 @@ class LiveSpec:
     position: str = "local"
     origin: tuple[float, float, float] | None = None
     stale_after: float = 3.0
+    lost_after_missed: int = 5
     stale_horizon: float = 5.0
     fresh_samples: int = 3
     thrust_map: str = "rover"
     cruise_speed: float | None = None
     wait: float = 30.0
+    ground_station: str | None = None
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ received). The vessels' own ``time_boot_ms`` orders their samples (a late or
 repeated one is dropped), reveals a reboot, and gives the fleet's time, the
 time of the log and of the guidance (:meth:`Bridge._advance_fleet_time`).
 
-Lost vessels: a vessel whose last position is older than ``stale_after`` is
+Lost vessels: a vessel whose last position is older than :func:`lost_after`
+(``lost_after_missed`` of its own position periods, at most ``stale_after``) is
 *lost*. It leaves the formation (the others keep their slots of the original
 formation, re-centred on the target) and the others avoid it as a circular
 obstacle at its last position of radius ``d + v_last min(age, stale_horizon)``
@@ -37,6 +38,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -84,8 +86,12 @@ class LiveError(MusvError, ValueError):
 
 
 #: The settings of the bridge recorded in the session log's ``meta["live"]["settings"]``.
-LOGGED_SETTINGS = ("rate_hz", "stale_after", "stale_horizon", "fresh_samples", "command", "position",
-                   "thrust_map", "cruise_speed")
+LOGGED_SETTINGS = ("rate_hz", "stale_after", "lost_after_missed", "stale_horizon", "fresh_samples",
+                   "command", "position", "thrust_map", "cruise_speed")
+#: Intervals between a vessel's positions kept to estimate its rate (:func:`lost_after`).
+RATE_WINDOW = 50
+#: Intervals needed before the rate is trusted; until then ``stale_after`` alone applies.
+RATE_SAMPLES = 5
 
 
 def check_live(spec: LiveSpec) -> LiveSpec:
@@ -102,6 +108,7 @@ def check_live(spec: LiveSpec) -> LiveSpec:
         ("stale-horizon", math.isfinite(spec.stale_horizon) and spec.stale_horizon >= 0.0,
          "a time >= 0 s"),
         ("fresh-samples", spec.fresh_samples >= 1, "an integer >= 1"),
+        ("lost-after-missed", spec.lost_after_missed >= 0, "an integer >= 0"),
         ("command", spec.command in LIVE_COMMANDS, "'velocity' or 'attitude'"),
         ("position", spec.position in LIVE_POSITIONS, "'local' or 'global'"),
         ("thrust-map", spec.thrust_map in LIVE_THRUST_MAPS, "'rover' or 'nomoto'"),
@@ -298,6 +305,13 @@ class Telemetry:
         ignored: reason -> count of its messages dropped.
         acks: command id -> ``(result, session time [s])`` of its last COMMAND_ACK
             addressed to a ground station (target system 0 or ``acks_for``).
+        source: the sender its messages are taken from, on a link that tells
+            senders apart (a UDP peer's address); ``None``: not yet heard, or a
+            link of one peer (serial, TCP). ``source_at``: session time of its
+            last message from there [s].
+        duplicates: other senders that sent a vehicle's HEARTBEAT as its system id.
+        intervals: session time between its last accepted positions [s] (at
+            most :data:`RATE_WINDOW`): its position rate (:func:`lost_after`).
     """
 
     name: str
@@ -319,6 +333,10 @@ class Telemetry:
     reboots: int = 0
     ignored: collections.Counter = field(default_factory=collections.Counter)
     acks: dict[int, tuple[int, float]] = field(default_factory=dict)
+    source: Hashable | None = None
+    source_at: float = -math.inf
+    duplicates: list[Hashable] = field(default_factory=list)
+    intervals: collections.deque = field(default_factory=lambda: collections.deque(maxlen=RATE_WINDOW))
 
     @property
     def speed(self) -> float:
@@ -376,6 +394,8 @@ def accept_position(tel: Telemetry, north: float, east: float, v_north: float, v
     elif tel.reboot_run:
         # The old clock goes on: what came on the earlier one was replayed, not a reboot.
         tel.reboot_run = []
+    if tel.position_at is not None:
+        tel.intervals.append(max(0.0, now - tel.position_at))
     tel.position = np.array([float(north), float(east)])
     tel.velocity = np.array([float(v_north), float(v_east)])
     tel.position_at = now
@@ -409,20 +429,64 @@ def _seq_of(msg: Any) -> int | None:
         return None
 
 
-def update_lost(tel: Telemetry, now: float, config: LiveSpec) -> str | None:
+def position_period(tel: Telemetry) -> float | None:
+    """[s] the interval of ``tel``'s positions: the median of its last ones (``None``: too few yet)."""
+    if len(tel.intervals) < RATE_SAMPLES:
+        return None
+    return float(np.median(tel.intervals))
+
+
+def lost_after(tel: Telemetry, config: LiveSpec, period: float = 0.0) -> float:
+    """[s] the silence after which ``tel`` is lost.
+
+    ``lost_after_missed`` of its own position periods (:func:`position_period`),
+    never less than ``period`` (the guidance period: the bridge looks at each
+    step) nor more than ``stale_after``; ``stale_after`` until its rate is
+    known, or with ``lost_after_missed = 0``. A vessel streaming positions at
+    4 Hz is lost after 1.25 s of silence instead of 3 s, the silence during
+    which the others plan on its last position while it may sail on
+    (:func:`unseen_closing`).
+    """
+    rate_period = position_period(tel)
+    if config.lost_after_missed == 0 or rate_period is None:
+        return config.stale_after
+    return min(config.stale_after, max(config.lost_after_missed * rate_period, period))
+
+
+def unseen_closing(lost_after_s: float, v_max_a: float, v_max_b: float, period: float) -> float:
+    """[m] how much two vessels may close before the bridge sees that one of them is silent.
+
+    Until a vessel is lost, the others plan on its last position, while it
+    may sail on at up to its ``v_max_a`` (Rover keeps its last target until
+    its guided timeout): with the other at up to ``v_max_b``, the gap may
+    close by ``(v_max_a + v_max_b) (lost_after_s + period)`` unseen (the loss
+    is noticed at the next guidance step, at most a period later). After
+    that, the lost vessel is avoided with a radius that grows with its last
+    speed (:func:`lost_radius`).
+    """
+    return (v_max_a + v_max_b) * (lost_after_s + period)
+
+
+def update_lost(tel: Telemetry, now: float, config: LiveSpec, period: float = 0.0) -> str | None:
     """Apply the staleness rule at ``now``; a line saying what changed, or ``None``.
 
     A vessel becomes lost once its last position is older than
-    ``stale_after``; it rejoins once ``fresh_samples`` positions have come in
-    since, the last of them fresh. Going stale again restarts the count.
+    :func:`lost_after` (``period``: the guidance period); it rejoins once
+    ``fresh_samples`` positions have come in since, the last of them fresh.
+    Going stale again restarts the count.
     """
     age = tel.age(now)
-    if age > config.stale_after:
+    limit = lost_after(tel, config, period)
+    if age > limit:
         tel.fresh_count = 0
         if not tel.lost:
             tel.lost = True
-            return (f"{tel.name}: lost: no position for {age:.1f} s; the others avoid its last "
-                    "position and it gets stop commands")
+            rate_period = position_period(tel)
+            why = (f"{age / rate_period:.0f} of its {1.0 / rate_period:.3g} Hz positions missed"
+                   if rate_period and limit < config.stale_after
+                   else f"--stale-after {config.stale_after:g} s")
+            return (f"{tel.name}: lost: no position for {age:.1f} s ({why}); the others avoid its "
+                    "last position and it gets stop commands")
         return None
     if tel.lost and tel.fresh_count >= config.fresh_samples:
         tel.lost = False
@@ -544,6 +608,61 @@ def full_label(key: tuple) -> str:
     return key[0]
 
 
+# ---------------------------------------------------------------- the session's record
+
+
+class StepRecord:
+    """The session's steps, one row per guidance step, kept in sealed blocks.
+
+    A row is appended in O(1), and a block of :data:`BLOCK` rows, once full,
+    is stacked into arrays and never written again. So :meth:`snapshot`, what
+    a periodic save takes on the control loop, costs only the rows of the
+    block being filled and a list of references, however long the session;
+    the concatenation of the blocks (:meth:`Snapshot.arrays`), as long as the
+    session, is left to the thread that writes the log. Stacking every row at
+    each save (as was done) took 0.39 s on the control loop for an hour at 10
+    Hz (``python benchmarks/live_save.py``).
+    """
+
+    #: Rows per sealed block.
+    BLOCK = 256
+
+    def __init__(self, keys: tuple[str, ...]) -> None:
+        """An empty record of the named arrays."""
+        self.keys = keys
+        self._blocks: list[dict[str, np.ndarray]] = []
+        self._rows: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+        self.n = 0
+        self.last: dict[str, np.ndarray] = {}
+
+    def append(self, row: dict[str, np.ndarray]) -> None:
+        """One step: an array for every key (the same shape at every step)."""
+        for key in self.keys:
+            self._rows[key].append(row[key])
+        self.last = row
+        self.n += 1
+        if len(self._rows[self.keys[0]]) == self.BLOCK:
+            self._blocks.append({k: np.stack(v) for k, v in self._rows.items()})
+            self._rows = {k: [] for k in self.keys}
+
+    def snapshot(self) -> Snapshot:
+        """The rows so far, frozen: later appends do not change it."""
+        tail = {k: np.stack(v) for k, v in self._rows.items()} if self._rows[self.keys[0]] else None
+        return Snapshot(blocks=list(self._blocks) + ([tail] if tail is not None else []), n=self.n)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A :class:`StepRecord`'s rows at one moment: its blocks, each an array per key."""
+
+    blocks: list[dict[str, np.ndarray]]
+    n: int
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every key's rows as one array (first axis: the steps)."""
+        return {k: np.concatenate([b[k] for b in self.blocks]) for k in self.blocks[0]}
+
+
 # ---------------------------------------------------------------- the bridge
 
 
@@ -597,10 +716,11 @@ class Bridge:
         self._memory: GuidanceMemory | None = None
         self._heading = np.zeros(n)
         self._arrived = np.zeros(n, dtype=bool)
-        self._rec: dict[str, list[np.ndarray]] = {k: [] for k in _RECORDED}
+        self._rec = StepRecord(_RECORDED)
         self._lost_log: list[dict[str, Any]] = []
         self._thrust = None
         self.commands_sent = 0
+        self._loss_stated = False
         #: The system id the bridge speaks as: COMMAND_ACKs to it are recorded (Telemetry.acks).
         self.acks_for = 255
 
@@ -611,30 +731,49 @@ class Bridge:
 
     # ------------------------------------------------------------ input
 
-    def handle(self, msg: Any, now: float, allowed: tuple[int, ...] | None = None) -> None:
+    def handle(self, msg: Any, now: float, allowed: tuple[int, ...] | None = None,
+               source: Hashable | None = None) -> bool:
         """Take one message received at session time ``now`` [s] on a link.
+
+        A vessel's messages are taken from one sender: on a link that tells
+        senders apart (``source``), the first to send as its system id (a
+        ground station's heartbeat aside). Another sender using that id at the
+        same time is a second vehicle with the same id, or a spoofer: its
+        messages are ignored and counted, and a vehicle's HEARTBEAT from it is
+        recorded in :attr:`Telemetry.duplicates`, which :meth:`duplicates`
+        reports (the session refuses to start on it). A sender is replaced
+        only once it has been silent for ``stale_after``: a vessel whose radio
+        or companion computer restarted and came back from another port.
 
         Args:
             msg: a pymavlink message (or anything: what is not a usable
                 message from one of ``allowed``'s vessels is counted and ignored).
             now: session time [s].
             allowed: 0-based indices of the vessels on this link (``None``: any).
+            source: who sent it on the link (a UDP peer's ``(host, port)``), or
+                ``None`` on a link of one peer.
+
+        Returns:
+            Whether it came from one of the link's vessels, from its sender
+            (what a ground station is forwarded), used or not.
         """
         try:
             kind = msg.get_type()
             src = int(msg.get_srcSystem())
         except Exception:  # noqa: BLE001 - not a pymavlink message at all
             self._ignore("not a MAVLink message")
-            return
+            return False
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
             self._ignore("unparseable bytes or unknown message id" if kind == "BAD_DATA"
                          else "unknown message id")
-            return
+            return False
         i = self._by_sysid.get(src)
         if i is None or (allowed is not None and i not in allowed):
             self._ignore(f"{kind} from system {src}, not a vessel of this link")
-            return
+            return False
         tel = self.telemetry[i]
+        if source is not None and not self._from_its_sender(tel, msg, kind, now, source):
+            return False
         try:
             reason = self._take(tel, msg, kind, now)
         except (TypeError, ValueError, OverflowError, AttributeError) as exc:
@@ -642,6 +781,38 @@ class Bridge:
         if reason:
             tel.ignored[reason] += 1
             self._ignore(f"{tel.name}: {reason}")
+        return True
+
+    def _from_its_sender(self, tel: Telemetry, msg: Any, kind: str, now: float,
+                         source: Hashable) -> bool:
+        """Whether a message of ``tel``'s system id from ``source`` is the vessel's (see :meth:`handle`)."""
+        heartbeat = kind == "HEARTBEAT"
+        try:
+            vehicle = heartbeat and msg.type != rover.MAV_TYPE_GCS and msg.autopilot != 8
+        except AttributeError:
+            vehicle = False
+        if heartbeat and not vehicle:
+            return True  # a ground station sharing the id: _take ignores it, and it claims nothing
+        if tel.source is None or tel.source == source:
+            tel.source, tel.source_at = source, now
+            return True
+        if now - tel.source_at > self.config.stale_after:
+            self._event(now, f"{tel.name}: system {tel.sysid} now heard from {_sender(source)} "
+                        f"(silent from {_sender(tel.source)} for {now - tel.source_at:.1f} s)")
+            tel.source, tel.source_at = source, now
+            return True
+        if vehicle and source not in tel.duplicates:
+            tel.duplicates.append(source)
+            self._event(now, f"warning: {_duplicate_text(tel)}; only {_sender(tel.source)}'s "
+                        "messages are taken")
+        reason = f"system {tel.sysid} from a second sender {_sender(source)} (duplicate system id)"
+        tel.ignored[reason] += 1
+        self._ignore(f"{tel.name}: {reason}")
+        return False
+
+    def duplicates(self) -> list[str]:
+        """One line per vessel whose system id a second vehicle uses on its link."""
+        return [_duplicate_text(tel) for tel in self.telemetry if tel.duplicates]
 
     def _take(self, tel: Telemetry, msg: Any, kind: str, now: float) -> str | None:
         if kind == "HEARTBEAT":
@@ -738,6 +909,29 @@ class Bridge:
         self._thrust = [thrust_function(self.config, scenario, i) for i in range(scenario.n_vessels)]
         self._v_max = scenario.v_max()
         self._safe = float(self._safe_distance(scenario))
+        self._loss_stated = False
+
+    def loss_detection(self) -> dict[str, Any]:
+        """How soon a silent vessel is taken for lost, and what that allows (:func:`unseen_closing`).
+
+        From each vessel's position rate as measured so far. A dict: ``"lost_after_s"``
+        (one per vessel), ``"unseen_closing_m"`` (the worst pair: the two largest
+        ``v_max``), ``"text"`` (a line for the operator).
+        """
+        period = self.period
+        after = [lost_after(tel, self.config, period) for tel in self.telemetry]
+        v = sorted((float(x) for x in self.scenario.v_max()), reverse=True)
+        pair = v[0] + (v[1] if len(v) > 1 else 0.0)
+        worst = max(after)
+        closing = unseen_closing(worst, pair / 2.0, pair / 2.0, period)
+        rates = [position_period(tel) for tel in self.telemetry]
+        shown = ", ".join(f"{tel.name} {a:.2f} s" + (f" ({1.0 / r:.3g} Hz)" if r else "")
+                          for tel, a, r in zip(self.telemetry, after, rates, strict=True))
+        text = (f"a silent vessel is lost after {shown} without a position "
+                f"({self.config.lost_after_missed} missed positions, at most --stale-after "
+                f"{self.config.stale_after:g} s); until then two vessels may close by up to "
+                f"{closing:.2f} m unseen ((v_max + v_max) x (lost after + one period))")
+        return {"lost_after_s": after, "unseen_closing_m": closing, "text": text}
 
     @staticmethod
     def _safe_distance(scenario: Scenario) -> float:
@@ -761,12 +955,12 @@ class Bridge:
     @property
     def n_steps(self) -> int:
         """Guidance steps recorded so far."""
-        return len(self._rec["time"])
+        return self._rec.n
 
     @property
     def session_time(self) -> float:
         """Session time of the last recorded step, from the start [s]."""
-        return float(self._rec["time"][-1]) if self._rec["time"] else 0.0
+        return float(self._rec.last["time"]) if self._rec.n else 0.0
 
     @property
     def done(self) -> bool:
@@ -788,11 +982,16 @@ class Bridge:
         n = self.scenario.n_vessels
         changes = []
         for tel in self.telemetry:
-            change = update_lost(tel, now, self.config)
+            change = update_lost(tel, now, self.config, self.period)
             if change:
                 self._event(now, change)
                 changes.append(tel)
         t = self._advance_fleet_time(now)
+        if not self._loss_stated and (self.config.lost_after_missed == 0 or all(
+                position_period(tel) is not None for tel in self.telemetry)):
+            # Once every vessel's rate is known: the operator's figure of what a loss allows.
+            self._loss_stated = True
+            self._event(now, self.loss_detection()["text"])
         for tel in changes:
             self._lost_log.append({"t": t, "vessel": tel.name, "lost": tel.lost})
         members = tuple(i for i, tel in enumerate(self.telemetry) if not tel.lost)
@@ -910,15 +1109,21 @@ class Bridge:
         second = [c.thrust if self.config.command == "attitude" else c.speed for c in commands]
         command = np.column_stack([[c.heading for c in commands], second])
         yaw_rate = np.array([tel.yaw_rate for tel in self.telemetry])
-        for key, value in (
-            ("time", np.asarray(t)), ("positions", positions), ("velocity", velocity),
-            ("unbounded_velocity", unbounded), ("heading", self._heading.copy()),
-            ("task_velocity", task_velocity), ("contribution", contribution), ("active", active),
-            ("arrived", self._arrived.copy()), ("actual_heading", headings),
-            ("actual_speed", speeds), ("yaw_rate", yaw_rate), ("command", command),
-            ("obstacle_distance", distance), ("obstacle_centres", centres), ("leg", np.asarray(leg)),
-        ):
-            self._rec[key].append(value)
+        self._rec.append({
+            "time": np.asarray(t), "positions": positions, "velocity": velocity,
+            "unbounded_velocity": unbounded, "heading": self._heading.copy(),
+            "task_velocity": task_velocity, "contribution": contribution, "active": active,
+            "arrived": self._arrived.copy(), "actual_heading": headings,
+            "actual_speed": speeds, "yaw_rate": yaw_rate, "command": command,
+            "obstacle_distance": distance, "obstacle_centres": centres, "leg": np.asarray(leg),
+        })
+
+    def active_levels(self) -> list[tuple[str, ...]]:
+        """Each vessel's active levels at the last step, by label (none before the first)."""
+        if not self._rec.n:
+            return [() for _ in self.telemetry]
+        return [tuple(lab for lab, on in zip(self._labels, row, strict=True) if on)
+                for row in self._rec.last["active"]]
 
     def stop_commands(self) -> list[Command]:
         """A stop for every vessel, heading held at its last known heading."""
@@ -936,23 +1141,35 @@ class Bridge:
         position and a zero plan; ``meta["live"]`` lists when vessels were
         lost and back, the messages ignored and the settings.
         """
-        s = self.scenario
-        n_rec = min(len(v) for v in self._rec.values())
-        if n_rec == 0:
+        return self.session_log_later(interrupted=interrupted, meta=meta)()
+
+    def session_log_later(self, *, interrupted: bool = False,
+                          meta: dict[str, Any] | None = None) -> Callable[[], SimLog]:
+        """:meth:`session_log` as of now, to be built by calling the function returned.
+
+        What changes as the session goes on (the record's rows, the counts
+        and events of ``meta["live"]``) is taken now, at the cost of the
+        rows not yet sealed in a block (:class:`StepRecord`); the function,
+        called on another thread while the session goes on, does the work
+        that grows with the session's length.
+        """
+        if self._rec.n == 0:
             raise LiveError("live: no guidance step was made, so there is no session to log")
-        arrays = {key: np.stack(v[:n_rec]) for key, v in self._rec.items()}
+        snapshot = self._rec.snapshot()
+        s = self.scenario
         second = "thrust" if self.config.command == "attitude" else "speed"
         info = {
             "settings": {**{name: getattr(self.config, name) for name in LOGGED_SETTINGS},
                          "origin": dataclasses.asdict(origin_of(self.config)) if self.config.origin
                          else None},
             "sysids": [tel.sysid for tel in self.telemetry],
-            "lost_events": list(self._lost_log),
+            "lost_events": [dict(e) for e in self._lost_log],
             "ignored": dict(self.ignored),
             "commands_sent": self.commands_sent,
+            "loss_detection": {k: v for k, v in self.loss_detection().items() if k != "text"},
             **(meta or {}),
         }
-        return SimLog(
+        fixed = dict(
             scenario=s.name, method=s.guidance.method, model="live",
             vessel_names=tuple(v.name for v in s.vessels), labels=self._labels,
             command_names=("heading", second), goals=self._goals_full, waypoints=s.waypoints(),
@@ -960,8 +1177,25 @@ class Bridge:
             target=np.asarray(s.target, dtype=float),
             obstacle_specs=tuple(dataclasses.asdict(o) for o in s.obstacles),
             v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.period,
-            completed=bool(arrays["arrived"][-1].all()), interrupted=interrupted,
-            meta={"live": info}, **arrays)
+            completed=bool(self._rec.last["arrived"].all()), interrupted=interrupted,
+            meta={"live": info})
+
+        def build() -> SimLog:
+            return SimLog(**fixed, **snapshot.arrays())
+        return build
+
+
+def _sender(source: Hashable | None) -> str:
+    """A sender for the operator: ``host:port`` of a UDP peer's address, else as it is."""
+    if isinstance(source, tuple) and len(source) == 2 and isinstance(source[1], int):
+        return f"{source[0]}:{source[1]}"
+    return str(source)
+
+
+def _duplicate_text(tel: Telemetry) -> str:
+    senders = ", ".join(_sender(s) for s in (tel.source, *tel.duplicates))
+    return (f"{tel.name}: {1 + len(tel.duplicates)} vehicles send heartbeats as system {tel.sysid} "
+            f"({senders}): give each boat its own SYSID_THISMAV")
 
 
 def _mode_text(mode: int, armed: bool) -> str:

@@ -81,6 +81,36 @@ def _open_links(mavutil: Any, addresses: list[str], names: list[str]) -> list[_L
     return list(links.values())
 
 
+def _recv_from(conn: Any) -> tuple[bytes, Any]:
+    """One datagram of a pymavlink UDP link and its sender's address (``None`` if unknown).
+
+    pymavlink's ``mavudp.recv`` reads the datagram with ``recvfrom`` but keeps
+    the sender only in its list of peers; this reads it the same way and does
+    the same bookkeeping (a udpin link answers every peer it has heard from),
+    so that :meth:`Bridge.handle` can tell two senders of one system id apart.
+    Any other connection: its ``recv()``, sender unknown.
+    """
+    import errno
+
+    port = getattr(conn, "port", None)
+    if not hasattr(port, "recvfrom") or not hasattr(conn, "udp_server"):
+        return conn.recv(), None
+    from pymavlink import mavutil
+
+    try:
+        data, address = port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+    except OSError as exc:
+        if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+            return b"", None
+        raise
+    if conn.udp_server:
+        conn.clients.add(address)
+        conn.clients_last_alive[address] = time.time()
+    elif getattr(conn, "broadcast", False):
+        conn.last_address = address
+    return data, address
+
+
 @dataclass(frozen=True)
 class SessionOutcome:
     """How a session ended.
@@ -123,16 +153,29 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
     from pymavlink import mavutil
 
     from musv.bridges.mavlink.live import Bridge
+    from musv.bridges.mavlink.warm_up import warm_up
 
     bridge = Bridge(scenario, config)
     bridge.acks_for = GCS_SYSID
-    _warm_up(scenario)
+    # Everything the session runs is compiled before any link opens, so before any
+    # boat is armed or put in GUIDED (musv.bridges.mavlink.warm_up).
+    warm_up(scenario, config)
     names = [v.name for v in scenario.vessels]
     links = _open_links(mavutil, list(config.connections), names)
+    station = None
+    if config.ground_station:
+        from musv.bridges.mavlink.ground_station import GroundStation, GroundStationError
+
+        try:
+            station = GroundStation(config.ground_station, sysids=[t.sysid for t in bridge.telemetry])
+        except GroundStationError as exc:
+            for link in links:
+                link.connection.close()
+            raise LiveCliError(f"live: --ground-station: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     session = _Session(bridge, links, speedup=speedup, wait=config.wait, max_time=max_time, out=out,
                        arm=arm, guided=guided, save_every=save_every,
-                       events=(out / "events.log").open("w", buffering=1))
+                       events=(out / "events.log").open("w", buffering=1), station=station)
     stop = {"requested": False}
 
     def request_stop(signum: int, frame: object) -> None:
@@ -154,24 +197,10 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
         for link in links:
             with contextlib.suppress(Exception):
                 link.connection.close()
+        if station is not None:
+            station.close()
     return SessionOutcome(log=log, interrupted=stop["requested"], arrived=bridge.done,
                           packets_sent=session.sent, messages_ignored=sum(bridge.ignored.values()))
-
-
-def _warm_up(scenario: Any) -> None:
-    """One guidance step of the scenario as written, before any link opens.
-
-    It runs before the session clock starts. The first run on a fresh
-    installation compiles the guidance engine (about half a minute; later runs
-    load it from Numba's cache in well under a second). Done here, no boat
-    waits for commands while it compiles.
-    """
-    from musv.fleet import FleetState
-    from musv.guidance import Guidance
-
-    guidance = Guidance.from_scenario(scenario)
-    fleet = FleetState.at_rest(scenario.initial_positions())
-    guidance.step(fleet, guidance.initial_memory(fleet))
 
 
 class _Session:
@@ -179,7 +208,7 @@ class _Session:
 
     def __init__(self, bridge: Any, links: list[_Link], *, speedup: float, wait: float,
                  max_time: float, out: Path, arm: bool, guided: bool, save_every: float,
-                 events: Any) -> None:
+                 events: Any, station: Any = None) -> None:
         self.bridge = bridge
         self.links = links
         self.speedup = speedup
@@ -197,6 +226,13 @@ class _Session:
         self.sent = 0
         self.reached_time_limit = False
         self._saver: threading.Thread | None = None
+        #: The ground station (a GroundStation, or None): every vessel's messages, and the status.
+        self.station = station
+        self._schedule: Any = None
+        if station is not None:
+            from musv.bridges.mavlink.ground_station import StatusSchedule
+
+            self._schedule = StatusSchedule()
 
     def now(self) -> float:
         """Session time [s]: the wall clock since the start, times the speed-up."""
@@ -230,7 +266,8 @@ class _Session:
                     continue
                 if msg is None:
                     break
-                self.bridge.handle(msg, now, allowed)
+                if self.bridge.handle(msg, now, allowed) and self.station is not None:
+                    self.station.forward(msg)
 
     def _read_datagrams(self, link: _Link, now: float) -> None:
         """Every pending datagram of a UDP link, each parsed on its own.
@@ -245,7 +282,7 @@ class _Session:
         allowed = tuple(link.vessels)
         for _ in range(500):  # bounded, so a flood cannot starve the guidance
             try:
-                data = conn.recv()
+                data, source = _recv_from(conn)
             except OSError:
                 return
             if not data:
@@ -258,8 +295,29 @@ class _Session:
             mav.buf_index = 0
             mav.expected_length = link.expected0
             mav.have_prefix_error = False
+            # The datagram's sender: on a udpin link every peer's messages come in
+            # here, and a vessel's are taken from one of them (Bridge.handle).
             for msg in messages:
-                self.bridge.handle(msg, now, allowed)
+                if self.bridge.handle(msg, now, allowed, source) and self.station is not None:
+                    self.station.forward(msg)
+
+    def _status(self, phase: str) -> None:
+        """The ground station's share of this pass of the loop: its messages read, the status sent.
+
+        What it sends is read and dropped (the bridge commands the boats);
+        :class:`~musv.bridges.mavlink.ground_station.StatusSchedule` decides
+        which status lines go out (on change, and a summary every few seconds).
+        """
+        if self.station is None:
+            return
+        from musv.bridges.mavlink.ground_station import VesselStatus, mode_name
+
+        self.station.poll()
+        levels = self.bridge.active_levels()
+        vessels = [VesselStatus(name=tel.name, sysid=tel.sysid, mode=mode_name(tel.mode), armed=tel.armed,
+                                lost=tel.lost, behaviours=levels[i])
+                   for i, tel in enumerate(self.bridge.telemetry)]
+        self.station.send_lines(self._schedule.update(self.now(), vessels, phase))
 
     def _send(self, vessel: int, msg: Any) -> None:
         link = self.link_of[vessel]
@@ -348,10 +406,13 @@ class _Session:
             now = self.now()
             self._read(now)
             self._flush_events()
+            self._status("waiting")
             if now >= next_beat:
                 self._heartbeat()
                 self._request_control()
                 next_beat = now + HEARTBEAT_PERIOD_S
+            if bridge.duplicates():
+                raise LiveCliError(f"live: cannot start: {'; '.join(bridge.duplicates())}")
             missing = bridge.missing() + self._control_missing()
             if not missing:
                 break
@@ -394,6 +455,7 @@ class _Session:
                     self._save_in_background()
                     last_save = time.monotonic()
             self._flush_events()
+            self._status("guiding")
             wake = min(next_tick, next_beat)
             self._select(min(0.05, max(wake - self.now(), 0.0) / self.speedup))
 
@@ -449,6 +511,7 @@ class _Session:
                 (self._stop_round if phase[i] == "stop" else self._request_hold)([i])
                 due[i] = now + period
             self._read(self.now())
+            self._status("stopping")
             for i in sorted(phase):
                 # An acknowledgement counts when it came after the phase's first request.
                 if bridge.telemetry[i].acks.get(acked[phase[i]], (0, -math.inf))[1] >= began[i]:
@@ -526,13 +589,22 @@ class _Session:
     def _save_in_background(self) -> None:
         if self._saver is not None and self._saver.is_alive():
             return
-        log = self.bridge.session_log(interrupted=True, meta=self._meta())
-        self._saver = threading.Thread(target=self._save, args=(log,), daemon=True)
+        # The log is taken as of now (cheap: StepRecord.snapshot) and built and
+        # written on the thread, so the control loop never waits for either.
+        build = self.bridge.session_log_later(interrupted=True, meta=self._meta())
+        self._saver = threading.Thread(target=lambda: self._save(build()), daemon=True)
         self._saver.start()
 
     def _meta(self) -> dict[str, Any]:
-        return {"links": [{"address": link.address, "vessels": link.vessels} for link in self.links],
-                "speedup": self.speedup, "packets_sent": self.sent}
+        meta: dict[str, Any] = {
+            "links": [{"address": link.address, "vessels": link.vessels} for link in self.links],
+            "speedup": self.speedup, "packets_sent": self.sent}
+        if self.station is not None:
+            st = self.station.stats
+            meta["ground_station"] = {"address": self.station.address, "forwarded": st.forwarded,
+                                      "texts": st.texts, "received": st.received,
+                                      "send_errors": st.send_errors}
+        return meta
 
     def finish(self, *, interrupted: bool) -> Any:
         """The final session log, written; ``None`` when the guidance never started."""
