@@ -321,6 +321,26 @@ def test_the_bridge_ignores_what_is_malformed_unexpected_or_from_another_system(
         bridge.start(1.0)
 
 
+@given(st.integers(min_value=1, max_value=700))
+def test_the_step_record_holds_every_row_and_a_snapshot_does_not_change(n: int) -> None:
+    from musv.bridges.mavlink.live import StepRecord
+
+    rng = np.random.default_rng(n)
+    rows = [{"a": rng.normal(size=(3, 2)), "b": np.asarray(float(k))} for k in range(n)]
+    record = StepRecord(("a", "b"))
+    for row in rows[: n // 2]:
+        record.append(row)
+    early = record.snapshot() if n // 2 else None
+    for row in rows[n // 2:]:
+        record.append(row)
+    arrays = record.snapshot().arrays()
+    assert record.n == n and float(record.last["b"]) == n - 1
+    np.testing.assert_array_equal(arrays["a"], np.stack([r["a"] for r in rows]))
+    np.testing.assert_array_equal(arrays["b"], np.arange(n, dtype=float))
+    if early is not None:
+        np.testing.assert_array_equal(early.arrays()["b"], np.arange(n // 2, dtype=float))
+
+
 def test_a_second_sender_of_a_vessels_system_id_is_refused(tmp_path: Path) -> None:
     """Messages of system 1 from a second UDP peer are not USV1's: ignored and counted; its
     HEARTBEAT is reported as a duplicate id; a ground station's is not; a sender silent past

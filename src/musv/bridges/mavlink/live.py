@@ -620,8 +620,8 @@ class StepRecord:
     block being filled and a list of references, however long the session;
     the concatenation of the blocks (:meth:`Snapshot.arrays`), as long as the
     session, is left to the thread that writes the log. Stacking every row at
-    each save (as was done) took 0.39 s on the control loop for an hour at 10
-    Hz (``python benchmarks/live_save.py``).
+    each save (as was done) took about 0.4 s on the control loop for an hour at
+    10 Hz (``python benchmarks/live_save.py``).
     """
 
     #: Rows per sealed block.
@@ -920,10 +920,8 @@ class Bridge:
         """
         period = self.period
         after = [lost_after(tel, self.config, period) for tel in self.telemetry]
-        v = sorted((float(x) for x in self.scenario.v_max()), reverse=True)
-        pair = v[0] + (v[1] if len(v) > 1 else 0.0)
-        worst = max(after)
-        closing = unseen_closing(worst, pair / 2.0, pair / 2.0, period)
+        v = sorted((float(x) for x in self.scenario.v_max()), reverse=True) + [0.0]
+        closing = unseen_closing(max(after), v[0], v[1], period)
         rates = [position_period(tel) for tel in self.telemetry]
         shown = ", ".join(f"{tel.name} {a:.2f} s" + (f" ({1.0 / r:.3g} Hz)" if r else "")
                           for tel, a, r in zip(self.telemetry, after, rates, strict=True))
