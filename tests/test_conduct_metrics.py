@@ -24,6 +24,7 @@ from musv.metrics import (
     hold_text,
     holds,
     rudder_reversals,
+    switches_per_encounter,
 )
 from musv.scenario import load_scenario
 from musv.simulate import simulate
@@ -79,6 +80,28 @@ def test_a_one_step_avoidance_is_two_switches_and_two_heading_jumps():
     assert m.heading_jumps == [0, 2]
     turn = np.degrees(np.abs(np.angle(np.exp(1j * (log.heading[on[0], 1] - log.heading[on[0] - 1, 1])))))
     assert turn > 30.0
+
+
+def test_switches_are_counted_per_encounter(straight):
+    """Vessel 1's avoidance level chatters for 10 steps, is off for 60 s, then acts once from
+    t = 100 s to 110 s (two encounters: 10 switches, then 2); vessel 2's is on from the start
+    to 5 s (one switch) and again 20 s later (within 30 s: the same encounter, 3 switches)."""
+    level = straight.labels.index("avoid_usv_2")
+    active = np.zeros_like(straight.active)
+    t = straight.time
+    dt = straight.dt
+    k = lambda time: int(round(time / dt))  # noqa: E731
+    active[k(20.0):k(20.0) + 10:2, 0, level] = True  # on, off, ... five times: 10 switches
+    active[k(100.0):k(110.0), 0, level] = True
+    level2 = straight.labels.index("avoid_usv_1")
+    active[:k(5.0), 1, level2] = True
+    active[k(25.0):k(26.0), 1, level2] = True
+    assert t[-1] > 120.0
+    log = replace(straight, active=active)
+    assert switches_per_encounter(log) == [[10, 2], [3]]
+    m = compute_metrics(log)
+    assert m.avoidance_encounters == [2, 1] and m.max_switches_per_encounter == [10, 3]
+    assert m.avoidance_switches == [12, 3]
 
 
 def test_heading_jumps_are_counted_across_the_wrap(straight):

@@ -34,6 +34,9 @@ APPROACH_DISTANCE_M = 50.0
 #: +RUDDER_REVERSAL_DEG to beyond -RUDDER_REVERSAL_DEG or back [deg].
 HEADING_JUMP_DEG = 30.0
 RUDDER_REVERSAL_DEG = 5.0
+#: Activations of one avoidance level less than this apart belong to one encounter [s]
+#: (:func:`switches_per_encounter`).
+ENCOUNTER_GAP_S = 30.0
 #: The watchdog: a vessel that has not arrived is held at ``t`` when over the
 #: last HOLD_WINDOW_S it moved less than HOLD_MOVE_M net and came closer to its
 #: goal by less than HOLD_PROGRESS of the distance.
@@ -84,6 +87,10 @@ class Metrics:
         voltage_effort_v2_s: per vessel, integral of the squared propeller voltage.
         avoidance_switches: per vessel, how often an avoidance level switched
             on or off between samples (empty without the levels in the log).
+        avoidance_encounters: per vessel, its encounters: one avoidance level's
+            activations run together (:func:`switches_per_encounter`).
+        max_switches_per_encounter: per vessel, the most on/off switches of
+            one of its encounters (2: on once, off once; 0 without any).
         heading_jumps: per vessel, heading commands (:func:`heading_jumps`) that
             jumped by more than :data:`HEADING_JUMP_DEG` from the sample before.
         rudder_reversals_per_100s: per vessel, rudder swings from beyond
@@ -133,6 +140,8 @@ class Metrics:
     rudder_effort_deg2_s: list[float]
     voltage_effort_v2_s: list[float]
     avoidance_switches: list[int]
+    avoidance_encounters: list[int]
+    max_switches_per_encounter: list[int]
     heading_jumps: list[int]
     rudder_reversals_per_100s: list[float]
     time_held_s: list[float]
@@ -297,6 +306,44 @@ def avoidance_switches(log: SimLog) -> list[int]:
         return []
     active = log.active[:, :, avoidance_levels(log)]  # (T, N, A)
     return [int(x) for x in np.sum(active[1:] != active[:-1], axis=(0, 2))]
+
+
+def switches_per_encounter(log: SimLog, gap_s: float = ENCOUNTER_GAP_S) -> list[list[int]]:
+    """Per vessel, the on/off switches of each of its encounters, by their start.
+
+    An encounter is what one avoidance level of one vessel does while it keeps
+    coming back: its activations, run together as long as it is off for less
+    than ``gap_s`` in between. Chatter at the edge of a safe circle switches
+    it every step or few, all within one encounter; meeting the same obstacle
+    or vessel again after sailing away is another. A clean encounter switches
+    twice (on, then off); one under way at the start or the end of the log,
+    once. Empty when the log keeps no levels (a large fleet's).
+    """
+    n = len(log.vessel_names)
+    if log.active.ndim < 3 or log.active.shape[-1] == 0:
+        return []
+    active = log.active[:, :, avoidance_levels(log)]  # (T, N, A)
+    out = []
+    for i in range(n):
+        found: list[tuple[float, int]] = []  # (start time, switches) of each encounter
+        for a in range(active.shape[2]):
+            on = active[:, i, a]
+            current: list | None = [float(log.time[0]), 0] if on[0] else None
+            off_at = -math.inf
+            for k in np.flatnonzero(on[1:] != on[:-1]) + 1:
+                t = float(log.time[k])
+                if on[k] and (current is None or t - off_at > gap_s):
+                    if current is not None:
+                        found.append((current[0], current[1]))
+                    current = [t, 0]
+                assert current is not None  # an "off" follows an "on"
+                current[1] += 1
+                if not on[k]:
+                    off_at = t
+            if current is not None:
+                found.append((current[0], current[1]))
+        out.append([count for _, count in sorted(found)])
+    return out
 
 
 def heading_jumps(log: SimLog, threshold_deg: float = HEADING_JUMP_DEG) -> list[int]:
@@ -482,6 +529,7 @@ def compute_metrics(log: SimLog) -> Metrics:
     saturated = np.any(unbounded > log.v_max[None, :] + SPEED_TOL, axis=1)
     mean_error = ferr.mean(axis=1)
     held = holds(log)
+    encounters = switches_per_encounter(log)
     duration = float(log.time[-1] - log.time[0]) if log.n_steps else 0.0
     if log.model == "kinematic":
         turn = np.abs(np.angle(np.exp(1j * np.diff(log.actual_heading, axis=0)))) / log.dt
@@ -531,6 +579,8 @@ def compute_metrics(log: SimLog) -> Metrics:
         rudder_effort_deg2_s=[float(x) for x in rudder],
         voltage_effort_v2_s=[float(x) for x in voltage],
         avoidance_switches=avoidance_switches(log),
+        avoidance_encounters=[len(e) for e in encounters],
+        max_switches_per_encounter=[max(e, default=0) for e in encounters],
         heading_jumps=heading_jumps(log),
         rudder_reversals_per_100s=[100.0 * r / max(duration, log.dt) for r in rudder_reversals(log)],
         time_held_s=[float(sum(h["until_s"] - h["since_s"] for h in held if h["vessel"] == i + 1))

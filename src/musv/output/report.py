@@ -67,6 +67,8 @@ VESSEL_METRIC_LABELS = {
     "rudder_effort_deg2_s": "rudder effort ∫δ²dt",
     "voltage_effort_v2_s": "voltage effort ∫u²dt",
     "avoidance_switches": "avoidance on/off switches",
+    "avoidance_encounters": "avoidance encounters",
+    "max_switches_per_encounter": "most switches in one encounter",
     "heading_jumps": "heading-command jumps > 30°",
     "rudder_reversals_per_100s": "rudder reversals beyond ±5° per 100 s",
     "time_held_s": "time held",
