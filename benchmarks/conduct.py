@@ -3,7 +3,8 @@
 For every run of ``benchmarks/formation_readings.py`` (the paper's kinematic
 conditions and nominal cases under both readings of the formation, and the
 gallery), prints per vessel what ``musv.metrics`` counts of it: the avoidance
-level's on/off switches, the heading-command jumps above 30 degrees between
+level's on/off switches (in all, and the most in one encounter), the
+heading-command jumps above 30 degrees between
 samples, the rudder reversals beyond +-5 degrees per 100 s (Nomoto model
 only), and the watchdog's holds (a vessel short of its goal that over a
 minute moved less than 2 m and came no closer). These are the figures issue
@@ -143,7 +144,7 @@ def main() -> None:
         pentagon()
         return
     print("run | reading | arrived (s) | closest vessels, obstacle (m) | avoidance switches | "
-          "heading jumps > 30 deg | rudder reversals / 100 s | held (s)")
+          "most switches in one encounter | heading jumps > 30 deg | rudder reversals / 100 s | held (s)")
     for label, scenario in runs():
         if args.only not in label:
             continue
@@ -153,6 +154,7 @@ def main() -> None:
         arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
         closest = f"{m.min_inter_vessel_distance_m:.2f}, {m.min_obstacle_clearance_m:.2f}"
         cells = (arrived, closest, " ".join(map(str, m.avoidance_switches)),
+                 " ".join(map(str, m.max_switches_per_encounter)),
                  " ".join(map(str, m.heading_jumps)), rudder, " ".join(f"{h:.0f}" for h in m.time_held_s))
         print(" | ".join([label, scenario.guidance.task_set, *cells]), flush=True)
         for hold in m.holds:
