@@ -43,6 +43,8 @@ STAGES: dict[str, int] = {
     # 2 behaviours: the tasks (eqs. 8-17) and their fusion (eq. 4, the speed bound).
     "musv.nsb": 2,
     "musv.tasks": 2,
+    #   and the safety filter after the fusion (ORCA half-planes, issue 17), which the engine calls.
+    "musv.safety": 2,
     # 3 scenario files read and checked (each behaviour's parameters come from its task).
     "musv.scenario": 3,
     # 4 the compiled guidance engine.
