@@ -146,11 +146,12 @@ def orca_line(rx: float, ry: float, wx: float, wy: float, radius: float, inv_tau
         The line ``(px, py, dx, dy)``: allowed ``det(d, v - p) >= 0``.
     """
     dist_sq = rx * rx + ry * ry
-    dist = math.sqrt(dist_sq)
-    if dist >= radius * (1.0 - TOUCH) and dist > TINY:
+    touch = radius * (1.0 - TOUCH)
+    if dist_sq >= touch * touch and dist_sq > TINY * TINY:
         # No collision (or touching: the cone then is the half-plane w . r > 0).
-        comb = min(radius, dist)
-        comb_sq = comb * comb
+        comb, comb_sq = radius, radius * radius
+        if dist_sq < comb_sq:  # touching: R = |r|
+            comb, comb_sq = math.sqrt(dist_sq), dist_sq
         # From the cut-off centre r / tau to w.
         cx, cy = wx - inv_tau * rx, wy - inv_tau * ry
         c_sq = cx * cx + cy * cy
@@ -165,14 +166,16 @@ def orca_line(rx: float, ry: float, wx: float, wy: float, radius: float, inv_tau
         else:
             # Nearest a leg; |d| = 1 since comb <= dist.
             leg = math.sqrt(max(dist_sq - comb_sq, 0.0))
+            inv = 1.0 / dist_sq
             if det(rx, ry, cx, cy) >= 0.0:
-                dx, dy = (rx * leg - ry * comb) / dist_sq, (rx * comb + ry * leg) / dist_sq
+                dx, dy = (rx * leg - ry * comb) * inv, (rx * comb + ry * leg) * inv
             else:
-                dx, dy = -(rx * leg + ry * comb) / dist_sq, -(-rx * comb + ry * leg) / dist_sq
+                dx, dy = -(rx * leg + ry * comb) * inv, -(-rx * comb + ry * leg) * inv
             dot2 = wx * dx + wy * dy
             ux, uy = dot2 * dx - wx, dot2 * dy - wy
     else:
         # Collision: the cut-off disc of one step, D(r / dt, R / dt).
+        dist = math.sqrt(dist_sq)
         cx, cy = wx - inv_dt * rx, wy - inv_dt * ry
         c_len = math.sqrt(cx * cx + cy * cy)
         if c_len > TINY:
@@ -354,7 +357,8 @@ def solve_velocity(lines: np.ndarray, n_hard: int, n_lines: int, v_max: float, d
 
 @kernel
 def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: np.ndarray,
-                 reciprocal: np.ndarray, neighbours: np.ndarray, n_neighbours: int, obstacles: np.ndarray,
+                 reciprocal: np.ndarray, neighbours: np.ndarray, first: int, n_neighbours: int,
+                 obstacles: np.ndarray,
                  separation: float, tau: float, tau_obstacle: float, dt: float, obstacle_margin: float,
                  lines: np.ndarray) -> tuple[int, int]:
     """Write vessel ``i``'s lines into ``lines``: the obstacles' first (hard), then the neighbours'.
@@ -371,8 +375,12 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
         v_max: (N,) [m/s].
         reciprocal: (N,) bool: whether each vessel runs the filter (share
             1/2 against it, else 1).
-        neighbours: (K,) int, the vessels ``i`` avoids (``i`` itself skipped).
-        n_neighbours: the first ``n_neighbours`` of them are used.
+        neighbours: int, a flat list in which the vessels ``i`` avoids are
+            ``neighbours[first : first + n_neighbours]`` (``i`` itself is
+            skipped): one row of an (N, K) table flattened (``first = i K``),
+            or a compressed list (``first`` the row's start), with no view taken.
+        first: where vessel ``i``'s neighbours begin in ``neighbours``.
+        n_neighbours: how many there are.
         obstacles: (M, 3) fixed circles ``(cx, cy, r)`` [m].
         separation: ``R`` [m].
         tau: the vessels' time horizon [s] (``>= dt``).
@@ -393,14 +401,14 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
     for q in range(obstacles.shape[0]):
         rx, ry = obstacles[q, 0] - px, obstacles[q, 1] - py
         r_o = obstacles[q, 2] + obstacle_margin
-        if math.sqrt(rx * rx + ry * ry) - r_o >= reach or n >= capacity:
+        if rx * rx + ry * ry >= (r_o + reach) * (r_o + reach) or n >= capacity:
             continue
         lines[n, PX], lines[n, PY], lines[n, DX], lines[n, DY] = \
             orca_line(rx, ry, vx, vy, r_o, inv_tau_o, inv_dt, 1.0, vx, vy)
         n += 1
     n_hard = n
     for k in range(n_neighbours):
-        j = neighbours[k]
+        j = neighbours[first + k]
         if j == i or n >= capacity:
             continue
         share = 0.5 if reciprocal[j] else 1.0
@@ -413,9 +421,10 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
 
 @kernel
 def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray,
-                  v_max: np.ndarray, reciprocal: np.ndarray, neighbours: np.ndarray, n_neighbours: int,
-                  obstacles: np.ndarray, separation: float, tau: float, tau_obstacle: float, dt: float,
-                  obstacle_margin: float, lines: np.ndarray, proj: np.ndarray) -> tuple[float, float, int]:
+                  v_max: np.ndarray, reciprocal: np.ndarray, neighbours: np.ndarray, first: int,
+                  n_neighbours: int, obstacles: np.ndarray, separation: float, tau: float,
+                  tau_obstacle: float, dt: float, obstacle_margin: float, lines: np.ndarray,
+                  proj: np.ndarray) -> tuple[float, float, int]:
     """Vessel ``i``'s filtered velocity: :func:`vessel_lines` then :func:`solve_velocity`.
 
     The per-vessel kernel, apart from any neighbour search: the engine calls
@@ -429,8 +438,8 @@ def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired
     """
     if not reciprocal[i]:
         return desired[i, 0], desired[i, 1], PASSED
-    n_hard, n = vessel_lines(i, positions, velocities, v_max, reciprocal, neighbours, n_neighbours, obstacles,
-                             separation, tau, tau_obstacle, dt, obstacle_margin, lines)
+    n_hard, n = vessel_lines(i, positions, velocities, v_max, reciprocal, neighbours, first, n_neighbours,
+                             obstacles, separation, tau, tau_obstacle, dt, obstacle_margin, lines)
     return solve_velocity(lines, n_hard, n, v_max[i], desired[i, 0], desired[i, 1], proj)
 
 
@@ -489,7 +498,8 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
         desired: (N, 2) [m/s], the fused velocities.
         v_max: (N,) [m/s].
         reciprocal: (N,) bool, whether each vessel runs the filter.
-        neighbours: (N, K) int, vessel ``i``'s neighbours its first ``counts[i]`` entries.
+        neighbours: (N, K) int, C-contiguous, vessel ``i``'s neighbours its
+            first ``counts[i]`` entries.
         counts: (N,) int.
         obstacles: (M, 3) ``(cx, cy, r)`` [m].
         separation: ``R`` [m].
@@ -502,8 +512,10 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
         out: (N, 2) out, the filtered velocities [m/s].
         status: (N,) int out (:class:`Status`).
     """
+    flat = neighbours.reshape(-1)  # C-contiguous (N, K): one view, row i from i K
+    width = neighbours.shape[1]
     for i in range(positions.shape[0]):
-        vx, vy, st = filter_vessel(i, positions, velocities, desired, v_max, reciprocal, neighbours[i],
+        vx, vy, st = filter_vessel(i, positions, velocities, desired, v_max, reciprocal, flat, i * width,
                                    counts[i], obstacles, separation, tau, tau_obstacle, dt, obstacle_margin,
                                    lines, proj)
         out[i, 0], out[i, 1], status[i] = vx, vy, st
