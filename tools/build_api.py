@@ -49,6 +49,7 @@ PUBLIC_MODULES = (
     "musv.engine",
     "musv.dynamics",
     "musv.control",
+    "musv.safety",
 )
 
 # pdoc's message for a NamedTuple's generated __init__ (see the module docstring).
