@@ -195,20 +195,26 @@ def test_loss_latency_and_garbage_leave_the_vessels_apart_and_the_run_completes(
 
 
 def test_a_killed_vessel_is_avoided_and_ctrl_c_stops_every_vessel(tmp_path: Path) -> None:
-    """Attitude commands (heading and thrust) this time. USV 3 is killed at 100 s (simulated);
-    USV 2 sails behind it. Ctrl-C at 200 s: every vessel is stopped and switched to HOLD, and
-    the session log is kept."""
+    """Attitude commands (heading and thrust) this time. USV 3 is killed 100 s (simulated) into
+    the guidance; USV 2 sails behind it. Ctrl-C 100 s later: every vessel is stopped and
+    switched to HOLD, and the session log is kept."""
     victim = 2
     s = short_scenario(tmp_path)
     with fleet(tmp_path, s, SPEEDUP) as fl, live_process(
             tmp_path, short_scenario_file(tmp_path), fl, SPEEDUP, "--command", "attitude",
             "--thrust-map", "nomoto") as (proc, out, out_dir):
-        wait_until(lambda: _sim_time(fl.logs[victim]) >= 100.0 and "guidance started" in out.read_text(),
-                   90, "USV3 at 100 s", proc=proc, output=out)
+        # Times on the simulators' clocks, from the start of the guidance: they run from their
+        # own start, and the bridge warms up (compiles) before it opens its links, a few
+        # seconds of wall clock (tens of simulated seconds at 10x, more on a loaded machine).
+        wait_until(lambda: "guidance started" in out.read_text(), 90, "the start", proc=proc, output=out)
+        started = _sim_time(fl.logs[victim])
+        wait_until(lambda: _sim_time(fl.logs[victim]) >= started + 100.0, 90, "USV3 at 100 s",
+                   proc=proc, output=out)
+        killed = _sim_time(fl.logs[victim])
         fl.procs[victim].send_signal(signal.SIGKILL)
         fl.procs[victim].wait(timeout=10)
-        wait_until(lambda: "USV3: lost" in out.read_text() and _sim_time(fl.logs[0]) >= 200.0, 60,
-                   "USV3 lost, then 200 s", proc=proc, output=out)
+        wait_until(lambda: "USV3: lost" in out.read_text() and _sim_time(fl.logs[0]) >= killed + 100.0, 60,
+                   "USV3 lost, then 100 s more", proc=proc, output=out)
         proc.send_signal(signal.SIGINT)
         assert finish(proc, out, timeout=30) == 130
         alive = [p for i, p in enumerate(fl.logs) if i != victim]
@@ -221,7 +227,7 @@ def test_a_killed_vessel_is_avoided_and_ctrl_c_stops_every_vessel(tmp_path: Path
     assert [(e["vessel"], e["lost"]) for e in lost] == [("USV3", True)]
     k = log.time >= lost[0]["t"]
     # Its radius never falls below the safe distance (2 m + its last speed x age, docs/live.md).
-    clearance = [np.linalg.norm(tracks[i][:, 1:] - last, axis=-1)[tracks[i][:, 0] >= 100.0].min()
+    clearance = [np.linalg.norm(tracks[i][:, 1:] - last, axis=-1)[tracks[i][:, 0] >= killed].min()
                  for i in (0, 1, 3, 4)]
     assert min(clearance) >= SAFE - SAFE_TOL, clearance
     # Whether USV 2 comes near enough to USV 3's last position to have to avoid it
