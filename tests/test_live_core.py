@@ -252,6 +252,12 @@ def test_a_vessel_is_lost_after_missing_a_few_of_its_own_position_periods() -> N
 
     fast, slow, new = streamed(4.0, 20), streamed(0.5, 20), streamed(4.0, 3)
     assert position_period(fast) == pytest.approx(0.25) and position_period(new) is None
+    # The rate is the vessel's (time_boot_ms): positions that reach the bridge together
+    # (latency, a busy loop), or with one lost between, do not change it.
+    bunched = Telemetry(name="USV1", sysid=1)
+    for k in [*range(10), *range(11, 20)]:
+        accept_position(bunched, 0.0, 0.0, 1.0, 0.0, 1000 + 250 * k, now=float(k // 4))
+    assert position_period(bunched) == pytest.approx(0.25)
     assert lost_after(fast, cfg) == pytest.approx(1.25)
     assert lost_after(slow, cfg) == 3.0 and lost_after(new, cfg) == 3.0
     assert lost_after(fast, replace(cfg, lost_after_missed=0)) == 3.0
@@ -517,8 +523,8 @@ def test_a_silent_vessel_is_avoided_stopped_when_back_and_rejoins(tmp_path: Path
     events = log.meta["live"]["lost_events"]
     assert [(e["vessel"], e["lost"]) for e in events] == [("USV3", True), ("USV3", False)]
     lost_at, back_at = events[0]["t"], events[1]["t"]
-    # Positions at 4 Hz, lost after 5 missed (1.25 s), seen at the next 2 Hz step.
-    assert dead[0] + 1.0 < lost_at <= dead[0] + 1.25 + 0.5
+    # Positions at 4 Hz, lost after 8 missed (2 s), seen at the next 2 Hz step.
+    assert dead[0] + 1.75 < lost_at <= dead[0] + 2.0 + 0.5
     assert dead[1] < back_at <= dead[1] + 1.5  # three positions at 4 Hz
     # While lost, the others keep clear of where it really was.
     sim3 = {round(a.t, 1): (a.north, a.east) for a in result.sims[2].actuators}

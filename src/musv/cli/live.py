@@ -68,7 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "silence allowed (default 3)")
     safety.add_argument("--lost-after-missed", type=int, metavar="N",
                         help="a vessel is lost sooner, once N of its own position periods pass "
-                             "without one (its measured rate); 0: --stale-after only (default 5)")
+                             "without one (its measured rate); 0: --stale-after only (default 8)")
     safety.add_argument("--stale-horizon", type=float, metavar="S",
                         help="a lost vessel's radius grows with its last speed for at most this "
                              "long [s] (default 5)")

@@ -641,7 +641,7 @@ def _live(r: _Reader, n_vessels: int) -> LiveSpec:
         command=r.text("command", "velocity", choices=LIVE_COMMANDS),
         position=position, origin=origin,
         stale_after=r.number("stale_after_s", 3.0, low=0.0, low_open=True),
-        lost_after_missed=r.integer("lost_after_missed", 5, low=0),
+        lost_after_missed=r.integer("lost_after_missed", 8, low=0),
         stale_horizon=r.number("stale_horizon_s", 5.0, low=0.0),
         fresh_samples=r.integer("fresh_samples", 3),
         thrust_map=r.text("thrust_map", "rover", choices=LIVE_THRUST_MAPS),

@@ -307,7 +307,7 @@ class LiveSpec:
     position: str = "local"
     origin: tuple[float, float, float] | None = None
     stale_after: float = 3.0
-    lost_after_missed: int = 5
+    lost_after_missed: int = 8
     stale_horizon: float = 5.0
     fresh_samples: int = 3
     thrust_map: str = "rover"

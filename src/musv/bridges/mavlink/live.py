@@ -310,7 +310,7 @@ class Telemetry:
             link of one peer (serial, TCP). ``source_at``: session time of its
             last message from there [s].
         duplicates: other senders that sent a vehicle's HEARTBEAT as its system id.
-        intervals: session time between its last accepted positions [s] (at
+        intervals: ``time_boot_ms`` between its last accepted positions [s] (at
             most :data:`RATE_WINDOW`): its position rate (:func:`lost_after`).
     """
 
@@ -394,8 +394,10 @@ def accept_position(tel: Telemetry, north: float, east: float, v_north: float, v
     elif tel.reboot_run:
         # The old clock goes on: what came on the earlier one was replayed, not a reboot.
         tel.reboot_run = []
-    if tel.position_at is not None:
-        tel.intervals.append(max(0.0, now - tel.position_at))
+    if tel.boot_ms is not None and boot_ms > tel.boot_ms:
+        # The vessel's own clock (not a reboot's jump back): the interval at which it
+        # sent them, whatever bunched them on the way (a link's latency, a busy bridge).
+        tel.intervals.append((boot_ms - tel.boot_ms) / 1000.0)
     tel.position = np.array([float(north), float(east)])
     tel.velocity = np.array([float(v_north), float(v_east)])
     tel.position_at = now
@@ -430,7 +432,13 @@ def _seq_of(msg: Any) -> int | None:
 
 
 def position_period(tel: Telemetry) -> float | None:
-    """[s] the interval of ``tel``'s positions: the median of its last ones (``None``: too few yet)."""
+    """[s] the interval of ``tel``'s positions: the median of its last ones (``None``: too few yet).
+
+    On the vessel's clock (``time_boot_ms``), so positions that reach the
+    bridge together (latency, a loop that was busy) still count at the rate
+    they were sent; a lost packet makes one interval of two periods, which
+    the median ignores.
+    """
     if len(tel.intervals) < RATE_SAMPLES:
         return None
     return float(np.median(tel.intervals))
@@ -443,9 +451,11 @@ def lost_after(tel: Telemetry, config: LiveSpec, period: float = 0.0) -> float:
     never less than ``period`` (the guidance period: the bridge looks at each
     step) nor more than ``stale_after``; ``stale_after`` until its rate is
     known, or with ``lost_after_missed = 0``. A vessel streaming positions at
-    4 Hz is lost after 1.25 s of silence instead of 3 s, the silence during
-    which the others plan on its last position while it may sail on
-    (:func:`unseen_closing`).
+    4 Hz is lost after 2 s of silence (8 missed) instead of 3 s, the silence
+    during which the others plan on its last position while it may sail on
+    (:func:`unseen_closing`). Eight in a row: at 20 % of packets lost,
+    independently, that happens once in about 400 000 positions (0.2^8), a
+    false loss; five would be once in about 3000.
     """
     rate_period = position_period(tel)
     if config.lost_after_missed == 0 or rate_period is None:
