@@ -15,7 +15,10 @@ One step, for all vessels at once, is one call of the engine
    (eq. 4, :mod:`musv.nsb.fusion`);
 3. under ANSB the fused speed is bounded by each vessel's ``v_max`` keeping
    priority (:mod:`musv.nsb.speed_bound`);
-4. the expected heading (eq. 7) and speed are derived.
+4. with the safety filter on (``spec.safety_filter``, :mod:`musv.safety`), the
+   plan is replaced by the velocity nearest it that keeps each vessel clear of
+   the others and of the fixed circles for the filter's horizon;
+5. the expected heading (eq. 7) and speed are derived.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from musv.engine import Batch, Memory
 from musv.engine.step import FleetPlanner
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
+from musv.safety import FilterParameters
 from musv.scenario.schema import GuidanceSpec, Scenario
 from musv.tasks import TASK_TYPES, Task
 
@@ -92,6 +96,10 @@ class GuidanceOutput:
             act at once, or more than 16 vessels it avoids are within its safe
             distance, plus the release margin under the set-based activation:
             the lowest-numbered 16 are the ones considered).
+        filter_status: (N,) int8, what the safety filter did to each vessel's
+            plan (:class:`musv.safety.Status`: 0 FEASIBLE, the least change that
+            keeps it safe; 1 INFEASIBLE_SAFEST, no safe velocity, the safest
+            one taken; 2 PASSED, not filtered, as with the filter off).
 
     There is no per-vessel "arrived" flag, on purpose. Arrival is judged against
     ``scenario.simulation.arrival_tolerance``, a setting of the run rather than
@@ -116,6 +124,7 @@ class GuidanceOutput:
     labels: tuple[str, ...]
     leg: int = 0
     left_out: np.ndarray | None = None
+    filter_status: np.ndarray | None = None
 
 
 def leg_tasks(scenario: Scenario) -> tuple[tuple[Task, ...], ...]:
@@ -153,6 +162,9 @@ class Guidance:
         waypoints: (L, 2) [m] each leg's end (the last is the target).
         arrival_radii: (L,) [m] a leg is done when the formation centre is
             this close to its end (the last leg ends on arrival at the goals).
+        plan_step: [s] how long each plan is held, the safety filter's step
+            ``dt`` (``spec.safety_filter``); :meth:`from_scenario` takes the
+            scenario's ``dt x guidance_every``.
     """
 
     leg_tasks: tuple[tuple[Task, ...], ...]
@@ -160,12 +172,20 @@ class Guidance:
     spec: GuidanceSpec
     waypoints: FloatArray
     arrival_radii: FloatArray
+    plan_step: float = 0.1
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Guidance:
         """Build the task stack named by ``scenario.guidance.priority``, for every leg."""
+        sim = scenario.simulation
         return cls(leg_tasks=leg_tasks(scenario), v_max=scenario.v_max(), spec=scenario.guidance,
-                   waypoints=scenario.waypoints(), arrival_radii=arrival_radii(scenario))
+                   waypoints=scenario.waypoints(), arrival_radii=arrival_radii(scenario),
+                   plan_step=float(sim.dt * sim.guidance_every))
+
+    @property
+    def filter_parameters(self) -> FilterParameters | None:
+        """The safety filter's parameters (:mod:`musv.safety`), None when it is off."""
+        return filter_parameters(self.spec, self.plan_step)
 
     def __post_init__(self) -> None:
         """Pack each leg for the engine (a batch of one fleet) and give it a planner."""
@@ -173,7 +193,8 @@ class Guidance:
         # planner, which keeps its buffers and compiled entry between calls.
         batches = tuple(
             Batch.pack([tasks], self.v_max, projection=self.spec.projection,
-                       bounded=self.spec.bounded, hold_speed=self.spec.heading_hold_speed)
+                       bounded=self.spec.bounded, hold_speed=self.spec.heading_hold_speed,
+                       safety=self.filter_parameters)
             for tasks in self.leg_tasks)
         object.__setattr__(self, "_batches", batches)
         object.__setattr__(self, "_planners", tuple(FleetPlanner(b) for b in batches))
@@ -265,23 +286,39 @@ class Guidance:
         arrays = (positions, headings, speeds, float(fleet.time), heading, instance, onset, free)
         leg = memory.leg
         if levels:
-            (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free), diag = \
-                self._planners[leg].with_levels(*arrays)
+            (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status), \
+                diag = self._planners[leg].with_levels(*arrays)
             task_velocity, contribution, active, scale = diag
         else:
-            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free = \
+            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status = \
                 self._planners[leg](*arrays)
             task_velocity, contribution, active, scale = self._no_levels
         plan = _built(GuidanceOutput, {
             "velocity": velocity, "heading": new_heading, "speed": speed, "unbounded_velocity": unbounded,
             "task_velocity": task_velocity, "contribution": contribution, "active": active, "scale": scale,
-            "labels": self.labels if levels else (), "leg": leg, "left_out": left_out})
+            "labels": self.labels if levels else (), "leg": leg, "left_out": left_out,
+            "filter_status": status})
         if leg < self._last_leg:
             centre = positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
         return plan, _built(GuidanceMemory, {"instance": new_instance, "onset": new_onset,
                                              "heading": new_heading, "leg": leg, "free": new_free})
+
+
+def filter_parameters(spec: GuidanceSpec, plan_step: float) -> FilterParameters | None:
+    """``spec.safety_filter`` as :class:`musv.safety.FilterParameters` for plans held ``plan_step`` [s].
+
+    None when the filter is off. The engine takes each pair's neighbour range
+    itself (``separation + tau (v_max_i + v_max_j)``): ``neighbour_range`` is
+    not used.
+    """
+    f = spec.safety_filter
+    if not f.enabled:
+        return None
+    return FilterParameters(separation=f.separation, dt=plan_step, tau=f.horizon,
+                            tau_obstacle=f.obstacle_horizon, max_neighbours=f.max_neighbours,
+                            obstacle_margin=f.obstacle_margin)
 
 
 def _state_problem(fleet: FleetState, n: int) -> str | None:
@@ -304,7 +341,7 @@ def _built(cls: type, fields: dict) -> Any:
 
     ``Guidance.step`` is called from Python every control cycle, and a frozen
     dataclass's ``__init__`` sets each field through ``object.__setattr__``,
-    microseconds for the eleven of :class:`GuidanceOutput`. The arrays given
+    microseconds for the twelve of :class:`GuidanceOutput`. The arrays given
     are of the types :class:`GuidanceMemory`'s ``__post_init__`` (the one
     step that this skips) would make them.
     """

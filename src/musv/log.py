@@ -76,6 +76,9 @@ class SimLog:
             current, and turned at no more than its turn rate under
             ``[simulation] heading_rate_limit``; None: not recorded (a live
             session's, where the boat's own autopilot takes ``heading``).
+        filter_status: (T, N) int8, the safety filter's status of each plan
+            (:class:`musv.safety.Status`: 0 feasible, 1 infeasible, the safest
+            velocity taken); None: the filter was off (``[guidance.safety_filter]``).
     """
 
     scenario: str
@@ -114,6 +117,7 @@ class SimLog:
     formation_offsets: FloatArray | None = None
     path_points: FloatArray | None = None
     heading_reference: FloatArray | None = None
+    filter_status: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:

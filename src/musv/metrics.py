@@ -18,6 +18,7 @@ import numpy as np
 from musv.geometry import FloatArray
 from musv.log import SimLog
 from musv.obstacles import spec_moves
+from musv.safety.orca import INFEASIBLE_SAFEST
 
 #: A planned speed above ``v_max`` by more than this counts as a bound violation [m/s].
 SPEED_TOL = 1e-9
@@ -104,6 +105,10 @@ class Metrics:
             each vessel that had not (:func:`short_of_goal`): where it was,
             how far from its goal, and whether it was held there; empty for
             a run that arrived.
+        safety_filter_infeasible_steps: vessel-steps (samples of the log)
+            sailed on a plan for which the safety filter found no safe
+            velocity and took the safest one (``log.filter_status``); None
+            when the filter was off.
     """
 
     scenario: str
@@ -147,6 +152,7 @@ class Metrics:
     time_held_s: list[float]
     holds: list[dict]
     short_of_goal: list[dict]
+    safety_filter_infeasible_steps: int | None = None
 
     def to_dict(self) -> dict:
         """Plain dict with NaN written as ``None`` (valid JSON)."""
@@ -587,4 +593,13 @@ def compute_metrics(log: SimLog) -> Metrics:
                      for i in range(log.positions.shape[1])],
         holds=held,
         short_of_goal=short_of_goal(log, held),
+        safety_filter_infeasible_steps=safety_filter_infeasible_steps(log),
     )
+
+
+def safety_filter_infeasible_steps(log: SimLog) -> int | None:
+    """Vessel-steps on plans the safety filter could not make safe (the safest taken); None: filter off."""
+    status = getattr(log, "filter_status", None)
+    if status is None:
+        return None
+    return int(np.count_nonzero(status == INFEASIBLE_SAFEST))

@@ -65,7 +65,8 @@ _RECORDED = {"time": "time", "positions": "positions", "velocity": "velocity",
              "contribution": "contrib", "active": "active", "arrived": "arrived",
              "actual_heading": "actual_heading", "actual_speed": "actual_speed", "yaw_rate": "yaw_rate",
              "command": "command", "heading_reference": "reference", "obstacle_distance": "obstacle_distance",
-             "obstacle_centres": "obstacle_centres", "leg": "leg", "formation_offsets": "formation"}
+             "obstacle_centres": "obstacle_centres", "leg": "leg", "formation_offsets": "formation",
+             "filter_status": "filter_status"}
 
 
 def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLog:
@@ -146,6 +147,9 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     # them (a frame turning with its path), else the leg's.
     unset = np.isnan(arrays["formation_offsets"])
     arrays["formation_offsets"][unset] = leg_offsets[arrays["leg"]][unset]
+    filter_status: np.ndarray | None = arrays.pop("filter_status")
+    if not scenario.guidance.safety_filter.enabled:
+        filter_status = None  # the filter was off: the log keeps no status
     return SimLog(
         scenario=scenario.name,
         method=scenario.guidance.method,
@@ -164,6 +168,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         completed=bool(arrays["arrived"][-1].all()) if n else False,
         interrupted=interrupted,
         path_points=None if scenario.path is None else scenario.path.table().points.copy(),
+        filter_status=filter_status,
         **arrays,
     )
 

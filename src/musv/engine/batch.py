@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from musv.engine.groups import Diagnostics, Grid, Memory, Output, Stack, World
+from musv.engine.groups import Diagnostics, Grid, Memory, Output, Safety, Stack, World
 from musv.engine.plan import (
     keep_out_of_cache,
     plan_batch_serial,
@@ -33,6 +33,8 @@ from musv.geometry import FloatArray
 from musv.neighbours import FRAME_SIZE, table_size
 from musv.nsb.fusion import PROJECTIONS
 from musv.obstacles import Obstacle, pack_obstacles
+from musv.safety import FilterParameters
+from musv.safety.orca import PASSED
 from musv.tasks.base import TASK_TYPES, Limits, Task
 
 #: Batches of fewer vessels (fleets x vessels) than this are planned on one thread.
@@ -70,7 +72,8 @@ class Batch:
              bounded: bool = True, hold_speed: float = 1e-3,
              max_neighbours: int = MAX_NEIGHBOURS_DEFAULT,
              max_obstacles: int = MAX_OBSTACLES_DEFAULT,
-             obstacles: Sequence[Sequence[Obstacle]] | None = None) -> Batch:
+             obstacles: Sequence[Sequence[Obstacle]] | None = None,
+             safety: FilterParameters | None = None) -> Batch:
         """Pack B fleets' task stacks.
 
         Args:
@@ -85,6 +88,9 @@ class Batch:
             max_obstacles: obstacle-avoidance instances per vessel at once.
             obstacles: per fleet, its obstacles; by default those of the
                 fleet's behaviours that have any (collision avoidance).
+            safety: the safety filter after the fusion (:mod:`musv.safety`;
+                its ``neighbour_range`` is not used: the engine takes each
+                pair's ``separation + tau (v_max_i + v_max_j)``); None: off.
         """
         tasks = tuple(tuple(t) for t in tasks)
         if not tasks or not tasks[0]:
@@ -139,7 +145,8 @@ class Batch:
                       max_levels=max(1, sum(t.max_levels(limits) for t in first)),
                       max_neighbours=int(max_neighbours), v_max=vm,
                       obstacle_margin=max([0.0, *(float(t.obstacle_margin()) for f in tasks for t in f)]),
-                      free_plan=any(t.reads_free_plan for f in tasks for t in f))
+                      free_plan=any(t.reads_free_plan for f in tasks for t in f),
+                      safety=_safety(safety, vm, len(obstacles[0])))
         return cls(tasks=tasks, stack=stack, obstacles=obstacles, limits=limits,
                    labels=tuple(label for task in first for label in task.labels()),
                    slot_ranges=tuple((int(s), int(s) + k) for s, k in zip(slot, slots, strict=True)))
@@ -234,6 +241,8 @@ class Plan:
         task_velocity, contribution: (B, N, L, 2) [m/s] each level's own
             velocity and what it adds (None without diagnostics).
         active, scale: (B, N, L) which levels act and their bound factor.
+        filter_status: (B, N) int8, the safety filter's status for each plan
+            (:class:`musv.safety.Status`; PASSED with the filter off).
     """
 
     velocity: FloatArray
@@ -245,6 +254,7 @@ class Plan:
     contribution: FloatArray | None = None
     active: np.ndarray | None = None
     scale: FloatArray | None = None
+    filter_status: np.ndarray | None = None
 
 
 class Workspace:
@@ -263,14 +273,19 @@ class Workspace:
         """Allocate the grid, the outputs and the two memories for ``batch``'s shapes."""
         b, n = batch.n_batch, batch.n_vessels
         size = table_size(n)
+        filtered = batch.stack.safety.enabled
         self.grid = Grid(start=np.zeros((b, size + 1), dtype=np.uint32),
                          order=np.zeros((b, n if size > 1 else 0), dtype=np.uint32),
                          frame=np.zeros((b, FRAME_SIZE)),
                          cand=np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32),
-                         n_cand=np.zeros((b, n), dtype=np.int32))
+                         n_cand=np.zeros((b, n), dtype=np.int32),
+                         velocity=np.zeros((b, n if filtered else 0, 2)),
+                         fixed=np.zeros((b, batch.n_obstacles if filtered else 0, 3)),
+                         n_fixed=np.zeros(b, dtype=np.int64))
         self.output = Output(velocity=np.zeros((b, n, 2)), heading=np.zeros((b, n)), speed=np.zeros((b, n)),
                              unbounded=np.zeros((b, n, 2)), left_out=np.zeros((b, n), dtype=np.int64),
-                             formation=np.full((b, n, 2), np.nan))
+                             formation=np.full((b, n, 2), np.nan),
+                             filter_status=np.full((b, n), PASSED, dtype=np.int8))
         # Zero-level diagnostics: what the planner gets when none are asked for.
         self.no_diagnostics = Diagnostics(np.empty((b, n, 0, 2)), np.empty((b, n, 0, 2)),
                                           np.empty((b, n, 0), dtype=np.bool_), np.empty((b, n, 0)))
@@ -330,6 +345,21 @@ class Workspace:
                            np.empty((b, n, levels), dtype=np.bool_), np.empty((b, n, levels)))
 
 
+def _safety(parameters: FilterParameters | None, v_max: np.ndarray, n_obstacles: int) -> Safety:
+    """The engine's :class:`~musv.engine.groups.Safety` for ``parameters`` (None: off), one type both ways."""
+    reciprocal = np.ones(v_max.shape, dtype=np.bool_)
+    if parameters is None:
+        return Safety(enabled=False, separation=0.0, tau=1.0, tau_obstacle=1.0, dt=1.0, obstacle_margin=0.0,
+                      max_neighbours=0, reach=0.0, n_lines=0, reciprocal=reciprocal)
+    p = parameters
+    k = int(p.max_neighbours)
+    return Safety(enabled=True, separation=float(p.separation), tau=float(p.tau),
+                  tau_obstacle=float(p.tau_obstacle), dt=float(p.dt),
+                  obstacle_margin=float(p.obstacle_margin),
+                  max_neighbours=k, reach=float(p.separation + 2.0 * p.tau * float(v_max.max(initial=0.0))),
+                  n_lines=int(n_obstacles) + k, reciprocal=reciprocal)
+
+
 def world(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: FloatArray,
           obstacles: tuple[np.ndarray, ...]) -> World:
     """The :class:`~musv.engine.groups.World` of ``batch``'s fleets (broadcast to its shapes)."""
@@ -383,8 +413,9 @@ def plan(batch: Batch, positions: FloatArray, headings: FloatArray, speeds: Floa
         run(ws.entry(plan_share, memory, *args) if fast else plan_share, *args[2:])
     if diagnostics:
         return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out, diag.task,
-                    diag.contrib, diag.active, diag.scale), new
-    return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out), new
+                    diag.contrib, diag.active, diag.scale, out.filter_status), new
+    return Plan(out.velocity, new.heading, out.speed, out.unbounded, out.left_out,
+                filter_status=out.filter_status), new
 
 
 def threads_for(n_vessels: int) -> int:

@@ -47,6 +47,12 @@ class Grid(NamedTuple):
         frame: (B, FRAME_SIZE) the grid's frame; ``frame[b, BUILT]`` 0 without a grid.
         cand: (B, N, C) each vessel's candidate obstacles; n_cand: (B, N) how
             many (-1: check every obstacle).
+        velocity: (B, N, 2) [m/s] each vessel's current velocity,
+            ``spd (cos head, sin head)``, for the safety filter (:class:`Safety`;
+            (B, 0, 2) with the filter off).
+        fixed: (B, M', 3) [m] the fixed circles ``(cx, cy, r)`` the filter keeps
+            out of, the first ``n_fixed[b]`` of fleet ``b``'s ((B, 0, 3) with the filter off).
+        n_fixed: (B,) how many.
     """
 
     start: np.ndarray
@@ -54,6 +60,9 @@ class Grid(NamedTuple):
     frame: np.ndarray
     cand: np.ndarray
     n_cand: np.ndarray
+    velocity: np.ndarray
+    fixed: np.ndarray
+    n_fixed: np.ndarray
 
 
 class Memory(NamedTuple):
@@ -119,6 +128,9 @@ class Output(NamedTuple):
             offset from the fleet's centre) this step, where a behaviour sets it
             (the barycentre's frame turns on a path); NaN where none does.
             (B, 0, 2) where nobody reads it (one fleet's step from Python).
+        filter_status: (B, N) int8, what the safety filter did to each plan
+            (:class:`musv.safety.Status`: FEASIBLE, INFEASIBLE_SAFEST; PASSED,
+            2, where it did not run, as with the filter off).
     """
 
     velocity: np.ndarray
@@ -127,6 +139,7 @@ class Output(NamedTuple):
     unbounded: np.ndarray
     left_out: np.ndarray
     formation: np.ndarray
+    filter_status: np.ndarray
 
 
 class Diagnostics(NamedTuple):
@@ -143,6 +156,37 @@ class Diagnostics(NamedTuple):
     contrib: np.ndarray
     active: np.ndarray
     scale: np.ndarray
+
+
+class Safety(NamedTuple):
+    """The safety filter after the fusion (:mod:`musv.safety`), as the engine runs it.
+
+    Off (``enabled`` False), the planner never reads the rest.
+
+    Attributes:
+        enabled: filter every vessel's plan.
+        separation: ``R`` [m], the distance two vessels keep centre to centre.
+        tau: [s] the vessels' time horizon; tau_obstacle: [s] the fixed obstacles'.
+        dt: [s] how long each plan is held (the guarantee's step).
+        obstacle_margin: [m] added to every fixed circle's radius.
+        max_neighbours: K, the nearest vessels each one's program takes.
+        reach: [m] ``separation + 2 tau max(v_max)``, the farthest neighbour
+            range (``separation + tau (v_max_i + v_max_j)``) of any pair: the
+            grid's cells cover it.
+        n_lines: the lines one vessel's program may hold (obstacles and K).
+        reciprocal: (B, N) bool, which vessels run the filter (every one).
+    """
+
+    enabled: bool
+    separation: float
+    tau: float
+    tau_obstacle: float
+    dt: float
+    obstacle_margin: float
+    max_neighbours: int
+    reach: float
+    n_lines: int
+    reciprocal: np.ndarray
 
 
 class Stack(NamedTuple):
@@ -164,6 +208,7 @@ class Stack(NamedTuple):
         free_plan: whether a behaviour reads the free plan
             (:attr:`musv.tasks.base.Task.reads_free_plan`): only then is it
             computed and kept in the memory (else the memory's ``free`` is left as it was).
+        safety: the safety filter after the fusion (:class:`Safety`).
     """
 
     behaviours: tuple
@@ -179,6 +224,7 @@ class Stack(NamedTuple):
     v_max: np.ndarray
     obstacle_margin: float
     free_plan: bool
+    safety: Safety
 
 
 class Block(NamedTuple):

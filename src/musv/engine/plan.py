@@ -11,7 +11,11 @@ Everything the guidance computes for one vessel happens in
 3. under ANSB bounded by ``v_max`` keeping priority, level by level as they
    come (:mod:`musv.nsb.stack`: the same arithmetic in the same order as
    running the fusion and then the bound, :mod:`musv.nsb.speed_bound`);
-4. the expected heading (eq. 7) and speed are derived.
+4. the plan (bounded or not); with the safety filter on
+   (:class:`~musv.engine.groups.Safety`), replaced by the velocity nearest
+   it that keeps the vessel clear of its neighbours and of the fixed circles
+   (:mod:`musv.safety`: ORCA's half-planes, solved exactly); then the
+   expected heading (eq. 7) and speed are derived.
 
 Vessels go in blocks of :data:`~musv.nsb.stack.BLOCK`, their state in rows of
 one flat array, so that a behaviour with one instance per vessel is one loop
@@ -49,7 +53,7 @@ from numba.core.extending import overload
 from musv.compiled import NO_RUNTIME, kernel
 from musv.engine.groups import Block, Memory, Output
 from musv.geometry import atan2
-from musv.neighbours import BUILT, build_grid, obstacle_candidates
+from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket, build_grid, obstacle_candidates
 from musv.nsb.fusion import WEIGHTED
 from musv.nsb.stack import (
     BLOCK,
@@ -90,6 +94,8 @@ from musv.nsb.stack import (
     record_level,
     stack_rows,
 )
+from musv.obstacles import CIRCLE
+from musv.safety.orca import PASSED, filter_vessel
 from musv.tasks.base import (
     ROWS,
     behaviour_level,
@@ -207,7 +213,7 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
     levels only when the dense record is asked for; ``work`` is one thread's
     scratch (:func:`scratch`).
     """
-    state, index, rec, near = work
+    state, index, rec, near, safe = work
     behaviours = stack.behaviours
     n = world.pos.shape[1]
     projection, bounded = stack.projection, stack.bounded
@@ -264,6 +270,9 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
             state[PLAN_X + k], state[PLAN_Y + k] = vx, vy
             state[PLAN_SPEED + k] = math.sqrt(vx * vx + vy * vy)
             state[PLAN_HEADING + k] = atan2(vy, vx)  # eq. 7
+        if stack.safety.enabled:
+            # The safety filter after the fusion and the bound, before eq. 7 is read.
+            filter_block(w, state, index, world, stack, grid, out, safe)
         for k in range(w):
             fb, i = index[FLEET + k], index[VESSEL + k]
             out.unbounded[fb, i, 0], out.unbounded[fb, i, 1] = state[UX + k], state[UY + k]
@@ -282,6 +291,128 @@ def plan_range(lo, hi, world, stack, grid, memory_in, memory_out, out, diag, wor
                 dense_record(k, state, index, rec, stack, diag)
 
 
+@kernel(_nrt=False)
+def filter_neighbours(fb, i, world, stack, grid, ids, dist):
+    """Vessel ``i`` of fleet ``fb``'s neighbours for the safety filter, nearest first; how many.
+
+    Every other vessel ``j`` nearer than ``separation + tau (v_max_i + v_max_j)``
+    (a symmetric range, whatever the behaviours' rules), the nearest
+    ``len(ids)`` of them (ties to the lower number), into ``ids`` and their
+    squared distances into ``dist``. A dense loop for a small fleet, else the
+    grid, whose cells are at least twice :attr:`~musv.engine.groups.Safety.reach`
+    (:func:`prepare_fleet`): the disc of that radius overlaps at most 2 x 2 of
+    them, walked as :func:`musv.tasks.avoidance.neighbours_block` walks them.
+    """
+    safety = stack.safety
+    pos, v_max = world.pos[fb], stack.v_max[fb]
+    start, order, frame = grid.start, grid.order, grid.frame
+    n, cap = pos.shape[0], ids.shape[0]
+    px, py, vm = pos[i, 0], pos[i, 1], v_max[i]
+    built = frame[fb, BUILT] != 0.0
+    reach = safety.reach
+    mask = start.shape[1] - 2
+    per_side = 1.0 / frame[fb, SIDE] if built else 0.0
+    ox, oy = frame[fb, X0], frame[fb, Y0]
+    gx0 = int(math.floor((px - reach - ox) * per_side)) if built else 0
+    gy0 = int(math.floor((py - reach - oy) * per_side)) if built else 0
+    fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
+    count = 0
+    for q in range(4 if built else 1):
+        if not built:
+            slot0, slot1 = 0, n
+        elif fx > 0:
+            if q >= 2:
+                break
+            gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
+            if gy < 0 or gy >= fy or xa > xb:
+                continue
+            slot0, slot1 = start[fb, gy * fx + xa], start[fb, gy * fx + xb + 1]
+        else:
+            gx1 = int(math.floor((px + reach - ox) * per_side))
+            gy1 = int(math.floor((py + reach - oy) * per_side))
+            gx, gy = gx0 + q // 2, gy0 + q % 2
+            if gx > gx1 or gy > gy1:
+                continue
+            h = bucket(gx, gy, fx, fy, mask)
+            repeat = False
+            for r in range(q):  # two cells may share a bucket
+                rx, ry = gx0 + r // 2, gy0 + r % 2
+                repeat = repeat or (rx <= gx1 and ry <= gy1 and bucket(rx, ry, fx, fy, mask) == h)
+            if repeat:
+                continue
+            slot0, slot1 = start[fb, h], start[fb, h + 1]
+        for slot in range(slot0, slot1):
+            j = np.int64(order[fb, slot]) if built else np.int64(slot)
+            if j == i or cap == 0:
+                continue
+            rx, ry = pos[j, 0] - px, pos[j, 1] - py
+            d = rx * rx + ry * ry
+            limit = safety.separation + safety.tau * (vm + v_max[j])
+            if not d < limit * limit:
+                continue
+            if count == cap:
+                if not (d < dist[cap - 1] or (d == dist[cap - 1] and j < ids[cap - 1])):
+                    continue
+                count -= 1
+            r = count
+            while r > 0 and (d < dist[r - 1] or (d == dist[r - 1] and j < ids[r - 1])):
+                ids[r], dist[r] = ids[r - 1], dist[r - 1]
+                r -= 1
+            ids[r], dist[r] = j, d
+            count += 1
+    return count
+
+
+@kernel(_nrt=False)
+def filter_block(w, state, index, world, stack, grid, out, safe):
+    """The safety filter on the block's plans (:mod:`musv.safety`), in place of them.
+
+    For each vessel: its neighbours (:func:`filter_neighbours`), every
+    vessel's current velocity and the fixed circles (:func:`prepare_safety`),
+    the plan as the desired velocity; the velocity nearest it within ORCA's
+    half-planes and ``|v| <= v_max`` (:func:`musv.safety.orca.filter_vessel`)
+    becomes the plan, its speed and heading (eq. 7) taken from it, and its
+    status goes to ``out.filter_status``. ``safe`` is the thread's
+    ``(lines, bisectors, neighbour numbers, their squared distances)``.
+    """
+    safety = stack.safety
+    lines, proj, ids, dist = safe
+    for k in range(w):
+        fb, i = index[FLEET + k], np.int64(index[VESSEL + k])
+        # The plan as the desired velocity (row i is all the kernel reads of it).
+        out.velocity[fb, i, 0], out.velocity[fb, i, 1] = state[PLAN_X + k], state[PLAN_Y + k]
+        count = filter_neighbours(fb, i, world, stack, grid, ids, dist)
+        fixed = grid.fixed[fb, :grid.n_fixed[fb]]
+        vx, vy, status = filter_vessel(i, world.pos[fb], grid.velocity[fb], out.velocity[fb], stack.v_max[fb],
+                                       safety.reciprocal[fb], ids, 0, count, fixed, safety.separation,
+                                       safety.tau, safety.tau_obstacle, safety.dt, safety.obstacle_margin,
+                                       lines, proj)
+        state[PLAN_X + k], state[PLAN_Y + k] = vx, vy
+        state[PLAN_SPEED + k] = math.sqrt(vx * vx + vy * vy)
+        state[PLAN_HEADING + k] = atan2(vy, vx)  # eq. 7, of the filtered plan
+        out.filter_status[fb, i] = status
+
+
+@kernel(inline="always")
+def prepare_safety(b, world, stack, grid):
+    """What the safety filter reads of fleet ``b`` this step, once for all its vessels.
+
+    Every vessel's current velocity ``spd (cos head, sin head)`` (the same
+    for every vessel's program, so that the half-planes are reciprocal) and
+    the fixed circles (moving ones and polygons are left to the behaviours).
+    """
+    for i in range(world.pos.shape[1]):
+        s, h = world.spd[b, i], world.head[b, i]
+        grid.velocity[b, i, 0], grid.velocity[b, i, 1] = s * math.cos(h), s * math.sin(h)
+    c = 0
+    for q in range(world.shapes.shape[0]):
+        if world.shapes[q] == CIRCLE and world.obs_vel[b, q, 0] == 0.0 and world.obs_vel[b, q, 1] == 0.0:
+            grid.fixed[b, c, 0], grid.fixed[b, c, 1] = world.circles[b, q, 0], world.circles[b, q, 1]
+            grid.fixed[b, c, 2] = world.circles[b, q, 2]
+            c += 1
+    grid.n_fixed[b] = c
+
+
 @kernel(inline="always")
 def prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out):
     """:func:`prepare_fleet` for a fleet too small for a grid, with nothing that allocates.
@@ -293,6 +424,8 @@ def prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out):
     grid.frame[b, BUILT] = 0.0
     for i in range(grid.n_cand.shape[1]):
         grid.n_cand[b, i] = -1
+    if stack.safety.enabled:
+        prepare_safety(b, world, stack, grid)
     prepare(stack.behaviours, b, world, memory_in, memory_out, out, stack.first_slot)
 
 
@@ -307,29 +440,37 @@ def prepare_fleet(b, world, stack, grid, memory_in, memory_out, out):
     behaviours = stack.behaviours
     # A small fleet has no grid (a dense loop finds its neighbours): no reach to ask for.
     r = reach(behaviours, b) if grid.start.shape[1] > 2 else 0.0
+    if stack.safety.enabled and grid.start.shape[1] > 2:
+        r = max(r, stack.safety.reach)  # the grid finds the filter's neighbours too
     if r > 0.0:
         side = 2.0 * r  # see the neighbour search of musv.tasks.avoidance
         build_grid(world.pos[b], side, grid.start[b], grid.order[b], grid.frame[b])
         obstacle_candidates(world.pos[b], world.shapes, world.circles[b], world.poly[b], world.poly_index,
                             side, stack.obstacle_margin, grid.start[b], grid.order[b], grid.frame[b],
                             grid.cand[b], grid.n_cand[b])
+        if stack.safety.enabled:
+            prepare_safety(b, world, stack, grid)
         prepare(behaviours, b, world, memory_in, memory_out, out, stack.first_slot)
     else:
         prepare_small_fleet(b, world, stack, grid, memory_in, memory_out, out)
 
 
 @kernel(inline="always")
-def scratch(n_levels: int, max_neighbours: int) -> tuple:
+def scratch(n_levels: int, max_neighbours: int, n_lines: int, n_near: int) -> tuple:
     """One thread's work for :func:`plan_range`: a block's rows, level records and neighbour lists.
 
     ``(state, index, (columns, velocities, contributions, factors), (numbers,
-    distances, Jacobian rows, counts))``. Three allocations, none cleared (the
-    planner writes every entry before it reads it); the index rows unsigned,
-    so that indexing with them skips Numba's negative-index wraparound.
+    distances, Jacobian rows, counts), (lines, bisectors, numbers, squared
+    distances))``, the last one vessel's safety-filter program at a time
+    (``n_lines`` lines, ``n_near`` neighbours:
+    :class:`~musv.engine.groups.Safety`; none with the filter off). Three
+    allocations, none cleared (the planner writes every entry before it reads
+    it); the index rows unsigned, so that indexing with them skips Numba's
+    negative-index wraparound.
     """
     lv, nb = BLOCK * n_levels, BLOCK * max_neighbours
-    floats = np.empty(N_STATE * BLOCK + 5 * lv + 3 * nb)
-    ints = np.empty(lv + nb + BLOCK, dtype=np.int64)
+    floats = np.empty(N_STATE * BLOCK + 5 * lv + 3 * nb + 8 * n_lines + n_near)
+    ints = np.empty(lv + nb + BLOCK + n_near, dtype=np.int64)
     f1, f2, f3 = N_STATE * BLOCK, N_STATE * BLOCK + 2 * lv, N_STATE * BLOCK + 4 * lv
     f4, f5 = f3 + lv, f3 + lv + nb
     i1, i2, i3 = 0, lv, lv + nb
@@ -337,7 +478,10 @@ def scratch(n_levels: int, max_neighbours: int) -> tuple:
            floats[f2:f3].reshape((BLOCK, n_levels, 2)), floats[f3:f4].reshape((BLOCK, n_levels)))
     near = (ints[i2:i3].reshape((BLOCK, max_neighbours)), floats[f4:f5].reshape((BLOCK, max_neighbours)),
             floats[f5:f5 + 2 * nb].reshape((BLOCK, max_neighbours, 2)), ints[i3:i3 + BLOCK])
-    return floats[:f1], np.empty(N_INDEX * BLOCK, dtype=np.uint32), rec, near
+    f6, f7, f8 = f5 + 2 * nb, f5 + 2 * nb + 4 * n_lines, f5 + 2 * nb + 8 * n_lines
+    safe = (floats[f6:f7].reshape((n_lines, 4)), floats[f7:f8].reshape((n_lines, 4)),
+            ints[i3 + BLOCK:i3 + BLOCK + n_near], floats[f8:f8 + n_near])
+    return floats[:f1], np.empty(N_INDEX * BLOCK, dtype=np.uint32), rec, near, safe
 
 
 @kernel(nogil=True)
@@ -349,7 +493,7 @@ def plan_share(first, stride, chunks, world, stack, grid, memory_in, memory_out,
     own share, without the GIL.
     """
     total = world.pos.shape[0] * world.pos.shape[1]
-    work = scratch(stack.max_levels, stack.max_neighbours)
+    work = scratch(stack.max_levels, stack.max_neighbours, stack.safety.n_lines, stack.safety.max_neighbours)
     for c in range(first, chunks, stride):
         plan_range(c * total // chunks, (c + 1) * total // chunks, world, stack, grid, memory_in, memory_out,
                    out, diag, work)
@@ -388,7 +532,7 @@ def plan_batch_serial(world, stack, grid, memory_in, memory_out, out, diag):
     """Plan every vessel of every fleet on one thread (:func:`plan_range`)."""
     for b in range(world.pos.shape[0]):
         prepare_fleet(b, world, stack, grid, memory_in, memory_out, out)
-    work = scratch(stack.max_levels, stack.max_neighbours)
+    work = scratch(stack.max_levels, stack.max_neighbours, stack.safety.n_lines, stack.safety.max_neighbours)
     # np.int64, not the literal 0: Numba would compile plan_range once more
     # for a literal first argument, apart from the other callers' int64.
     plan_range(np.int64(0), world.pos.shape[0] * world.pos.shape[1], world, stack, grid, memory_in,
@@ -399,27 +543,30 @@ def plan_batch_serial(world, stack, grid, memory_in, memory_out, out, diag):
 def plan_fleet(world, stack, grid, memory_in, diag):
     """One fleet's step (a batch of one) into fresh arrays, as one flat tuple.
 
-    The fields of the :class:`~musv.engine.groups.Output` and then of the new
-    :class:`~musv.engine.groups.Memory`. The path of :class:`musv.guidance.Guidance`: what it returns is the
-    caller's to keep. The new memory's slots that no instance uses read -1
-    (and NaN onsets). A flat tuple of arrays, not the named groups: Numba
-    builds a named tuple for Python by unpickling its class at every call.
+    The fields of the :class:`~musv.engine.groups.Output` but the formation
+    and the filter's status, then those of the new
+    :class:`~musv.engine.groups.Memory`, then the filter's status. The path
+    of :class:`musv.guidance.Guidance`: what it returns is the caller's to
+    keep. The new memory's slots that no instance uses read -1 (and NaN
+    onsets). A flat tuple of arrays, not the named groups: Numba builds a
+    named tuple for Python by unpickling its class at every call.
     """
     n, k = world.pos.shape[1], memory_in.instance.shape[2]
     out = Output(np.empty((1, n, 2)), np.empty((1, n)), np.empty((1, n)), np.empty((1, n, 2)),
-                 np.empty((1, n), dtype=np.int64), np.empty((1, 0, 2)))
+                 np.empty((1, n), dtype=np.int64), np.empty((1, 0, 2)),
+                 np.full((1, n), PASSED, dtype=np.int8))
     new = Memory(np.empty((1, n)), np.full((1, n, k), -1, dtype=np.int64), np.full((1, n, k), np.nan),
                  np.full((1, n, 2), np.nan))
     plan_batch_serial(world, stack, grid, memory_in, new, out, diag)
     return (out.velocity, out.heading, out.speed, out.unbounded, out.left_out, new.heading, new.instance,
-            new.onset, new.free)
+            new.onset, new.free, out.filter_status)
 
 
 #: The package's compiled functions whose argument types may hold a behaviour's Data
 #: or a stack's tuple of them (the behaviours' default ``prepare`` and ``reach`` take
 #: any Data); :mod:`musv.sim.loop` adds its own.
 STACK_TYPED: list = [plan_range, plan_share, prepare_share, prepare_small_share, plan_batch_serial,
-                     plan_fleet, no_prepare, no_reach]
+                     plan_fleet, no_prepare, no_reach, filter_neighbours, filter_block]
 
 
 def keep_out_of_cache() -> None:

@@ -157,11 +157,13 @@ class FleetPlanner:
         self._workspace = ws
         self._state = StepState(world, batch.stack, ws.grid, ws.no_diagnostics, memory_in, memory_out,
                                 ws.output, pack_motion(list(batch.obstacles)), batch.moving_obstacles,
-                                scratch(batch.stack.max_levels, batch.stack.max_neighbours))
+                                scratch(batch.stack.max_levels, batch.stack.max_neighbours,
+                                        batch.stack.safety.n_lines, batch.stack.safety.max_neighbours))
         out = ws.output
         # The (N, ...) views of the buffers, copied out after each call.
         self._outputs = (out.velocity[0], memory_out.heading[0], out.speed[0], out.unbounded[0],
-                         out.left_out[0], memory_out.instance[0], memory_out.onset[0], memory_out.free[0])
+                         out.left_out[0], memory_out.instance[0], memory_out.onset[0], memory_out.free[0],
+                         out.filter_status[0])
         self._entry: Any = None
 
     def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
@@ -180,9 +182,10 @@ class FleetPlanner:
             free: (N, 2).
 
         Returns:
-            ``(velocity, heading, speed, unbounded, left_out, instance, onset, free)``:
-            the plan's (:class:`~musv.engine.groups.Output`) and then the new
-            memory's arrays, the heading shared by both. The new memory's slots
+            ``(velocity, heading, speed, unbounded, left_out, instance, onset, free,
+            filter_status)``: the plan's (:class:`~musv.engine.groups.Output`) and
+            then the new memory's arrays, the heading shared by both, and the
+            safety filter's status of each vessel. The new memory's slots
             that no instance uses read -1 (and NaN onsets).
 
         Warns:
@@ -194,9 +197,10 @@ class FleetPlanner:
             entry = self._entry = self._compile()
         if entry(self._state, positions, headings, speeds, time, heading, instance, onset, free):
             warn_not_finite(positions)
-        velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free = self._outputs
+        velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status = \
+            self._outputs
         return (velocity.copy(), new_heading.copy(), speed.copy(), unbounded.copy(), left_out.copy(),
-                new_instance.copy(), new_onset.copy(), new_free.copy())
+                new_instance.copy(), new_onset.copy(), new_free.copy(), status.copy())
 
     def with_levels(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
                     heading: FloatArray, instance: np.ndarray, onset: FloatArray,
@@ -212,10 +216,10 @@ class FleetPlanner:
         w = world(batch, positions[None], headings[None], speeds[None], batch.obstacles_at(time))
         memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset, free)))
         diag = self._workspace.diagnostics(batch)
-        velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset, new_free = plan_fleet(
-            w, batch.stack, grid, memory, diag)
+        velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset, new_free, status = \
+            plan_fleet(w, batch.stack, grid, memory, diag)
         return ((velocity[0], new_heading[0], speed[0], unbounded[0], left_out[0], new_instance[0],
-                 new_onset[0], new_free[0]), Diagnostics(*(a[0] for a in diag)))
+                 new_onset[0], new_free[0], status[0]), Diagnostics(*(a[0] for a in diag)))
 
     def _compile(self) -> Any:
         """The compiled entry of :func:`plan_step` for this state and arrays of any strides."""

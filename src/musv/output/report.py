@@ -57,6 +57,7 @@ METRIC_LABELS = {
     "formation_transit_along_rms_m": "Formation error in transit along the course, RMS",
     "formation_transit_across_rms_m": "Formation error in transit across the course, RMS",
     "steps": "Logged samples",
+    "safety_filter_infeasible_steps": "Plans the safety filter could not make safe (vessel-steps)",
 }
 
 #: Per-vessel metrics (lists, one entry per vessel): field -> column label.
@@ -306,6 +307,8 @@ def _metrics_section(metrics: Metrics, log: SimLog) -> str:
     extra = [f for f, v in m.items() if f not in METRIC_LABELS and f not in _DETAIL_FIELDS
              and f not in VESSEL_METRIC_LABELS and not isinstance(v, list | tuple | dict)]
     for fld in listed + extra:
+        if fld == "safety_filter_infeasible_steps" and m[fld] is None:
+            continue  # the filter was off
         label = METRIC_LABELS.get(fld) or fld.replace("_", " ").capitalize()
         unit = unit_of(fld)
         value = m[fld]

@@ -42,6 +42,7 @@ from musv.scenario.schema import (
     Method,
     ObstacleSpec,
     PathSpec,
+    SafetyFilterSpec,
     Scenario,
     SimulationSpec,
     VesselSpec,
@@ -299,7 +300,7 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
                     for i, v in enumerate(vessel_tables))
     obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
     formation = _formation(root.sub("formation"), len(vessels))
-    guidance = _guidance(root.sub("guidance"))
+    guidance = _guidance(root.sub("guidance"), sim.dt * sim.guidance_every)
     environment = _environment(root.sub("environment"))
     reference = _reference(root.sub("reference"))
     live = _live(root.sub("live"), len(vessels))
@@ -540,7 +541,7 @@ def _formation(r: _Reader, n_vessels: int) -> FormationSpec:
                          assignment=assignment)
 
 
-def _guidance(r: _Reader) -> GuidanceSpec:
+def _guidance(r: _Reader, plan_step: float) -> GuidanceSpec:
     method = typing.cast(Method, r.text("method", "ansb", choices=METHODS))
     kinds = tuple(TASK_TYPES)
     raw_priority = r.raw("priority", list(GuidanceSpec.priority))
@@ -564,9 +565,31 @@ def _guidance(r: _Reader) -> GuidanceSpec:
     wanted = set(raw_priority) | (set(PER_VESSEL_FORMATION) if task_set != "per-vessel" else set())
     params = {kind: _params(r.sub(kind), TASK_TYPES[kind].Params) for kind in kinds
               if kind in wanted or r.has(kind)}
+    avoidance = params.get("collision_avoidance") or TASK_TYPES["collision_avoidance"].Params()
+    safety = _safety_filter(r.sub("safety_filter"), float(avoidance.vessel_safe_distance_m), plan_step)
     r.finish()
     return GuidanceSpec(method=method, priority=tuple(raw_priority), projection=projection,
-                        speed_bound=bound, params=params, heading_hold_speed=hold, task_set=task_set)
+                        speed_bound=bound, params=params, heading_hold_speed=hold, task_set=task_set,
+                        safety_filter=safety)
+
+
+def _safety_filter(r: _Reader, separation: float, plan_step: float) -> SafetyFilterSpec:
+    """``[guidance.safety_filter]`` (``docs/safety.md``); horizons of at least the plan's step."""
+    enabled = r.flag("enabled", False)
+    separation = r.number("separation_m", separation, low=0.0, low_open=True)
+    low = f"at least the plan's step dt_s x guidance_every = {plan_step:g} s"
+    horizon = r.number("horizon_s", 5.0, low=0.0, low_open=True)
+    if horizon < plan_step:
+        raise r.error("horizon_s", f"expected a number of seconds {low}, got {horizon:g}")
+    obstacle_horizon = r.number("obstacle_horizon_s", horizon, low=0.0, low_open=True)
+    if obstacle_horizon < plan_step:
+        raise r.error("obstacle_horizon_s", f"expected a number of seconds {low}, got {obstacle_horizon:g}")
+    max_neighbours = r.integer("max_neighbours", 16, low=1)
+    margin = r.number("obstacle_margin_m", 0.0, low=0.0)
+    r.finish()
+    return SafetyFilterSpec(enabled=enabled, separation=separation, horizon=horizon,
+                            obstacle_horizon=obstacle_horizon, max_neighbours=max_neighbours,
+                            obstacle_margin=margin)
 
 
 def _params(r: _Reader, params_type: type) -> Any:

@@ -161,6 +161,28 @@ BARYCENTRE_FORMATION = "barycentre_formation"
 
 
 @dataclass(frozen=True)
+class SafetyFilterSpec:
+    """``[guidance.safety_filter]``: the safety filter after the fusion (:mod:`musv.safety`).
+
+    Attributes:
+        enabled: filter every plan (off by default: the guidance as published).
+        separation: ``R`` [m], the distance two vessels keep, centre to centre
+            (the loader's default: collision avoidance's vessel safe distance).
+        horizon: ``tau`` [s], the vessels' time horizon (at least the plan's step).
+        obstacle_horizon: [s] the fixed obstacles' horizon (the loader's default: ``horizon``).
+        max_neighbours: the nearest vessels each one's program takes.
+        obstacle_margin: [m] added to every fixed circle's radius.
+    """
+
+    enabled: bool = False
+    separation: float = 5.0
+    horizon: float = 5.0
+    obstacle_horizon: float = 5.0
+    max_neighbours: int = 16
+    obstacle_margin: float = 0.0
+
+
+@dataclass(frozen=True)
 class GuidanceSpec:
     """How the behaviours are fused.
 
@@ -177,6 +199,7 @@ class GuidanceSpec:
             15-17); ``"barycentre"``, the fleet's barycentre and formation shape
             (:mod:`musv.tasks.barycentre`), which take the place of those two in
             the stack, with their parameters.
+        safety_filter: the safety filter after the fusion (:class:`SafetyFilterSpec`, off by default).
     """
 
     method: Method = "ansb"
@@ -186,6 +209,7 @@ class GuidanceSpec:
     params: Mapping[str, Any] = field(default_factory=dict)
     heading_hold_speed: float = 1e-3
     task_set: str = "per-vessel"
+    safety_filter: SafetyFilterSpec = SafetyFilterSpec()
 
     @property
     def stack(self) -> tuple[str, ...]:

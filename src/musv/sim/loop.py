@@ -14,7 +14,8 @@ Each step, at time ``t = k dt``:
 2. the obstacles where they are at ``t`` (constant velocity or a timed track);
 3. every ``guidance_every`` steps, the guidance plans (the engine's
    :func:`~musv.engine.plan.plan_range`, the call :class:`musv.guidance.Guidance`
-   makes); the plan is held between;
+   makes, with its safety filter when on); the plan is held between, and the
+   vessel-steps sailed on a plan the filter could not make safe are counted;
 4. arrivals and the step's metrics;
 5. the command: the plan's heading and speed (eq. 7), steered against the
    vessel's own drift estimate when it compensates the current, the heading
@@ -47,6 +48,7 @@ from musv.dynamics.nomoto import saturate_one, speed_of_voltage, yaw_acceleratio
 from musv.engine.plan import STACK_TYPED, plan_range, prepare_fleet, scratch
 from musv.geometry import atan2, wrap_one
 from musv.obstacles import CIRCLE, Motion, circle_at, obstacle_boundary
+from musv.safety.orca import INFEASIBLE_SAFEST
 
 
 class Model(IntEnum):
@@ -180,8 +182,8 @@ class Sailing(NamedTuple):
 (SAILING, PEAK_SPEED, CLOSEST_PAIR, CLOSEST_PAIR_TIME, CLEARANCE, FORMATION_SUM,
  FINAL_FORMATION, FIRST_LEFT_OUT) = range(8)
 N_FLOATS = 8
-SAMPLES, EXCEEDED, VIOLATIONS, LEFT_OUT = range(4)
-N_INTS = 4
+SAMPLES, EXCEEDED, VIOLATIONS, LEFT_OUT, INFEASIBLE = range(5)
+N_INTS = 5
 
 
 class Summary(NamedTuple):
@@ -219,6 +221,7 @@ class Record(NamedTuple):
     obstacle_centres: np.ndarray
     leg: np.ndarray
     formation: np.ndarray
+    filter_status: np.ndarray
     rows: np.ndarray
     leg_number: int
 
@@ -339,7 +342,7 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
     dt = course.dt
     nomoto = vessels.model == Model.NOMOTO
     logging = record.time.shape[0] > 0
-    work = scratch(stack.max_levels, stack.max_neighbours)
+    work = scratch(stack.max_levels, stack.max_neighbours, stack.safety.n_lines, stack.safety.max_neighbours)
     yaw = np.zeros(n)
     x, u, arrived, previous = sailing.x, sailing.u, sailing.arrived, sailing.previous
     floats, ints = summary.floats[b], summary.ints[b]
@@ -392,6 +395,11 @@ def run_fleet(b, end, planner, vessels, course, sailing, summary, record):
                 cx, cy = cx / n, cy / n
                 ex, ey = cx - course.waypoint[b, 0], cy - course.waypoint[b, 1]
                 leg_done = math.sqrt(ex * ex + ey * ey) <= course.leg_radius
+        if stack.safety.enabled:
+            # Vessel-steps sailed on a plan the safety filter could not make safe (as the log counts them).
+            for i in range(n):
+                if out.filter_status[b, i] == INFEASIBLE_SAFEST:
+                    ints[INFEASIBLE] += 1
         # 4. Arrivals and the sample's metrics (as musv.metrics reads the log).
         _sample(b, k, t, planner, course, sailing, summary)
         all_in = True
@@ -531,6 +539,7 @@ def _log_row(record, b, t, planner, sailing, yaw):
         record.unbounded[r, i, 0], record.unbounded[r, i, 1] = out.unbounded[b, i, 0], out.unbounded[b, i, 1]
         record.heading[r, i] = heading[i]
         record.formation[r, i, 0], record.formation[r, i, 1] = out.formation[b, i, 0], out.formation[b, i, 1]
+        record.filter_status[r, i] = out.filter_status[b, i]
         for lv in range(levels):
             record.task[r, i, lv, 0] = diag.task[b, i, lv, 0]
             record.task[r, i, lv, 1] = diag.task[b, i, lv, 1]

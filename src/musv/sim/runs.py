@@ -38,6 +38,7 @@ from musv.sim.loop import (
     EXCEEDED,
     FINAL_FORMATION,
     FORMATION_SUM,
+    INFEASIBLE,
     LEFT_OUT,
     PEAK_SPEED,
     SAILING,
@@ -66,6 +67,8 @@ class RunSummary:
         formation_rms_error_m: (B,) RMS over samples and vessels of the formation error;
             final_formation_error_m: (B,) the largest at the last sample.
         left_out: (B,) vessel-avoidance instances left out for want of slots (0 for small fleets).
+        safety_filter_infeasible_steps: (B,) vessel-steps sailed on a plan the
+            safety filter found no safe velocity for (the safest one; 0 with it off).
     """
 
     sailing_time_s: FloatArray
@@ -80,6 +83,7 @@ class RunSummary:
     formation_rms_error_m: FloatArray
     final_formation_error_m: FloatArray
     left_out: np.ndarray
+    safety_filter_infeasible_steps: np.ndarray | None = None
 
     @property
     def arrived(self) -> np.ndarray:
@@ -162,4 +166,5 @@ def summarise(arrival: np.ndarray, floats: np.ndarray, ints: np.ndarray, *, n_ob
                       min_obstacle_clearance_m=clearance.copy(),
                       formation_rms_error_m=np.sqrt(floats[:, FORMATION_SUM] / (samples * n)),
                       final_formation_error_m=np.sqrt(floats[:, FINAL_FORMATION]),
-                      left_out=ints[:, LEFT_OUT].copy())
+                      left_out=ints[:, LEFT_OUT].copy(),
+                      safety_filter_infeasible_steps=ints[:, INFEASIBLE].copy())

@@ -21,7 +21,7 @@ from musv.dynamics.base import VesselModel
 from musv.dynamics.nomoto import TABLE_COLUMNS, params_table
 from musv.engine.batch import Batch, Workspace
 from musv.engine.groups import World
-from musv.guidance import Guidance, arrival_radii, leg_tasks
+from musv.guidance import Guidance, arrival_radii, filter_parameters, leg_tasks
 from musv.metrics import SPEED_TOL
 from musv.obstacles import pack_motion
 from musv.scenario.schema import Scenario
@@ -63,6 +63,7 @@ def batch_traits(scenario: Scenario) -> dict[str, tuple]:
             env.active, sim.drift_compensation and env.active, sim.drift_time_constant,
             tuple(len(r.vertices) for r in env.regions)),
         "mission legs": (scenario.n_legs,),
+        "[guidance.safety_filter]": (g.safety_filter,),
     }
 
 
@@ -118,7 +119,8 @@ class Loop:
                       reference=e((rows, n)),
                       obstacle_distance=e((rows, n, m)), obstacle_centres=e((rows, m, 2)),
                       leg=e(rows, dtype=np.int64), formation=e((rows, n, 2)),
-                      rows=np.zeros(1, dtype=np.int64), leg_number=int(leg))
+                      filter_status=e((rows, n), dtype=np.int8), rows=np.zeros(1, dtype=np.int64),
+                      leg_number=int(leg))
 
 
 def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None = None, *,
@@ -136,12 +138,15 @@ def prepare(scenarios: Sequence[Scenario], guidances: Sequence[Guidance] | None 
     # Guidance would also pack a planner of its own for each run of a batch).
     tasks = ([g.leg_tasks for g in guidances] if guidances is not None
              else [leg_tasks(s) for s in scenarios])
+    # The safety filter (off by default), its step the plan's: dt x guidance_every.
+    safety = filter_parameters(spec, float(sim.dt * sim.guidance_every))
     v_max = np.stack([s.v_max() for s in scenarios])
     # Every scenario's obstacles in the world, whether or not the stack avoids them: the
     # log and the metrics measure the clearance to them.
     obstacles = [tuple(s.obstacles) for s in scenarios]
     batches = tuple(Batch.pack([legs[k] for legs in tasks], v_max, projection=spec.projection,
-                               bounded=spec.bounded, hold_speed=spec.heading_hold_speed, obstacles=obstacles)
+                               bounded=spec.bounded, hold_speed=spec.heading_hold_speed, obstacles=obstacles,
+                               safety=safety)
                     for k in range(first.n_legs))
     batch = batches[0]
     b, n = batch.n_batch, batch.n_vessels
