@@ -72,6 +72,50 @@ def bucket(gx: int, gy: int, nx: int, ny: int, mask: int) -> int:
     return bucket_of(gx, gy, mask)
 
 
+#: :func:`near_cell_slots`: the cell's slots are to be read, it is to be skipped, or no cell is left.
+READ, SKIP, DONE = 1, 0, -1
+
+
+@kernel(inline="always")
+def near_cell_slots(q: int, b: int, px: float, py: float, reach: float, n: int, start: np.ndarray,
+                    frame: np.ndarray) -> tuple[int, int, int]:
+    """The ``q``-th cell (0-3) that the disc of radius ``reach`` round ``(px, py)`` may touch.
+
+    ``(first slot, end slot, READ)`` of fleet ``b``'s ``order`` to read,
+    ``SKIP`` for a cell outside the frame or a bucket already read, ``DONE``
+    when no cell is left. The grid's cells are at least ``2 reach`` wide, so
+    the disc overlaps at most 2 x 2 of them: on a compact frame, two runs of
+    consecutive buckets (a row each); hashed, cell by cell, each bucket once.
+    Without a grid (a small fleet): every vessel, once.
+    """
+    if frame[b, BUILT] == 0.0:
+        return (0, n, READ) if q == 0 else (0, 0, DONE)
+    per_side = 1.0 / frame[b, SIDE]
+    ox, oy = frame[b, X0], frame[b, Y0]
+    gx0 = int(math.floor((px - reach - ox) * per_side))
+    gy0 = int(math.floor((py - reach - oy) * per_side))
+    fx, fy = int(frame[b, NX]), int(frame[b, NY])
+    if fx > 0:
+        if q >= 2:
+            return 0, 0, DONE
+        gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
+        if gy < 0 or gy >= fy or xa > xb:
+            return 0, 0, SKIP
+        return start[b, gy * fx + xa], start[b, gy * fx + xb + 1], READ
+    mask = start.shape[1] - 2
+    gx1 = int(math.floor((px + reach - ox) * per_side))
+    gy1 = int(math.floor((py + reach - oy) * per_side))
+    gx, gy = gx0 + q // 2, gy0 + q % 2
+    if gx > gx1 or gy > gy1:
+        return 0, 0, SKIP
+    h = bucket(gx, gy, fx, fy, mask)
+    for r in range(q):  # two cells may share a bucket
+        rx, ry = gx0 + r // 2, gy0 + r % 2
+        if rx <= gx1 and ry <= gy1 and bucket(rx, ry, fx, fy, mask) == h:
+            return 0, 0, SKIP
+    return start[b, h], start[b, h + 1], READ
+
+
 @kernel
 def build_grid(pos: np.ndarray, cell: float, start: np.ndarray, order: np.ndarray,
                frame: np.ndarray) -> None:

@@ -53,7 +53,7 @@ from numba.core.extending import overload
 from musv.compiled import NO_RUNTIME, kernel
 from musv.engine.groups import Block, Memory, Output
 from musv.geometry import atan2
-from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket, build_grid, obstacle_candidates
+from musv.neighbours import BUILT, DONE, build_grid, near_cell_slots, obstacle_candidates
 from musv.nsb.fusion import WEIGHTED
 from musv.nsb.stack import (
     BLOCK,
@@ -301,7 +301,7 @@ def filter_neighbours(fb, i, world, stack, grid, ids, dist):
     squared distances into ``dist``. A dense loop for a small fleet, else the
     grid, whose cells are at least twice :attr:`~musv.engine.groups.Safety.reach`
     (:func:`prepare_fleet`): the disc of that radius overlaps at most 2 x 2 of
-    them, walked as :func:`musv.tasks.avoidance.neighbours_block` walks them.
+    them (:func:`musv.neighbours.near_cell_slots`).
     """
     safety = stack.safety
     pos, v_max = world.pos[fb], stack.v_max[fb]
@@ -309,38 +309,11 @@ def filter_neighbours(fb, i, world, stack, grid, ids, dist):
     n, cap = pos.shape[0], ids.shape[0]
     px, py, vm = pos[i, 0], pos[i, 1], v_max[i]
     built = frame[fb, BUILT] != 0.0
-    reach = safety.reach
-    mask = start.shape[1] - 2
-    per_side = 1.0 / frame[fb, SIDE] if built else 0.0
-    ox, oy = frame[fb, X0], frame[fb, Y0]
-    gx0 = int(math.floor((px - reach - ox) * per_side)) if built else 0
-    gy0 = int(math.floor((py - reach - oy) * per_side)) if built else 0
-    fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
     count = 0
-    for q in range(4 if built else 1):
-        if not built:
-            slot0, slot1 = 0, n
-        elif fx > 0:
-            if q >= 2:
-                break
-            gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
-            if gy < 0 or gy >= fy or xa > xb:
-                continue
-            slot0, slot1 = start[fb, gy * fx + xa], start[fb, gy * fx + xb + 1]
-        else:
-            gx1 = int(math.floor((px + reach - ox) * per_side))
-            gy1 = int(math.floor((py + reach - oy) * per_side))
-            gx, gy = gx0 + q // 2, gy0 + q % 2
-            if gx > gx1 or gy > gy1:
-                continue
-            h = bucket(gx, gy, fx, fy, mask)
-            repeat = False
-            for r in range(q):  # two cells may share a bucket
-                rx, ry = gx0 + r // 2, gy0 + r % 2
-                repeat = repeat or (rx <= gx1 and ry <= gy1 and bucket(rx, ry, fx, fy, mask) == h)
-            if repeat:
-                continue
-            slot0, slot1 = start[fb, h], start[fb, h + 1]
+    for q in range(4):
+        slot0, slot1, go = near_cell_slots(q, fb, px, py, safety.reach, n, start, frame)
+        if go == DONE:
+            break
         for slot in range(slot0, slot1):
             j = np.int64(order[fb, slot]) if built else np.int64(slot)
             if j == i or cap == 0:

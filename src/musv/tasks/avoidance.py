@@ -81,7 +81,7 @@ import numpy as np
 
 from musv.compiled import kernel
 from musv.geometry import TINY, FloatArray
-from musv.neighbours import BUILT, NX, NY, SIDE, X0, Y0, bucket
+from musv.neighbours import BUILT, DONE, near_cell_slots
 from musv.nsb.stack import FLEET, LEFT_OUT, PX, PY, VESSEL, VM, record_level, stack_constraint
 from musv.obstacles import (
     CIRCLE,
@@ -252,7 +252,6 @@ def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
     start, order, frame = grid.start, grid.order, grid.frame
     n = pos.shape[1]
     cap_near = near_j.shape[1]
-    mask = start.shape[1] - 2
     for k in range(w):
         fb, i = index[FLEET + k], index[VESSEL + k]
         px, py = state[PX + k], state[PY + k]
@@ -262,40 +261,11 @@ def neighbours_block(w, state, index, near, safe_distances, rule, pos, grid):
         if safe > 0.0:
             # Cells of side at least 2d (the largest reach of the stack's
             # behaviours): the disc of radius d around the vessel overlaps at
-            # most 2 x 2 of them, from (gx0, gy0).
-            per_side = 1.0 / frame[fb, SIDE] if built else 0.0
-            ox, oy = frame[fb, X0], frame[fb, Y0]
-            gx0 = int(math.floor((px - safe - ox) * per_side)) if built else 0
-            gy0 = int(math.floor((py - safe - oy) * per_side)) if built else 0
-            fx, fy = int(frame[fb, NX]), int(frame[fb, NY])
-            for q in range(4 if built else 1):
-                if not built:
-                    slot0, slot1 = 0, n
-                elif fx > 0:
-                    # A compact frame: row by row, the two cells of a row are
-                    # consecutive buckets, so one run of slots.
-                    if q >= 2:
-                        break
-                    gy, xa, xb = gy0 + q, max(gx0, 0), min(gx0 + 1, fx - 1)
-                    if gy < 0 or gy >= fy or xa > xb:
-                        continue
-                    slot0, slot1 = start[fb, gy * fx + xa], start[fb, gy * fx + xb + 1]
-                else:
-                    # Hashed: cell by cell, each bucket once.
-                    gx1 = int(math.floor((px + safe - ox) * per_side))
-                    gy1 = int(math.floor((py + safe - oy) * per_side))
-                    gx, gy = gx0 + q // 2, gy0 + q % 2
-                    if gx > gx1 or gy > gy1:
-                        continue
-                    h = bucket(gx, gy, fx, fy, mask)
-                    repeat = False
-                    for r in range(q):  # two cells may share a bucket
-                        rx, ry = gx0 + r // 2, gy0 + r % 2
-                        repeat = repeat or (rx <= gx1 and ry <= gy1
-                                            and bucket(rx, ry, fx, fy, mask) == h)
-                    if repeat:
-                        continue
-                    slot0, slot1 = start[fb, h], start[fb, h + 1]
+            # most 2 x 2 of them.
+            for q in range(4):
+                slot0, slot1, go = near_cell_slots(q, fb, px, py, safe, n, start, frame)
+                if go == DONE:
+                    break
                 for slot in range(slot0, slot1):
                     j = order[fb, slot] if built else slot
                     if not avoids(i, j, rule):
