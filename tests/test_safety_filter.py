@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog, minimize
 
@@ -162,6 +162,9 @@ LINE = st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(0, 2 * math.pi))
 @settings(max_examples=120, deadline=None)
 @given(data=st.lists(LINE, min_size=0, max_size=8), v_max=st.floats(0.1, 3.0),
        desired=st.tuples(st.floats(-4, 4), st.floats(-4, 4)))
+# A line far outside a small disc (|p| = 2.7 m/s, v_max = 0.125 m/s): RVO2's chord
+# formula put the answer 1.4e-12 of v_max^2 outside the disc (CI, found by Hypothesis).
+@example(data=[(0.0, 2.26953125, 0.0), (2.5, -1.0, 3.75)], v_max=0.125, desired=(0.0, 0.0))
 def test_the_program_is_the_exact_minimiser(data, v_max, desired):
     lines = make_lines(data)
     n = len(data)

@@ -205,7 +205,13 @@ def linear_program1(lines: np.ndarray, line_no: int, radius: float, optx: float,
     """
     px, py, dx, dy = lines[line_no, PX], lines[line_no, PY], lines[line_no, DX], lines[line_no, DY]
     dot = px * dx + py * dy
-    discriminant = dot * dot + radius * radius - (px * px + py * py)
+    # RVO2 takes dot^2 + r^2 - |p|^2; with a point far out (|p| >> r) that
+    # difference cancels and the chord's ends land outside the disc by
+    # eps |p|^2 / r^2 (1.4e-12 of v_max^2 with |p| = 2.7 m/s, r = 0.125 m/s).
+    # The distance of the line from the origin, det(d, p), gives the same
+    # chord with an error of eps |p| / r.
+    offset = det(dx, dy, px, py)
+    discriminant = radius * radius - offset * offset
     if discriminant < 0.0:
         return False, 0.0, 0.0
     root = math.sqrt(discriminant)
