@@ -11,11 +11,13 @@ minute moved less than 2 m and came no closer). These are the figures issue
 16 (avoidance a boat can follow) starts from.
 
 Run: ``python benchmarks/conduct.py [--activation paper|set-based]
-[--heading-rate-limit off|model] [--only TEXT] [--passes]``. ``--activation``
+[--heading-rate-limit off|model] [--safety-filter] [--only TEXT] [--passes]``. ``--activation``
 sets the collision avoidance's activation of every run (by default each
 scenario's own: the paper's files and the gallery use the paper's);
 ``--heading-rate-limit`` sets ``[simulation] heading_rate_limit`` of every
-run (by default each scenario's own: off); ``--only`` keeps the runs whose
+run (by default each scenario's own: off); ``--safety-filter`` switches on
+``[guidance.safety_filter]`` in every run (its defaults: the collision
+avoidance's vessel safe distance, 5 s horizon); ``--only`` keeps the runs whose
 label holds TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
 obstacle (radius 10 m, influence 2 m) at (100, y) for y = 8, 3 and 0 m, under
 both activations and both methods, kinematic (1 s) and Dolphin-I (0.1 s):
@@ -56,6 +58,15 @@ def with_heading_limit(scenario: Scenario, limit: str | None) -> Scenario:
     if limit is None:
         return scenario
     return replace(scenario, simulation=replace(scenario.simulation, heading_rate_limit=limit))
+
+
+def with_safety_filter(scenario: Scenario, enabled: bool) -> Scenario:
+    """``scenario`` with its ``[guidance.safety_filter]`` switched on (unchanged when not ``enabled``)."""
+    if not enabled:
+        return scenario
+    guidance = scenario.guidance
+    return replace(scenario, guidance=replace(guidance, safety_filter=replace(guidance.safety_filter,
+                                                                              enabled=True)))
 
 
 def passing(offset: float, method: str, model: str, dt: float, activation: str) -> Scenario:
@@ -133,6 +144,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--activation", choices=("paper", "set-based"))
     parser.add_argument("--heading-rate-limit", choices=("off", "model"))
+    parser.add_argument("--safety-filter", action="store_true")
     parser.add_argument("--only", default="")
     parser.add_argument("--passes", action="store_true")
     parser.add_argument("--pentagon", action="store_true")
@@ -149,6 +161,7 @@ def main() -> None:
         if args.only not in label:
             continue
         scenario = with_heading_limit(with_activation(scenario, args.activation), args.heading_rate_limit)
+        scenario = with_safety_filter(scenario, args.safety_filter)
         m = compute_metrics(simulate(scenario))
         rudder = " ".join(f"{r:.1f}" for r in m.rudder_reversals_per_100s) or "-"
         arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
