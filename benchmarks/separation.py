@@ -17,10 +17,11 @@ a 5 s horizon).
 
 For each set and setting it prints the share of runs that arrived, the
 sailing time (median and 5-95 %), the share of runs in which two vessels came
-within 1 m and the closest approach of any two (at the samples and between
-them, as ``metrics.json`` gives it), the closest approach to an obstacle's
-boundary (negative: inside it), and the vessel-steps sailed on a plan the
-filter found infeasible.
+within 1 m (and how many runs start two vessels that close) and the closest
+approach of any two (at the samples and between them, as ``metrics.json``
+gives it), the runs in which two came closer than both 1 m and their start,
+the closest approach to an obstacle's boundary (negative: inside it), and the
+vessel-steps sailed on a plan the filter found infeasible.
 
 Run: ``python benchmarks/separation.py [--condition1 N] [--random N] [--seed S]``
 (defaults 10 000 and 1000). Not a speed benchmark: every figure is a
@@ -113,13 +114,27 @@ def report(label: str, scenarios: list[Scenario]) -> None:
         times = (f"median {np.nanmedian(sail):.0f} s (5-95 %: {np.nanpercentile(sail, 5):.0f}-"
                  f"{np.nanpercentile(sail, 95):.0f} s)") if arrived.any() else "none arrived"
         has_obstacle = np.isfinite(clear)
-        obstacle = f"{np.nanmin(clear):.2f} m" if has_obstacle.any() else "-"
+        obstacle = f"{np.nanmin(clear):.3f} m" if has_obstacle.any() else "-"
+        # A pair that starts closer than 1 m cannot be kept 1 m apart: what a filter can
+        # promise is no closer than min(1 m, where they started).
+        start = np.array([start_separation(s) for s in runs])
+        closer = pair < np.minimum(1.0, start) - 1e-6
         print(f"{label}, {setting}: {len(runs)} runs, {arrived.mean() * 100:.1f} % arrived, sailing time "
               f"{times}; two vessels within 1 m in {np.mean(pair < 1.0) * 100:.2f} % of runs "
-              f"({int(np.sum(pair < 1.0))}), closest {np.nanmin(pair):.3f} m; closest to an obstacle "
-              f"{obstacle} ({int(np.sum(clear < 0.0))} runs inside one); infeasible vessel-steps "
+              f"({int(np.sum(pair < 1.0))}, {int(np.sum(start < 1.0))} runs start so), closest "
+              f"{np.nanmin(pair):.3f} m; closer than 1 m and than they started in {int(closer.sum())} runs"
+              + (f" (closest {np.min(pair[closer]):.3f} m)" if closer.any() else "")
+              + f"; closest to an obstacle {obstacle} ({int(np.sum(clear < 0.0))} runs inside one, "
+              f"{int(np.sum(clear < -0.01))} by more than 1 cm); infeasible vessel-steps "
               f"{int(np.nansum(infeasible))} in {int(np.sum(infeasible > 0))} runs  [{wall:.0f} s wall]",
               flush=True)
+
+
+def start_separation(scenario: Scenario) -> float:
+    """[m] the closest two vessels' distance at the start (inf for one vessel)."""
+    p = scenario.initial_positions()
+    d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1))
+    return float(np.min(d + np.diag(np.full(len(p), np.inf))))
 
 
 def main() -> None:

@@ -37,6 +37,7 @@ STAGES: dict[str, int] = {
     "musv.fleet": 1,
     "musv.neighbours": 1,
     "musv.paths": 1,
+    "musv.traffic": 1,
     "musv.dynamics": 1,
     "musv.control": 1,
     "musv.scenario.schema": 1,
@@ -59,6 +60,7 @@ STAGES: dict[str, int] = {
     "musv.sim": 6,
     "musv.log": 6,
     "musv.metrics": 6,
+    "musv.encounters": 6,
     # 7 what a run leaves behind: figures, animation, report, the run folder.
     "musv.output": 7,
     # 8 studies of many runs: the paper, sensitivity, sweeps, priority orders.

@@ -136,3 +136,22 @@ def unit(vector: ArrayLike, fallback: ArrayLike = (1.0, 0.0)) -> FloatArray:
     fb = np.broadcast_to(np.asarray(fallback, dtype=float), v.shape)
     safe = np.where(n > TINY, n, 1.0)
     return np.where(n > TINY, v / safe, fb)
+
+
+def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Closest approach to the origin of points moving straight from ``rel_start`` to ``rel_end``.
+
+    Args:
+        rel_start: (..., 2) relative positions at the start of a step.
+        rel_end: (..., 2) relative positions at its end.
+
+    Returns:
+        ``(distance, tau)``: (...) the minimum distance and where in the step
+        it occurs (0 at the start, 1 at the end).
+    """
+    d = rel_end - rel_start
+    dd = np.sum(d * d, axis=-1)
+    tau = np.where(dd > 0, -np.sum(rel_start * d, axis=-1) / np.where(dd > 0, dd, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, 1.0)
+    closest = rel_start + tau[..., None] * d
+    return np.sqrt(np.sum(closest * closest, axis=-1)), tau

@@ -79,6 +79,9 @@ class SimLog:
         filter_status: (T, N) int8, the safety filter's status of each plan
             (:class:`musv.safety.Status`: 0 feasible, 1 infeasible, the safest
             velocity taken); None: the filter was off (``[guidance.safety_filter]``).
+        traffic: the ships in traffic (``[[traffic]]``), each as
+            :meth:`musv.traffic.Ship.record` gives it: name, size, safe domain,
+            and ``obstacle``, the index of the moving circle that sailed it.
     """
 
     scenario: str
@@ -118,6 +121,7 @@ class SimLog:
     path_points: FloatArray | None = None
     heading_reference: FloatArray | None = None
     filter_status: np.ndarray | None = None
+    traffic: tuple[dict, ...] = ()
 
     @property
     def n_steps(self) -> int:
@@ -202,6 +206,7 @@ class SimLog:
         header["labels"] = tuple(header["labels"])
         header["command_names"] = tuple(header["command_names"])
         header["obstacle_specs"] = tuple(header["obstacle_specs"])
+        header["traffic"] = tuple(header.get("traffic", ()))
         return cls(**header, **arrays)
 
 

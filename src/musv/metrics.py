@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from musv.geometry import FloatArray
+from musv.encounters import assess_encounters
+from musv.geometry import FloatArray, segment_min_distance
 from musv.log import SimLog
 from musv.obstacles import spec_moves
 from musv.safety.orca import INFEASIBLE_SAFEST
@@ -109,6 +110,10 @@ class Metrics:
             sailed on a plan for which the safety filter found no safe
             velocity and took the safest one (``log.filter_status``); None
             when the filter was off.
+        traffic_encounters: each (ship, vessel) pair of a run with ships in
+            traffic (:func:`musv.traffic.assess_encounters`): its COLREG
+            class when the risk of collision began, the vessel's action, the
+            closest approach and the breaches; empty without traffic.
     """
 
     scenario: str
@@ -153,6 +158,7 @@ class Metrics:
     holds: list[dict]
     short_of_goal: list[dict]
     safety_filter_infeasible_steps: int | None = None
+    traffic_encounters: list[dict] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """Plain dict with NaN written as ``None`` (valid JSON)."""
@@ -174,25 +180,6 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, np.integer):
         return int(value)
     return value
-
-
-def segment_min_distance(rel_start: FloatArray, rel_end: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Closest approach to the origin of points moving straight from ``rel_start`` to ``rel_end``.
-
-    Args:
-        rel_start: (..., 2) relative positions at the start of a step.
-        rel_end: (..., 2) relative positions at its end.
-
-    Returns:
-        ``(distance, tau)``: (...) the minimum distance and where in the step
-        it occurs (0 at the start, 1 at the end).
-    """
-    d = rel_end - rel_start
-    dd = np.sum(d * d, axis=-1)
-    tau = np.where(dd > 0, -np.sum(rel_start * d, axis=-1) / np.where(dd > 0, dd, 1.0), 0.0)
-    tau = np.clip(tau, 0.0, 1.0)
-    closest = rel_start + tau[..., None] * d
-    return np.sqrt(np.sum(closest * closest, axis=-1)), tau
 
 
 def formation_error_vectors(log: SimLog) -> FloatArray:
@@ -594,6 +581,7 @@ def compute_metrics(log: SimLog) -> Metrics:
         holds=held,
         short_of_goal=short_of_goal(log, held),
         safety_filter_infeasible_steps=safety_filter_infeasible_steps(log),
+        traffic_encounters=assess_encounters(log),
     )
 
 

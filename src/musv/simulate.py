@@ -39,6 +39,7 @@ from musv.log import SimLog
 from musv.scenario.schema import Scenario
 from musv.sim.loop import FIRST_LEFT_OUT, LEFT_OUT, Record, Status, run_fleet
 from musv.sim.setup import prepare, vessel_model
+from musv.traffic import traffic_records
 
 __all__ = ["LEVELS_LOGGED_UP_TO", "ProgressFn", "simulate", "vessel_model"]
 
@@ -169,6 +170,7 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
         interrupted=interrupted,
         path_points=None if scenario.path is None else scenario.path.table().points.copy(),
         filter_status=filter_status,
+        traffic=traffic_records(scenario),
         **arrays,
     )
 

@@ -165,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, write the run folder, print the main metrics; 130 when interrupted."""
     import musv.simulate
     from musv.cli import Stdout
+    from musv.encounters import encounter_text
     from musv.exceptions import MusvError
     from musv.metrics import hold_text, short_text
     from musv.output.run_folder import write_run_folder
@@ -210,6 +211,9 @@ def run(args: argparse.Namespace) -> int:
         say(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
         say(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
             f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
+        for e in m.traffic_encounters:  # musv.traffic.assess_encounters
+            if e["onset_s"] is not None or e["breaches"]:
+                say(f"  traffic               {encounter_text(e)}")
 
     held: list[dict] = []
     short: list[dict] = []

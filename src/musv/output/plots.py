@@ -175,11 +175,13 @@ def plot_paths(log: SimLog, *, formation_every: int = 20, ax: Axes | None = None
     # One legend entry for the starts, drawn in each vessel's colour.
     ax.plot([], [], "o", color="0.3", ms=4, label="start")
     first_fixed = next((k for k, o in enumerate(log.obstacle_specs) if not spec_moves(o)), None)
+    ships = {int(ship["obstacle"]): str(ship["name"]) for ship in log.traffic}  # [[traffic]]
+    first_mover = next((k for k in movers if k not in ships), None)
     for k, o in enumerate(log.obstacle_specs):
         at = closest.get(k, -1)
         draw_obstacle(ax, o, log.obstacle_centres[:, k], view,
-                      label=k == first_fixed or (bool(movers) and k == movers[0]),
-                      at=at, when=float(log.time[at]) if k in closest else None)
+                      label=k in (first_fixed, first_mover) or k in ships,
+                      at=at, when=float(log.time[at]) if k in closest else None, name=ships.get(k))
     if currents is not None:
         draw_currents(ax, currents, lo, hi, view)
     for k, wp in enumerate(on_page(log.waypoints[:-1], view)):
@@ -305,7 +307,8 @@ def draw_currents(ax: Axes, currents: Disturbance, lo: np.ndarray, hi: np.ndarra
 
 
 def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "chart", *,
-                  label: bool = False, at: int = -1, when: float | None = None) -> None:
+                  label: bool = False, at: int = -1, when: float | None = None,
+                  name: str | None = None) -> None:
     """An obstacle (filled) and its influence margin (dashed); a moving one's track too.
 
     Args:
@@ -318,12 +321,15 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "ch
             each kind, so that the legend names each once.
         at: the sample at which a moving circle is drawn (the last by default).
         when: that sample's time [s], named in the legend.
+        name: a ship's name (``[[traffic]]``): the legend names it, its
+            track and its safe domain (the circle's margin) after it.
     """
     margin = obstacle["influence_radius"]
     moves = obstacle["shape"] != "polygon" and spec_moves(obstacle)
-    body = ("moving obstacle" + ("" if when is None else f" at t = {when:.0f} s (closest)")
+    body = ((name or "moving obstacle") + ("" if when is None else f" at t = {when:.0f} s (closest)")
             if moves else "obstacle")
-    body_label, margin_label = (body, "its influence margin") if label else (None, None)
+    margin_text = f"{name}'s safe domain" if name else "its influence margin"
+    body_label, margin_label = (body, margin_text) if label else (None, None)
     if obstacle["shape"] == "polygon":
         from shapely import Polygon as ShapelyPolygon
 
@@ -339,7 +345,7 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "ch
     if moves:
         # Dash-dot: the formation snapshots are the dotted lines.
         ax.plot(centres[:, 0], centres[:, 1], "-.", color="0.35", lw=0.9, zorder=0,
-                label="moving obstacle's track" if label else None)
+                label=(f"{name}'s track" if name else "moving obstacle's track") if label else None)
         ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
     cx, cy = centres[at]
     ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0, label=body_label))

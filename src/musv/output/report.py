@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from musv.encounters import encounter_text
 from musv.log import SimLog
 from musv.metrics import Metrics, hold_text, short_of_goal, short_text
 from musv.output.figures import RunFigure
@@ -78,7 +79,8 @@ VESSEL_METRIC_LABELS = {
 #: Metric fields described inside another row (the time and who of a closest approach).
 _DETAIL_FIELDS = {"min_inter_vessel_time_s", "min_inter_vessel_pair", "min_obstacle_clearance_time_s",
                   "min_obstacle_clearance_vessel", "min_obstacle_clearance_obstacle",
-                  "scenario", "method", "completed", "interrupted", "holds", "short_of_goal"}
+                  "scenario", "method", "completed", "interrupted", "holds", "short_of_goal",
+                  "traffic_encounters"}
 
 _CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1d232a;
@@ -342,6 +344,13 @@ def _metrics_section(metrics: Metrics, log: SimLog) -> str:
                   "<p>The watchdog's finds: a vessel short of its goal that over a minute moved less "
                   "than 2 m and came no closer to its goal (stopped, or shuttling on the spot).</p>",
                   "<ul>" + "".join(f"<li>{_esc(hold_text(h))}</li>" for h in metrics.holds) + "</ul>"]
+    if metrics.traffic_encounters:
+        parts += ["<h3>Ships in traffic</h3>",
+                  "<p>Each ship and vessel: the COLREG class when the risk of collision began "
+                  "(the ship's closest point of approach inside its safe domain), the vessel's "
+                  "action, the closest approach, and any breach (docs/traffic.md).</p>",
+                  "<ul>" + "".join(f"<li>{_esc(encounter_text(e))}</li>"
+                                   for e in metrics.traffic_encounters) + "</ul>"]
     return "\n".join(parts)
 
 

@@ -48,9 +48,10 @@ from musv.scenario.schema import (
     VesselSpec,
 )
 from musv.tasks import TASK_TYPES
+from musv.traffic import Ship
 
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
-             "obstacles", "environment", "reference", "live")
+             "obstacles", "traffic", "environment", "reference", "live")
 MODELS = ("kinematic", "nomoto")
 OBSTACLE_SHAPES = ("circle", "polygon")
 SPEED_REFERENCES = ("planned", "projected")
@@ -299,6 +300,8 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     vessels = tuple(_vessel(v, i, default_vmax, fleet_nomoto, sim.model)
                     for i, v in enumerate(vessel_tables))
     obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
+    traffic = tuple(_ship(t, k) for k, t in enumerate(root.tables("traffic")))
+    obstacles += tuple(ship.obstacle() for ship in traffic)  # each ship sails as a moving circle
     formation = _formation(root.sub("formation"), len(vessels))
     guidance = _guidance(root.sub("guidance"), sim.dt * sim.guidance_every)
     environment = _environment(root.sub("environment"))
@@ -313,6 +316,7 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
         guidance=guidance, simulation=sim, environment=environment, legs=legs,
         description=description, source=source, reference=reference, live=live, path=path,
+        traffic=traffic,
     )
     check_scenario(scenario)
     return scenario
@@ -410,6 +414,16 @@ def _outline(r: _Reader) -> list[tuple[float, float]]:
     return [(x, y) for x, y in points]
 
 
+def _track(r: _Reader) -> tuple[tuple[float, float, float], ...]:
+    """A moving circle's ``track``: timed waypoints ``[[t_s, x_m, y_m], ...]``, times increasing."""
+    points = _points(r, "track", 3, 2, "at least two waypoints [[t_s, x_m, y_m], ...]")
+    track = [(t, x, y) for t, x, y in points]
+    times = [w[0] for w in track]
+    if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        raise r.error("track", f"expected strictly increasing times, got {times}")
+    return tuple(track)
+
+
 def _obstacle(r: _Reader) -> ObstacleSpec:
     shape = r.text("shape", "circle", choices=OBSTACLE_SHAPES)
     influence = r.number("influence_radius_m", 0.0, low=0.0)
@@ -430,10 +444,7 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
     if r.has("track"):
         if r.has("centre_m") or r.has("velocity_mps"):
             raise r.error("track", "a track replaces centre_m and velocity_mps; give one or the other")
-        track = tuple(_points(r, "track", 3, 2, "at least two waypoints [[t_s, x_m, y_m], ...]"))
-        times = [w[0] for w in track]
-        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
-            raise r.error("track", f"expected strictly increasing times, got {times}")
+        track = _track(r)
         centre = track[0][1:]
     else:
         centre = r.point("centre_m")
@@ -441,6 +452,31 @@ def _obstacle(r: _Reader) -> ObstacleSpec:
     r.finish(("shape", "influence_radius_m", "radius_m", "centre_m", "velocity_mps", "track"))
     return ObstacleSpec(centre=centre, radius=radius, influence_radius=influence,
                         velocity=velocity, track=track)
+
+
+def _ship(r: _Reader, index: int) -> Ship:
+    """A ``[[traffic]]`` ship: its size and domain, and a constant velocity or a track."""
+    name = r.text("name", f"ship {index + 1}")
+    length = r.number("length_m", low=0.0, low_open=True)
+    beam = r.number("beam_m", low=0.0, low_open=True)
+    if beam > length:
+        raise r.error("beam_m", f"expected at most length_m ({length:g} m), got {beam:g}")
+    hull = 0.5 * math.hypot(length, beam)
+    domain = r.number("safe_domain_m", 2.0 * length, low=hull)
+    if r.has("track"):
+        for key in ("position_m", "course_deg", "speed_mps"):
+            if r.has(key):
+                raise r.error("track", "a track replaces position_m, course_deg and speed_mps; "
+                              f"got {key} too")
+        track = _track(r)
+        r.finish(("name", "length_m", "beam_m", "safe_domain_m", "track"))
+        return Ship(name=name, length=length, beam=beam, domain=domain, track=track)
+    position = r.point("position_m")
+    course = math.radians(r.number("course_deg", low=-360.0, high=360.0))
+    speed = r.number("speed_mps", low=0.0)
+    r.finish(("name", "length_m", "beam_m", "safe_domain_m", "position_m", "course_deg", "speed_mps"))
+    return Ship(name=name, length=length, beam=beam, domain=domain, position=position, course=course,
+                speed=speed)
 
 
 def _path(r: _Reader) -> PathSpec:

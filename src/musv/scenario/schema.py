@@ -21,6 +21,7 @@ from musv.formations import SHAPES, assign_slots, centred, to_inertial
 from musv.geometry import FloatArray, heading_of
 from musv.obstacles import Obstacle as ObstacleSpec
 from musv.paths import PathTable, ellipse, path_nearest, polyline
+from musv.traffic import Ship
 
 Method = Literal["ansb", "nsb"]
 METHODS: tuple[str, ...] = ("ansb", "nsb")
@@ -358,11 +359,26 @@ class Scenario:
     reference: Mapping[str, float | str] = field(default_factory=dict)
     live: LiveSpec = LiveSpec()
     path: PathSpec | None = None
+    traffic: tuple[Ship, ...] = ()
+
+    def __post_init__(self) -> None:
+        """Check that the traffic's ships are the last obstacles."""
+        # A ship is sailed as the last obstacles' moving circles (musv.traffic);
+        # the avoidance, the plots and the metrics read them there.
+        tail = self.obstacles[len(self.obstacles) - len(self.traffic):] if self.traffic else ()
+        if tuple(tail) != tuple(ship.obstacle() for ship in self.traffic):
+            raise ValueError("a scenario's traffic ships must be its last obstacles, as "
+                             "musv.traffic.with_traffic puts them")
 
     @property
     def n_vessels(self) -> int:
         """N."""
         return len(self.vessels)
+
+    def traffic_obstacles(self) -> tuple[int, ...]:
+        """Where each ship of :attr:`traffic` is in :attr:`obstacles` (the last ones)."""
+        first = len(self.obstacles) - len(self.traffic)
+        return tuple(range(first, len(self.obstacles)))
 
     def initial_positions(self) -> FloatArray:
         """(N, 2) [m] start positions."""

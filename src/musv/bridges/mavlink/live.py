@@ -61,6 +61,7 @@ from musv.scenario.schema import (
     LiveSpec,
     Scenario,
 )
+from musv.traffic import traffic_records
 
 #: A lost vessel's obstacle: influence radius as a share of its radius (IV.A's r_in = 0.2 r).
 LOST_INFLUENCE_SHARE = 0.2
@@ -1186,7 +1187,7 @@ class Bridge:
             obstacle_specs=tuple(dataclasses.asdict(o) for o in s.obstacles),
             v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.period,
             completed=bool(self._rec.last["arrived"].all()), interrupted=interrupted,
-            meta={"live": info})
+            traffic=traffic_records(s), meta={"live": info})
 
         def build() -> SimLog:
             return SimLog(**fixed, **snapshot.arrays())

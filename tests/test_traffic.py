@@ -1,0 +1,375 @@
+"""Ships in traffic: CPA/TCPA, the COLREG classes of DNV's definitions, the vessel's action, the report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize_scalar
+
+from musv.encounters import assess_encounters, encounter_text
+from musv.exceptions import ScenarioError
+from musv.log import SimLog
+from musv.metrics import compute_metrics
+from musv.scenario import load_scenario
+from musv.simulate import simulate
+from musv.traffic import (
+    Encounter,
+    Ship,
+    classify,
+    closest_point_of_approach,
+    relative_bearings,
+    vessel_action,
+    with_traffic,
+)
+
+FLEET = """
+[mission]
+target_m = [300.0, 0.0]
+
+[[vessel]]
+position_m = [0.0, 0.0]
+"""
+
+SHIP = """
+[[traffic]]
+name = "MV Test"
+length_m = 8.0
+beam_m = 3.0
+position_m = [150.0, 100.0]
+course_deg = -90.0
+speed_mps = 0.7
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "traffic.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# --- the closest point of approach -------------------------------------------------------------
+
+
+def test_cpa_hand_values():
+    # Straight at the own ship at 1 m/s from 10 m ahead: it arrives in 10 s.
+    dcpa, tcpa = closest_point_of_approach(np.array([10.0, 0.0]), np.array([-1.0, 0.0]))
+    assert (float(dcpa), float(tcpa)) == pytest.approx((0.0, 10.0))
+    # 5 m to starboard of that line at 2 m/s: it passes 5 m off in 5 s.
+    dcpa, tcpa = closest_point_of_approach(np.array([10.0, 5.0]), np.array([-2.0, 0.0]))
+    assert (float(dcpa), float(tcpa)) == pytest.approx((5.0, 5.0))
+    # Opening: the closest approach is past (negative TCPA), 3-4-5.
+    dcpa, tcpa = closest_point_of_approach(np.array([3.0, 4.0]), np.array([0.0, 1.0]))
+    assert (float(dcpa), float(tcpa)) == pytest.approx((3.0, -4.0))
+    # No relative motion: the range holds.
+    dcpa, tcpa = closest_point_of_approach(np.array([3.0, 4.0]), np.array([0.0, 0.0]))
+    assert (float(dcpa), float(tcpa)) == (5.0, 0.0)
+
+
+coordinate = st.floats(-500.0, 500.0, allow_nan=False)
+speed_component = st.floats(-8.0, 8.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(rx=coordinate, ry=coordinate, wx=speed_component, wy=speed_component)
+def test_cpa_is_the_least_range_a_line_search_finds(rx, ry, wx, wy):
+    """DCPA/TCPA against a numerical minimisation of the range over time (shares nothing)."""
+    r, w = np.array([rx, ry]), np.array([wx, wy])
+    dcpa, tcpa = closest_point_of_approach(r, w)
+    if np.hypot(wx, wy) < 1e-3:
+        return  # too slow to place a closest time; the range barely moves
+    # The closest time is within |r| / |w| of now (the range cannot fall faster than |w|).
+    reach = float(np.hypot(rx, ry) / np.hypot(wx, wy)) + 10.0
+    found = minimize_scalar(lambda t: float(np.hypot(*(r + t * w))), bounds=(-reach, reach),
+                            method="bounded", options={"xatol": 1e-9})
+    assert float(dcpa) <= found.fun + 1e-9
+    assert float(dcpa) == pytest.approx(found.fun, abs=1e-4)
+    # The range at TCPA is DCPA, and it is the least within a second either side.
+    assert float(np.hypot(*(r + float(tcpa) * w))) == pytest.approx(float(dcpa), abs=1e-9)
+    for dt in (-1.0, 1.0):
+        assert np.hypot(*(r + (float(tcpa) + dt) * w)) >= float(dcpa) - 1e-9
+
+
+def test_cpa_broadcasts_over_samples():
+    r = np.array([[10.0, 0.0], [10.0, 5.0]])
+    w = np.array([[-1.0, 0.0], [-2.0, 0.0]])
+    dcpa, tcpa = closest_point_of_approach(r, w)
+    assert dcpa.shape == tcpa.shape == (2,)
+    assert dcpa.tolist() == pytest.approx([0.0, 5.0]) and tcpa.tolist() == pytest.approx([10.0, 5.0])
+
+
+# --- bearings and classes ------------------------------------------------------------------------
+
+
+def dnv_bearings(own: tuple[float, float], own_heading: float, ship: tuple[float, float],
+                 ship_heading: float) -> tuple[float, float]:
+    """The traffic generator's ``calculate_relative_bearing``, written out as it is (north, east)."""
+    n_o, e_o = own
+    n_t, e_t = ship
+    if e_o == e_t:
+        bng = 0.0 if n_o <= n_t else math.pi
+    elif e_o < e_t:
+        a = math.atan(abs(n_t - n_o) / abs(e_t - e_o))
+        bng = math.pi / 2 - a if n_o <= n_t else math.pi / 2 + a
+    else:
+        a = math.atan(abs(n_t - n_o) / abs(e_t - e_o))
+        bng = 3 * math.pi / 2 + a if n_o <= n_t else 3 * math.pi / 2 - a
+    beta = bng - own_heading
+    while beta < 0:
+        beta += 2 * math.pi
+    while beta >= 2 * math.pi:
+        beta -= 2 * math.pi
+    alpha = bng + math.pi - ship_heading
+    while alpha < -math.pi:
+        alpha += 2 * math.pi
+    while alpha >= math.pi:
+        alpha -= 2 * math.pi
+    return beta, alpha
+
+
+@settings(max_examples=300, deadline=None)
+@given(own=st.tuples(coordinate, coordinate), ship=st.tuples(coordinate, coordinate),
+       own_heading=st.floats(-math.pi, math.pi), ship_heading=st.floats(-math.pi, math.pi))
+def test_bearings_are_the_traffic_generators(own, ship, own_heading, ship_heading):
+    if math.dist(own, ship) < 1e-6:
+        return
+    beta, alpha = relative_bearings(np.array(own), own_heading, np.array(ship), ship_heading)
+    ref_beta, ref_alpha = dnv_bearings(own, own_heading, ship, ship_heading)
+    # Compared as angles (the same direction), wrapped to where each function puts it.
+    assert math.cos(beta - ref_beta) == pytest.approx(1.0, abs=1e-12)
+    assert math.cos(alpha - ref_alpha) == pytest.approx(1.0, abs=1e-12)
+    assert 0.0 <= beta < 2 * math.pi and -math.pi <= alpha < math.pi
+
+
+# Own ship at the origin heading along x (north); the ship placed and headed by hand.
+HAND = [
+    ("head-on", (100.0, 0.0), math.pi, Encounter.HEAD_ON),
+    ("crossing from starboard", (100.0, 100.0), -math.pi / 2, Encounter.CROSSING_GIVE_WAY),
+    ("crossing from port", (100.0, -100.0), math.pi / 2, Encounter.CROSSING_STAND_ON),
+    ("overtaking it", (50.0, 0.0), 0.0, Encounter.OVERTAKING_GIVE_WAY),
+    ("overtaken by it", (-50.0, 0.0), 0.0, Encounter.OVERTAKING_STAND_ON),
+    ("abeam to port, heading away", (0.0, -100.0), -math.pi / 2, Encounter.NO_RISK),
+    # Reciprocal courses 12 m apart, each 6.8 deg off the other's bow (beyond the 5 deg of
+    # head-on): by DNV's definitions they pass port to port, no risk of collision.
+    ("ahead to port, passing port to port", (100.0, -12.0), math.pi, Encounter.NO_RISK),
+    ("ahead to starboard, passing starboard to starboard", (100.0, 12.0), math.pi, Encounter.NO_RISK),
+]
+
+
+@pytest.mark.parametrize(("what", "where", "heading", "expected"), HAND, ids=[h[0] for h in HAND])
+def test_hand_geometries_get_their_class(what, where, heading, expected):
+    beta, alpha = relative_bearings(np.zeros(2), 0.0, np.array(where), heading)
+    assert classify(beta, alpha) is expected
+
+
+@settings(max_examples=500, deadline=None)
+@given(own=st.tuples(coordinate, coordinate), ship=st.tuples(coordinate, coordinate),
+       own_heading=st.floats(-math.pi, math.pi), ship_heading=st.floats(-math.pi, math.pi))
+def test_the_ship_sees_the_reciprocal_class(own, ship, own_heading, ship_heading):
+    """The definitions are reciprocal: who gives way to whom swaps with the point of view."""
+    if math.dist(own, ship) < 1e-6:
+        return
+
+    def settled(a, b, c, d):
+        """The class seen from a at heading b of c at heading d; None on a sector's edge."""
+        beta, alpha = relative_bearings(np.array(a), b, np.array(c), d)
+        step = (-1e-7, 1e-7)
+        near = {classify((beta + db) % (2 * math.pi), alpha + da) for db in step for da in step}
+        return near.pop() if len(near) == 1 else None
+
+    seen = settled(own, own_heading, ship, ship_heading)
+    back = settled(ship, ship_heading, own, own_heading)
+    if seen is None or back is None:
+        return  # on the edge of a sector: the two views' round-off may fall either side
+    swap = {Encounter.OVERTAKING_GIVE_WAY: Encounter.OVERTAKING_STAND_ON,
+            Encounter.CROSSING_GIVE_WAY: Encounter.CROSSING_STAND_ON}
+    swap.update({v: k for k, v in swap.items()})
+    assert back is swap.get(seen, seen)
+
+
+def test_class_labels_are_the_generators_names():
+    assert [e.label for e in Encounter] == ["no-risk", "head-on", "overtaking-give-way",
+                                            "overtaking-stand-on", "crossing-give-way", "crossing-stand-on"]
+    assert {e for e in Encounter if e.gives_way} == {Encounter.HEAD_ON, Encounter.OVERTAKING_GIVE_WAY,
+                                                      Encounter.CROSSING_GIVE_WAY}
+
+
+# --- the vessel's action -------------------------------------------------------------------------
+
+
+def test_actions_by_hand():
+    deg = np.radians
+    one = np.ones(5)
+    assert vessel_action(deg([0.0, 5.0, 20.0, 35.0, 10.0]), one) == ("starboard", pytest.approx(deg(35.0)))
+    assert vessel_action(deg([90.0, 80.0, 60.0, 70.0, 90.0]), one) == ("port", pytest.approx(-deg(30.0)))
+    assert vessel_action(deg([0.0, 3.0, -4.0, 2.0, 0.0]), one)[0] == "held course"
+    assert vessel_action(np.zeros(5), np.array([1.0, 0.8, 0.3, 0.2, 0.6]))[0] == "slowed"
+    # Backing (a kinematic vessel's heading is its velocity's): slowed, not a half turn to port.
+    assert vessel_action(deg([0.0, 0.0, -178.0, 175.0, 0.0]), one) == ("slowed", 0.0)
+    # Across the +-180 deg seam: a 20 deg turn to starboard.
+    assert vessel_action(deg([170.0, 180.0, -170.0]), np.ones(3))[1] == pytest.approx(deg(20.0))
+
+
+# --- scenario files ------------------------------------------------------------------------------
+
+
+def test_a_ship_is_read_and_sailed_as_the_last_moving_obstacle(tmp_path):
+    s = load_scenario(write(tmp_path, FLEET + """
+[[obstacles]]
+centre_m = [100.0, -50.0]
+radius_m = 5.0
+""" + SHIP))
+    (ship,) = s.traffic
+    assert (ship.name, ship.length, ship.beam) == ("MV Test", 8.0, 3.0)
+    assert ship.domain == 16.0  # two lengths, the default
+    assert ship.course == pytest.approx(-math.pi / 2)
+    assert s.traffic_obstacles() == (1,)
+    circle = s.obstacles[1]
+    assert circle.radius == pytest.approx(0.5 * math.hypot(8.0, 3.0))
+    assert circle.safe_distance == pytest.approx(16.0)
+    assert circle.velocity == pytest.approx((0.0, -0.7))
+    assert circle.centre_at(100.0) == pytest.approx([150.0, 30.0])
+
+
+def test_a_ship_on_a_track(tmp_path):
+    s = load_scenario(write(tmp_path, FLEET + """
+[[traffic]]
+length_m = 10.0
+beam_m = 4.0
+safe_domain_m = 30.0
+track = [[0.0, 200.0, 50.0], [100.0, 100.0, 50.0]]
+"""))
+    (ship,) = s.traffic
+    assert ship.name == "ship 1"
+    assert s.obstacles[0].centre_at(50.0) == pytest.approx([150.0, 50.0])
+    assert s.obstacles[0].safe_distance == pytest.approx(30.0)
+
+
+BAD = [
+    ("traffic[0].length_m", "expected a number", SHIP.replace("length_m = 8.0\n", "")),
+    ("traffic[0].beam_m", "at most length_m", SHIP.replace("beam_m = 3.0", "beam_m = 9.0")),
+    ("traffic[0].safe_domain_m", "expected a number >= 4.27",
+     SHIP.replace("speed_mps = 0.7", "speed_mps = 0.7\nsafe_domain_m = 3.0")),
+    ("traffic[0].track", "a track replaces", SHIP + "track = [[0.0, 1.0, 2.0], [1.0, 2.0, 3.0]]\n"),
+    ("traffic[0].course_deg", "expected a number", SHIP.replace("course_deg = -90.0", 'course_deg = "west"')),
+    ("traffic[0].speed_mps", "expected a number >= 0", SHIP.replace("speed_mps = 0.7", "speed_mps = -1.0")),
+    ("traffic[0].heading_deg", "", SHIP + "heading_deg = 10.0\n"),
+]
+
+
+@pytest.mark.parametrize(("field", "fragment", "text"), BAD, ids=[b[0] + ":" + b[1] for b in BAD])
+def test_each_mistake_names_the_ship_and_the_field(tmp_path, field, fragment, text):
+    path = write(tmp_path, FLEET + text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.field == field
+    assert fragment in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_a_scenario_built_in_code_keeps_ships_and_obstacles_together(tmp_path):
+    s = load_scenario(write(tmp_path, FLEET))
+    ship = Ship(name="tug", length=6.0, beam=2.5, domain=12.0, position=(100.0, 0.0), course=math.pi,
+                speed=1.0)
+    both = with_traffic(s, (ship,))
+    assert both.traffic == (ship,) and both.obstacles[-1] == ship.obstacle()
+    with pytest.raises(ValueError, match="last obstacles"):
+        type(s)(name="x", vessels=s.vessels, target=s.target, traffic=(ship,))
+
+
+# --- a run's encounters --------------------------------------------------------------------------
+
+
+#: Five kinematic USVs in a pentagon; a ship crosses their course from starboard.
+CROSSING = """
+[mission]
+target_m = [400.0, 0.0]
+
+[formation]
+shape = "polygon"
+size_m = 15.0
+
+[guidance]
+task_set = "barycentre"
+
+[guidance.target_reaching]
+regulation_radius_m = 70.0
+
+[guidance.collision_avoidance]
+vessel_safe_distance_m = 5.0
+
+[fleet]
+v_max_mps = 1.0
+""" + "".join(f"[[vessel]]\nposition_m = [0.0, {y:.1f}]\n" for y in (-12, -6, 0, 6, 12)) + """
+[[traffic]]
+name = "MV Starboard"
+length_m = 8.0
+beam_m = 3.0
+position_m = [200.0, 140.0]
+course_deg = -90.0
+speed_mps = 0.7
+"""
+
+
+@pytest.fixture(scope="module")
+def crossing_run(tmp_path_factory):
+    scenario = load_scenario(write(tmp_path_factory.mktemp("crossing"), CROSSING))
+    return scenario, simulate(scenario)
+
+
+def test_the_crossing_example_is_assessed_as_crossing_give_way(crossing_run, tmp_path):
+    scenario, log = crossing_run
+    assert log.completed
+    (ship,) = scenario.traffic
+    assert log.traffic == (ship.record(len(scenario.obstacles) - 1),)
+    records = assess_encounters(log)
+    assert len(records) == scenario.n_vessels
+    at_risk = [r for r in records if r["onset_s"] is not None]
+    assert at_risk, "the ship crosses the fleet's course: some vessel must meet it"
+    # It comes from the fleet's starboard bow on a course across the fleet's.
+    assert {r["class"] for r in at_risk} == {"crossing-give-way"}
+    for r in records:
+        # The closest approach, against the logged tracks resampled ten times finer.
+        i = r["vessel"] - 1
+        t = np.linspace(log.time[0], log.time[-1], 10 * log.n_steps)
+        own = np.column_stack([np.interp(t, log.time, log.positions[:, i, c]) for c in (0, 1)])
+        centre = np.column_stack([np.interp(t, log.time, log.obstacle_centres[:, -1, c]) for c in (0, 1)])
+        fine = np.hypot(*(centre - own).T).min()
+        assert fine - 1e-9 >= r["closest_m"] >= fine - 0.05
+        assert r["entered_domain"] == (r["closest_m"] < ship.domain)
+        assert r["contact"] == (r["closest_m"] < ship.hull_radius)
+        assert encounter_text(r).startswith(f"{r['vessel_name']} and {ship.name}: {r['class']}")
+    # metrics.json carries them, and a saved log keeps its ships.
+    m = compute_metrics(log)
+    assert m.traffic_encounters == records
+    json.dumps(m.to_dict())
+    log.save(tmp_path)
+    assert SimLog.load(tmp_path).traffic == log.traffic
+
+
+def test_a_run_without_traffic_has_no_encounters(tmp_path):
+    log = simulate(load_scenario(write(tmp_path, FLEET)))
+    assert log.traffic == () and assess_encounters(log) == []
+    assert compute_metrics(log).traffic_encounters == []
+
+
+def test_a_breach_is_reported_for_a_turn_to_port_giving_way(crossing_run):
+    """A hand-made log: a vessel that meets the ship from starboard and turns away to port."""
+    _, log = crossing_run
+    n = log.n_steps
+    heading = log.actual_heading.copy()
+    onset = next(r for r in assess_encounters(log) if r["onset_s"] is not None)
+    i = onset["vessel"] - 1
+    k = int(np.searchsorted(log.time, onset["onset_s"]))
+    heading[k:, i] = heading[k, i] - np.radians(np.minimum(np.arange(n - k), 40.0))
+    speed = np.full_like(log.actual_speed, 1.0)
+    turned = dataclasses.replace(log, actual_heading=heading, actual_speed=speed)
+    record = next(r for r in assess_encounters(turned) if r["vessel"] == i + 1)
+    assert record["action"] == "port" and record["turn_deg"] == pytest.approx(-40.0)
+    assert any("rule 15" in b for b in record["breaches"])
