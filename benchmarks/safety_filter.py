@@ -66,7 +66,8 @@ def fleet(n: int, seed: int = 0) -> tuple[np.ndarray, ...]:
         inside = d < r + MARGIN + SEPARATION
         pos[inside] = np.array([cx, cy]) + rel[inside] / np.maximum(d[inside], 1e-9)[:, None] * (
             r + MARGIN + SEPARATION)
-    return pos, vel, desired, v_max, obstacles
+    # The kernels' rows are (cx, cy, r, vx, vy): these circles are fixed.
+    return pos, vel, desired, v_max, np.hstack([obstacles, np.zeros((len(obstacles), 2))])
 
 
 @njit(cache=True)
@@ -150,10 +151,10 @@ def main() -> None:
         proj = np.empty_like(lines)
 
         brute = partial(filter_fleet, pos, vel, desired, v_max, reciprocal, obstacles, SEPARATION, TAU,
-                        TAU_OBSTACLE, DT, MARGIN, RANGE, CAP, out, status)
+                        TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, RANGE, CAP, out, status)
         lists_only = partial(grid_neighbours, pos, RANGE, RANGE, lists, counts, dist_sq)
         listed = partial(filter_listed, pos, vel, desired, v_max, reciprocal, lists, counts, obstacles,
-                         SEPARATION, TAU, TAU_OBSTACLE, DT, MARGIN, lines, proj, out, status)
+                         SEPARATION, TAU, TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, lines, proj, out, status)
 
         def grid_and_filter(lists_only=lists_only, listed=listed) -> None:
             lists_only()

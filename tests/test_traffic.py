@@ -373,3 +373,80 @@ def test_a_breach_is_reported_for_a_turn_to_port_giving_way(crossing_run):
     record = next(r for r in assess_encounters(turned) if r["vessel"] == i + 1)
     assert record["action"] == "port" and record["turn_deg"] == pytest.approx(-40.0)
     assert any("rule 15" in b for b in record["breaches"])
+
+
+# --- ships in the safety filter ------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_a_moving_circle_is_a_ship_row_to_the_filter(data):
+    """A circle moving at ``v_o`` constrains a vessel as a neighbour that does not give way does."""
+    from musv.safety import FilterParameters, Status, filter_velocities
+
+    n = data.draw(st.integers(1, 4))
+    xy = st.floats(-40.0, 40.0)
+    pos = np.array([[data.draw(xy), data.draw(xy)] for _ in range(n)])
+    apart = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))[np.triu_indices(n, 1)]
+    if n > 1 and apart.min() < 6.0:
+        return  # keep the vessels apart: the comparison is of the ship's line
+    vel = np.array([[data.draw(st.floats(-1.0, 1.0)), data.draw(st.floats(-1.0, 1.0))] for _ in range(n)])
+    desired = np.array([[data.draw(st.floats(-1.5, 1.5)), data.draw(st.floats(-1.5, 1.5))] for _ in range(n)])
+    centre = np.array([data.draw(xy), data.draw(xy)])
+    radius = data.draw(st.floats(2.0, 15.0))
+    v_ship = np.array([data.draw(st.floats(-5.0, 5.0)), data.draw(st.floats(-5.0, 5.0))])
+    if np.hypot(*v_ship) < 1e-3 or np.min(np.hypot(*(pos - centre).T)) < radius + 0.5:
+        return
+    params = FilterParameters(separation=5.0, dt=1.0, tau=20.0, tau_ship=20.0, neighbour_range=1e6)
+    as_circle, status_c = filter_velocities(pos, vel, desired, 1.5, params,
+                                            obstacles=[[*centre, radius, *v_ship]])
+    # The same ship as a fleet row that does not run the filter, at the circle's separation.
+    ship_params = FilterParameters(separation=radius, dt=1.0, tau=20.0, neighbour_range=1e6)
+    alone = [filter_velocities(np.vstack([pos[i], centre]), np.vstack([vel[i], v_ship]),
+                               np.vstack([desired[i], v_ship]), [1.5, 10.0], ship_params,
+                               reciprocal=[True, False])
+             for i in range(n)]
+    if n == 1:
+        row, status_r = alone[0][0][0], alone[0][1][0]
+        assert status_c[0] == status_r
+        if status_r == Status.FEASIBLE:
+            assert as_circle[0] == pytest.approx(row, abs=1e-9)
+    # And the filtered velocity keeps a FEASIBLE vessel outside the circle over the step.
+    for i in np.flatnonzero(status_c == Status.FEASIBLE):
+        rel0, rel_v = centre - pos[i], v_ship - as_circle[i]
+        t = np.clip(-(rel0 @ rel_v) / max(rel_v @ rel_v, 1e-300), 0.0, 1.0)
+        assert np.hypot(*(rel0 + t * rel_v)) >= radius - 1e-9
+
+
+def test_the_filter_keeps_a_kinematic_fleet_out_of_a_fast_ships_domain(tmp_path):
+    """Head-on at 4 m/s: the avoidance alone enters the domain; the filter keeps every vessel outside it."""
+    text = CROSSING.replace("position_m = [200.0, 140.0]\ncourse_deg = -90.0\nspeed_mps = 0.7",
+                            "position_m = [1000.0, 3.0]\ncourse_deg = 180.0\nspeed_mps = 4.0")
+    text = text.replace('name = "MV Starboard"', 'name = "MV Fast"\nsafe_domain_m = 30.0')
+    without = load_scenario(write(tmp_path, text))
+    with_filter = load_scenario(write(tmp_path, text.replace(
+        "[fleet]", "[guidance.safety_filter]\nenabled = true\n\n[fleet]")))
+    closest = {}
+    for name, s in (("off", without), ("on", with_filter)):
+        log = simulate(s)
+        assert log.completed
+        records = assess_encounters(log)
+        assert {r["class"] for r in records if r["onset_s"] is not None} == {"head-on"}
+        closest[name] = min(r["closest_m"] for r in records)
+        if name == "on":
+            assert np.all(log.filter_status == 0), "every plan feasible: the guarantee applies"
+    print(f"head-on ship at 4 m/s, 30 m domain: closest {closest['off']:.3f} m without the filter, "
+          f"{closest['on']:.6f} m with it")
+    assert closest["off"] < 30.0 - 1.0
+    # The heading hold lets a vessel drift 1e-3 m/s off its plan (docs/safety.md).
+    assert closest["on"] >= 30.0 - 1e-3 * with_filter.simulation.dt
+
+
+def test_the_ship_horizon_is_read_and_checked(tmp_path):
+    s = load_scenario(write(tmp_path, FLEET + "[guidance.safety_filter]\nenabled = true\n"))
+    assert s.guidance.safety_filter.ship_horizon == 60.0
+    path = write(tmp_path, FLEET + "[guidance.safety_filter]\nenabled = true\nship_horizon_s = 0.5\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.field == "guidance.safety_filter.ship_horizon_s"
+    assert "at least the plan's step" in str(info.value)

@@ -317,7 +317,8 @@ def filter_parameters(spec: GuidanceSpec, plan_step: float) -> FilterParameters 
     if not f.enabled:
         return None
     return FilterParameters(separation=f.separation, dt=plan_step, tau=f.horizon,
-                            tau_obstacle=f.obstacle_horizon, max_neighbours=f.max_neighbours,
+                            tau_obstacle=f.obstacle_horizon, tau_ship=f.ship_horizon,
+                            max_neighbours=f.max_neighbours,
                             obstacle_margin=f.obstacle_margin)
 
 

@@ -280,8 +280,8 @@ class Workspace:
                          cand=np.zeros((b, n if size > 1 else 0, batch.max_obstacles), dtype=np.int32),
                          n_cand=np.zeros((b, n), dtype=np.int32),
                          velocity=np.zeros((b, n if filtered else 0, 2)),
-                         fixed=np.zeros((b, batch.n_obstacles if filtered else 0, 3)),
-                         n_fixed=np.zeros(b, dtype=np.int64))
+                         circles=np.zeros((b, batch.n_obstacles if filtered else 0, 5)),
+                         n_circles=np.zeros(b, dtype=np.int64))
         self.output = Output(velocity=np.zeros((b, n, 2)), heading=np.zeros((b, n)), speed=np.zeros((b, n)),
                              unbounded=np.zeros((b, n, 2)), left_out=np.zeros((b, n), dtype=np.int64),
                              formation=np.full((b, n, 2), np.nan),
@@ -349,12 +349,12 @@ def _safety(parameters: FilterParameters | None, v_max: np.ndarray, n_obstacles:
     """The engine's :class:`~musv.engine.groups.Safety` for ``parameters`` (None: off), one type both ways."""
     reciprocal = np.ones(v_max.shape, dtype=np.bool_)
     if parameters is None:
-        return Safety(enabled=False, separation=0.0, tau=1.0, tau_obstacle=1.0, dt=1.0, obstacle_margin=0.0,
-                      max_neighbours=0, reach=0.0, n_lines=0, reciprocal=reciprocal)
+        return Safety(enabled=False, separation=0.0, tau=1.0, tau_obstacle=1.0, tau_ship=1.0, dt=1.0,
+                      obstacle_margin=0.0, max_neighbours=0, reach=0.0, n_lines=0, reciprocal=reciprocal)
     p = parameters
     k = int(p.max_neighbours)
     return Safety(enabled=True, separation=float(p.separation), tau=float(p.tau),
-                  tau_obstacle=float(p.tau_obstacle), dt=float(p.dt),
+                  tau_obstacle=float(p.tau_obstacle), tau_ship=float(p.tau_ship), dt=float(p.dt),
                   obstacle_margin=float(p.obstacle_margin),
                   max_neighbours=k, reach=float(p.separation + 2.0 * p.tau * float(v_max.max(initial=0.0))),
                   n_lines=int(n_obstacles) + k, reciprocal=reciprocal)

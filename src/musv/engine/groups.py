@@ -50,9 +50,11 @@ class Grid(NamedTuple):
         velocity: (B, N, 2) [m/s] each vessel's current velocity,
             ``spd (cos head, sin head)``, for the safety filter (:class:`Safety`;
             (B, 0, 2) with the filter off).
-        fixed: (B, M', 3) [m] the fixed circles ``(cx, cy, r)`` the filter keeps
-            out of, the first ``n_fixed[b]`` of fleet ``b``'s ((B, 0, 3) with the filter off).
-        n_fixed: (B,) how many.
+        circles: (B, M', 5) [m, m/s] the circles ``(cx, cy, r, vx, vy)`` the
+            filter keeps out of, the first ``n_circles[b]`` of fleet ``b``'s: the
+            fixed ones (zero velocity) by their radius, the moving ones (a ship)
+            by their safe distance ((B, 0, 5) with the filter off).
+        n_circles: (B,) how many.
     """
 
     start: np.ndarray
@@ -61,8 +63,8 @@ class Grid(NamedTuple):
     cand: np.ndarray
     n_cand: np.ndarray
     velocity: np.ndarray
-    fixed: np.ndarray
-    n_fixed: np.ndarray
+    circles: np.ndarray
+    n_circles: np.ndarray
 
 
 class Memory(NamedTuple):
@@ -166,7 +168,8 @@ class Safety(NamedTuple):
     Attributes:
         enabled: filter every vessel's plan.
         separation: ``R`` [m], the distance two vessels keep centre to centre.
-        tau: [s] the vessels' time horizon; tau_obstacle: [s] the fixed obstacles'.
+        tau: [s] the vessels' time horizon; tau_obstacle: [s] the fixed
+            circles'; tau_ship: [s] the moving circles' (ships').
         dt: [s] how long each plan is held (the guarantee's step).
         obstacle_margin: [m] added to every fixed circle's radius.
         max_neighbours: K, the nearest vessels each one's program takes.
@@ -181,6 +184,7 @@ class Safety(NamedTuple):
     separation: float
     tau: float
     tau_obstacle: float
+    tau_ship: float
     dt: float
     obstacle_margin: float
     max_neighbours: int

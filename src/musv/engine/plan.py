@@ -341,7 +341,7 @@ def filter_block(w, state, index, world, stack, grid, out, safe):
     """The safety filter on the block's plans (:mod:`musv.safety`), in place of them.
 
     For each vessel: its neighbours (:func:`filter_neighbours`), every
-    vessel's current velocity and the fixed circles (:func:`prepare_safety`),
+    vessel's current velocity and the circles (:func:`prepare_safety`),
     the plan as the desired velocity; the velocity nearest it within ORCA's
     half-planes and ``|v| <= v_max`` (:func:`musv.safety.orca.filter_vessel`)
     becomes the plan, its speed and heading (eq. 7) taken from it, and its
@@ -355,10 +355,11 @@ def filter_block(w, state, index, world, stack, grid, out, safe):
         # The plan as the desired velocity (row i is all the kernel reads of it).
         out.velocity[fb, i, 0], out.velocity[fb, i, 1] = state[PLAN_X + k], state[PLAN_Y + k]
         count = filter_neighbours(fb, i, world, stack, grid, ids, dist)
-        fixed = grid.fixed[fb, :grid.n_fixed[fb]]
+        circles = grid.circles[fb, :grid.n_circles[fb]]
         vx, vy, status = filter_vessel(i, world.pos[fb], grid.velocity[fb], out.velocity[fb], stack.v_max[fb],
-                                       safety.reciprocal[fb], ids, 0, count, fixed, safety.separation,
-                                       safety.tau, safety.tau_obstacle, safety.dt, safety.obstacle_margin,
+                                       safety.reciprocal[fb], ids, 0, count, circles, safety.separation,
+                                       safety.tau, safety.tau_obstacle, safety.tau_ship, safety.dt,
+                                       safety.obstacle_margin,
                                        lines, proj)
         state[PLAN_X + k], state[PLAN_Y + k] = vx, vy
         state[PLAN_SPEED + k] = math.sqrt(vx * vx + vy * vy)
@@ -372,18 +373,25 @@ def prepare_safety(b, world, stack, grid):
 
     Every vessel's current velocity ``spd (cos head, sin head)`` (the same
     for every vessel's program, so that the half-planes are reciprocal) and
-    the fixed circles (moving ones and polygons are left to the behaviours).
+    the circles, with their velocities now (polygons are left to the
+    behaviours).
     """
     for i in range(world.pos.shape[1]):
         s, h = world.spd[b, i], world.head[b, i]
         grid.velocity[b, i, 0], grid.velocity[b, i, 1] = s * math.cos(h), s * math.sin(h)
     c = 0
     for q in range(world.shapes.shape[0]):
-        if world.shapes[q] == CIRCLE and world.obs_vel[b, q, 0] == 0.0 and world.obs_vel[b, q, 1] == 0.0:
-            grid.fixed[b, c, 0], grid.fixed[b, c, 1] = world.circles[b, q, 0], world.circles[b, q, 1]
-            grid.fixed[b, c, 2] = world.circles[b, q, 2]
-            c += 1
-    grid.n_fixed[b] = c
+        if world.shapes[q] != CIRCLE:
+            continue
+        ovx, ovy = world.obs_vel[b, q, 0], world.obs_vel[b, q, 1]
+        grid.circles[b, c, 0], grid.circles[b, c, 1] = world.circles[b, q, 0], world.circles[b, q, 1]
+        # A fixed circle by its radius; a moving one, a ship that will not give way, by its
+        # safe distance, as the fleet's vessels keep theirs from each other.
+        fixed = ovx == 0.0 and ovy == 0.0
+        grid.circles[b, c, 2] = world.circles[b, q, 2] if fixed else world.circles[b, q, 3]
+        grid.circles[b, c, 3], grid.circles[b, c, 4] = ovx, ovy
+        c += 1
+    grid.n_circles[b] = c
 
 
 @kernel(inline="always")

@@ -2,14 +2,15 @@
 
 Each vessel's fused (desired) velocity is replaced by the velocity nearest it
 that satisfies ORCA's half-planes against every vessel within range and every
-fixed circular obstacle within reach, and ``|v| <= v_max``: a 2-D quadratic
-program solved exactly in compiled code (:mod:`musv.safety.orca`). When the
-half-planes leave no velocity, the vessel takes the safest one and its
-status says so. What this guarantees, and under which assumptions, is
-``docs/safety.md``.
+circular obstacle within reach (fixed, or moving at a constant velocity: a
+ship), and ``|v| <= v_max``: a 2-D quadratic program solved exactly in
+compiled code (:mod:`musv.safety.orca`). When the half-planes leave no
+velocity, the vessel takes the safest one and its status says so. What this
+guarantees, and under which assumptions, is ``docs/safety.md``.
 
-Standalone for now: :func:`filter_velocities` filters a fleet's arrays; the
-compiled per-vessel kernel (:func:`musv.safety.orca.filter_vessel`) takes any
+The engine runs it after the fusion (``[guidance.safety_filter]``);
+:func:`filter_velocities` filters a fleet's arrays outside it; the compiled
+per-vessel kernel (:func:`musv.safety.orca.filter_vessel`) takes any
 neighbour lists.
 """
 
@@ -35,6 +36,8 @@ class FilterParameters:
         tau: the time horizon [s] of vessel-vessel half-planes (``>= dt``):
             a pair is kept apart for ``tau`` at the current velocities.
         tau_obstacle: the time horizon [s] against fixed obstacles (``>= dt``).
+        tau_ship: the time horizon [s] against moving circles (ships, ``>= dt``):
+            long, so that a vessel gives way to a fast ship while it still can.
         neighbour_range: [m]: the vessels each one avoids are those nearer
             than this. The guarantee needs at least ``separation + dt (v_i + v_j)``
             for every pair; RVO2's usual ``separation + 2 tau v_max`` reacts earlier.
@@ -47,6 +50,7 @@ class FilterParameters:
     dt: float
     tau: float = 5.0
     tau_obstacle: float = 5.0
+    tau_ship: float = 60.0
     neighbour_range: float = 30.0
     max_neighbours: int = 16
     obstacle_margin: float = 0.0
@@ -57,7 +61,7 @@ class FilterParameters:
             raise ValueError(f"separation must be > 0 m, got {self.separation}")
         if not self.dt > 0.0:
             raise ValueError(f"dt must be > 0 s, got {self.dt}")
-        for name in ("tau", "tau_obstacle"):
+        for name in ("tau", "tau_obstacle", "tau_ship"):
             if not getattr(self, name) >= self.dt:
                 raise ValueError(f"{name} must be at least the step dt = {self.dt} s, "
                                  f"got {getattr(self, name)}")
@@ -78,7 +82,9 @@ def filter_velocities(positions: ArrayLike, velocities: ArrayLike, desired: Arra
         desired: (N, 2) [m/s], the fused velocities to change least.
         v_max: (N,) [m/s] (or a scalar).
         parameters: :class:`FilterParameters`.
-        obstacles: (M, 3) fixed circles ``(cx, cy, r)`` [m]; none by default.
+        obstacles: (M, 3) fixed circles ``(cx, cy, r)`` [m], or (M, 5) circles
+            ``(cx, cy, r, vx, vy)`` [m, m/s], each moving at its velocity
+            (a ship that keeps it; zero: fixed); none by default.
         reciprocal: (N,) bool, whether each vessel runs the filter (default
             all). One that does not (a ship) is avoided with share 1 and
             returned unchanged, :attr:`Status.PASSED`.
@@ -98,15 +104,20 @@ def filter_velocities(positions: ArrayLike, velocities: ArrayLike, desired: Arra
     vmax = np.ascontiguousarray(np.broadcast_to(np.asarray(v_max, dtype=np.float64), (n,)))
     if np.any(vmax < 0.0):
         raise ValueError("v_max must be >= 0")
-    obs = (np.zeros((0, 3)) if obstacles is None
-           else np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 3))
+    obs = np.zeros((0, 5))
+    if obstacles is not None:
+        given = np.asarray(obstacles, dtype=np.float64)
+        if given.ndim != 2 or given.shape[1] not in (3, 5):
+            raise ValueError(f"obstacles must be (M, 3) or (M, 5), got shape {given.shape}")
+        obs = np.zeros((given.shape[0], 5))
+        obs[:, :given.shape[1]] = given
     rec = (np.ones(n, dtype=np.bool_) if reciprocal is None
            else np.ascontiguousarray(reciprocal, dtype=np.bool_).reshape(n))
     p = parameters
     out = np.empty((n, 2))
     status = np.empty(n, dtype=np.int64)
     if neighbours is None:
-        filter_fleet(pos, vel, want, vmax, rec, obs, p.separation, p.tau, p.tau_obstacle, p.dt,
+        filter_fleet(pos, vel, want, vmax, rec, obs, p.separation, p.tau, p.tau_obstacle, p.tau_ship, p.dt,
                      p.obstacle_margin, p.neighbour_range, p.max_neighbours, out, status)
         return out, status
     lists = np.ascontiguousarray(neighbours, dtype=np.int64).reshape(n, -1)
@@ -118,8 +129,8 @@ def filter_velocities(positions: ArrayLike, velocities: ArrayLike, desired: Arra
     if used.size and (used.min() < 0 or used.max() >= n):
         raise ValueError("neighbours must be vessel numbers 0 .. N - 1")
     lines = np.empty((obs.shape[0] + lists.shape[1], 4))
-    filter_listed(pos, vel, want, vmax, rec, lists, count, obs, p.separation, p.tau, p.tau_obstacle, p.dt,
-                  p.obstacle_margin, lines, np.empty_like(lines), out, status)
+    filter_listed(pos, vel, want, vmax, rec, lists, count, obs, p.separation, p.tau, p.tau_obstacle,
+                  p.tau_ship, p.dt, p.obstacle_margin, lines, np.empty_like(lines), out, status)
     return out, status
 
 

@@ -44,6 +44,13 @@ tangent to that cone where it is nearest the vessel's current velocity, so
 it keeps every velocity that stays out of the disc for ``tau_o`` and
 contains ``v = 0`` (a vessel outside an obstacle can always stop).
 
+**Moving circle** (a ship in traffic, or any circle with a velocity ``v_o``):
+the half-plane of a neighbour that does not run the filter and keeps its
+velocity, with ``r = c - p_i``, ``w = v_i - v_o``, its own horizon
+``tau_ship`` (a ship is fast: the vessel must give way early) and share 1.
+It is soft, as a neighbour's is: ``v = 0`` need not be out of its way, so
+the fallback may give it up.
+
 **The program** (:func:`solve_velocity`): the velocity nearest the desired
 one, ``min |v - v_des|`` subject to every line and ``|v| <= v_max``, solved
 exactly by RVO2's incremental algorithm: the optimum of the first ``k``
@@ -90,6 +97,9 @@ FEASIBLE, INFEASIBLE_SAFEST, PASSED = int(Status.FEASIBLE), int(Status.INFEASIBL
 
 #: Columns of a line: its point [m/s] and unit direction.
 PX, PY, DX, DY = 0, 1, 2, 3
+
+#: Columns of an obstacle row ``(cx, cy, r, vx, vy)``: its velocity's (zero for a fixed circle).
+OVX, OVY = 3, 4
 
 #: Lines whose directions' cross product is at most this are parallel (RVO2's ``RVO_EPSILON``, float64).
 PARALLEL = 1e-12
@@ -365,13 +375,17 @@ def solve_velocity(lines: np.ndarray, n_hard: int, n_lines: int, v_max: float, d
 def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: np.ndarray,
                  reciprocal: np.ndarray, neighbours: np.ndarray, first: int, n_neighbours: int,
                  obstacles: np.ndarray,
-                 separation: float, tau: float, tau_obstacle: float, dt: float, obstacle_margin: float,
-                 lines: np.ndarray) -> tuple[int, int]:
-    """Write vessel ``i``'s lines into ``lines``: the obstacles' first (hard), then the neighbours'.
+                 separation: float, tau: float, tau_obstacle: float, tau_ship: float, dt: float,
+                 obstacle_margin: float, lines: np.ndarray) -> tuple[int, int]:
+    """Write vessel ``i``'s lines into ``lines``: fixed circles' (hard), moving ones', neighbours'.
 
-    An obstacle is left out when even ``v_max`` cannot reach its velocity
+    A fixed circle is left out when even ``v_max`` cannot reach its velocity
     obstacle, ``|c - p_i| - R_o >= tau_obstacle v_max_i`` (RVO2's obstacle
     range, ``Agent::computeNeighbors``): its line could not cut the speed disc.
+    A moving circle (a nonzero velocity) is a ship that keeps its velocity:
+    the half-plane of a neighbour that does not run the filter (share 1, its
+    own horizon ``tau_ship``), soft as a neighbour's (``v = 0`` need not be
+    safe from it), left out beyond ``R_o + tau_ship (v_max_i + |v_o|)``.
 
     Args:
         i: the vessel.
@@ -387,10 +401,12 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
             or a compressed list (``first`` the row's start), with no view taken.
         first: where vessel ``i``'s neighbours begin in ``neighbours``.
         n_neighbours: how many there are.
-        obstacles: (M, 3) fixed circles ``(cx, cy, r)`` [m].
+        obstacles: (M, 5) circles ``(cx, cy, r, vx, vy)`` [m, m/s]: fixed
+            where the velocity is zero, else moving at that velocity.
         separation: ``R`` [m].
         tau: the vessels' time horizon [s] (``>= dt``).
-        tau_obstacle: the obstacles' time horizon [s] (``>= dt``).
+        tau_obstacle: the fixed circles' time horizon [s] (``>= dt``).
+        tau_ship: the moving circles' time horizon [s] (``>= dt``).
         dt: the step [s].
         obstacle_margin: [m], added to each obstacle's radius.
         lines: (L, 4) out, ``L >= M + n_neighbours`` (more lines are dropped).
@@ -401,10 +417,12 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
     px, py = positions[i, 0], positions[i, 1]
     vx, vy = velocities[i, 0], velocities[i, 1]
     capacity = lines.shape[0]
-    inv_tau, inv_tau_o, inv_dt = 1.0 / tau, 1.0 / tau_obstacle, 1.0 / dt
+    inv_tau, inv_tau_o, inv_tau_s, inv_dt = 1.0 / tau, 1.0 / tau_obstacle, 1.0 / tau_ship, 1.0 / dt
     reach = tau_obstacle * v_max[i]
     n = 0
-    for q in range(obstacles.shape[0]):
+    for q in range(obstacles.shape[0]):  # the fixed circles: hard
+        if obstacles[q, OVX] != 0.0 or obstacles[q, OVY] != 0.0:
+            continue
         rx, ry = obstacles[q, 0] - px, obstacles[q, 1] - py
         r_o = obstacles[q, 2] + obstacle_margin
         if rx * rx + ry * ry >= (r_o + reach) * (r_o + reach) or n >= capacity:
@@ -413,6 +431,18 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
             orca_line(rx, ry, vx, vy, r_o, inv_tau_o, inv_dt, 1.0, vx, vy)
         n += 1
     n_hard = n
+    for q in range(obstacles.shape[0]):  # the moving ones: a ship that does not give way, share 1
+        ovx, ovy = obstacles[q, OVX], obstacles[q, OVY]
+        if ovx == 0.0 and ovy == 0.0:
+            continue
+        rx, ry = obstacles[q, 0] - px, obstacles[q, 1] - py
+        r_o = obstacles[q, 2] + obstacle_margin
+        limit = r_o + tau_ship * (v_max[i] + math.sqrt(ovx * ovx + ovy * ovy))
+        if rx * rx + ry * ry >= limit * limit or n >= capacity:
+            continue
+        lines[n, PX], lines[n, PY], lines[n, DX], lines[n, DY] = \
+            orca_line(rx, ry, vx - ovx, vy - ovy, r_o, inv_tau_s, inv_dt, 1.0, vx, vy)
+        n += 1
     for k in range(n_neighbours):
         j = neighbours[first + k]
         if j == i or n >= capacity:
@@ -429,8 +459,8 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
 def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray,
                   v_max: np.ndarray, reciprocal: np.ndarray, neighbours: np.ndarray, first: int,
                   n_neighbours: int, obstacles: np.ndarray, separation: float, tau: float,
-                  tau_obstacle: float, dt: float, obstacle_margin: float, lines: np.ndarray,
-                  proj: np.ndarray) -> tuple[float, float, int]:
+                  tau_obstacle: float, tau_ship: float, dt: float, obstacle_margin: float,
+                  lines: np.ndarray, proj: np.ndarray) -> tuple[float, float, int]:
     """Vessel ``i``'s filtered velocity: :func:`vessel_lines` then :func:`solve_velocity`.
 
     The per-vessel kernel, apart from any neighbour search: the engine calls
@@ -445,7 +475,7 @@ def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired
     if not reciprocal[i]:
         return desired[i, 0], desired[i, 1], PASSED
     n_hard, n = vessel_lines(i, positions, velocities, v_max, reciprocal, neighbours, first, n_neighbours,
-                             obstacles, separation, tau, tau_obstacle, dt, obstacle_margin, lines)
+                             obstacles, separation, tau, tau_obstacle, tau_ship, dt, obstacle_margin, lines)
     return solve_velocity(lines, n_hard, n, v_max[i], desired[i, 0], desired[i, 1], proj)
 
 
@@ -492,8 +522,9 @@ def nearest_neighbours(positions: np.ndarray, neighbour_range: float, neighbours
 @kernel
 def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, v_max: np.ndarray,
                   reciprocal: np.ndarray, neighbours: np.ndarray, counts: np.ndarray, obstacles: np.ndarray,
-                  separation: float, tau: float, tau_obstacle: float, dt: float, obstacle_margin: float,
-                  lines: np.ndarray, proj: np.ndarray, out: np.ndarray, status: np.ndarray) -> None:
+                  separation: float, tau: float, tau_obstacle: float, tau_ship: float, dt: float,
+                  obstacle_margin: float, lines: np.ndarray, proj: np.ndarray, out: np.ndarray,
+                  status: np.ndarray) -> None:
     """Filter every vessel given its neighbour list: :func:`filter_vessel` in a loop.
 
     ``O(N (M + K^2))`` (``K^2`` the worst case of the incremental program).
@@ -507,10 +538,11 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
         neighbours: (N, K) int, C-contiguous, vessel ``i``'s neighbours its
             first ``counts[i]`` entries.
         counts: (N,) int.
-        obstacles: (M, 3) ``(cx, cy, r)`` [m].
+        obstacles: (M, 5) ``(cx, cy, r, vx, vy)`` [m, m/s] (:func:`vessel_lines`).
         separation: ``R`` [m].
         tau: [s].
         tau_obstacle: [s].
+        tau_ship: [s].
         dt: [s].
         obstacle_margin: [m].
         lines: (L, 4) scratch, ``L >= M + K``.
@@ -522,16 +554,16 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
     width = neighbours.shape[1]
     for i in range(positions.shape[0]):
         vx, vy, st = filter_vessel(i, positions, velocities, desired, v_max, reciprocal, flat, i * width,
-                                   counts[i], obstacles, separation, tau, tau_obstacle, dt, obstacle_margin,
-                                   lines, proj)
+                                   counts[i], obstacles, separation, tau, tau_obstacle, tau_ship, dt,
+                                   obstacle_margin, lines, proj)
         out[i, 0], out[i, 1], status[i] = vx, vy, st
 
 
 @kernel
 def filter_fleet(positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, v_max: np.ndarray,
                  reciprocal: np.ndarray, obstacles: np.ndarray, separation: float, tau: float,
-                 tau_obstacle: float, dt: float, obstacle_margin: float, neighbour_range: float,
-                 max_neighbours: int, out: np.ndarray, status: np.ndarray) -> None:
+                 tau_obstacle: float, tau_ship: float, dt: float, obstacle_margin: float,
+                 neighbour_range: float, max_neighbours: int, out: np.ndarray, status: np.ndarray) -> None:
     """Filter a fleet: :func:`nearest_neighbours` by brute force, then :func:`filter_listed`.
 
     ``O(N^2)`` for the search, ``O(N (M + K^2))`` for the programs; the
@@ -546,4 +578,4 @@ def filter_fleet(positions: np.ndarray, velocities: np.ndarray, desired: np.ndar
     lines = np.empty((obstacles.shape[0] + cap, 4), dtype=np.float64)
     proj = np.empty_like(lines)
     filter_listed(positions, velocities, desired, v_max, reciprocal, neighbours, counts, obstacles,
-                  separation, tau, tau_obstacle, dt, obstacle_margin, lines, proj, out, status)
+                  separation, tau, tau_obstacle, tau_ship, dt, obstacle_margin, lines, proj, out, status)

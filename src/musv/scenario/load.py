@@ -620,12 +620,15 @@ def _safety_filter(r: _Reader, separation: float, plan_step: float) -> SafetyFil
     obstacle_horizon = r.number("obstacle_horizon_s", horizon, low=0.0, low_open=True)
     if obstacle_horizon < plan_step:
         raise r.error("obstacle_horizon_s", f"expected a number of seconds {low}, got {obstacle_horizon:g}")
+    ship_horizon = r.number("ship_horizon_s", max(60.0, horizon), low=0.0, low_open=True)
+    if ship_horizon < plan_step:
+        raise r.error("ship_horizon_s", f"expected a number of seconds {low}, got {ship_horizon:g}")
     max_neighbours = r.integer("max_neighbours", 16, low=1)
     margin = r.number("obstacle_margin_m", 0.0, low=0.0)
     r.finish()
     return SafetyFilterSpec(enabled=enabled, separation=separation, horizon=horizon,
-                            obstacle_horizon=obstacle_horizon, max_neighbours=max_neighbours,
-                            obstacle_margin=margin)
+                            obstacle_horizon=obstacle_horizon, ship_horizon=ship_horizon,
+                            max_neighbours=max_neighbours, obstacle_margin=margin)
 
 
 def _params(r: _Reader, params_type: type) -> Any:

@@ -171,6 +171,8 @@ class SafetyFilterSpec:
             (the loader's default: collision avoidance's vessel safe distance).
         horizon: ``tau`` [s], the vessels' time horizon (at least the plan's step).
         obstacle_horizon: [s] the fixed obstacles' horizon (the loader's default: ``horizon``).
+        ship_horizon: [s] the moving circles' (ships') horizon: long, so that a
+            vessel gives way to a fast ship while it still can.
         max_neighbours: the nearest vessels each one's program takes.
         obstacle_margin: [m] added to every fixed circle's radius.
     """
@@ -179,6 +181,7 @@ class SafetyFilterSpec:
     separation: float = 5.0
     horizon: float = 5.0
     obstacle_horizon: float = 5.0
+    ship_horizon: float = 60.0
     max_neighbours: int = 16
     obstacle_margin: float = 0.0
 
