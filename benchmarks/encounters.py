@@ -23,9 +23,12 @@ runs that arrived, the runs in which every vessel stayed outside the ship's
 safe domain and those in which one reached its hull, the vessel encounters
 (vessels at risk) whose assessed class is the one sought, and those whose
 action is the COLREGs': a turn to starboard giving way head-on or crossing
-(rules 14, 15), a turn either way or slowing when overtaking (rule 13), the
-course held when standing on (rule 17); and the runs in which every vessel
-at risk turned to the same side.
+(rules 14, 15), keeping out of the domain when overtaking (rule 13), no
+turn to port standing on in a crossing (rule 17(c); the ship never gives
+way, so the vessel must act in the end, 17(b)), the course held when being
+overtaken (rule 17(a)(i)); and the runs in which every vessel
+at risk turned to the same side; how many of the vessels at risk took each
+action; with the filter, the vessel-steps it found infeasible.
 
 Run: ``python benchmarks/encounters.py [--runs N] [--nominal-runs N] [--seed S]
 [--safety-filter]`` (defaults 100 and 20 per class; ``--safety-filter``
@@ -43,7 +46,7 @@ import time
 
 import numpy as np
 
-from musv.encounters import assess_encounters
+from musv.encounters import EDGE, assess_encounters
 from musv.metrics import compute_metrics
 from musv.scenario import Scenario, parse_scenario
 from musv.simulate import simulate
@@ -54,9 +57,6 @@ MEET_X_M = 200.0
 FLEET_SPEED = 1.0
 HORIZON_S = 120.0
 LENGTH_M, BEAM_M, DOMAIN_M = 16.0, 5.0, 40.0
-#: [m] a vessel this close to the domain's edge is outside it: the safety filter holds a
-#: vessel on the edge, which rounding puts either side.
-DOMAIN_TOLERANCE_M = 0.01
 
 CLASSES = (Encounter.HEAD_ON, Encounter.CROSSING_GIVE_WAY, Encounter.CROSSING_STAND_ON,
            Encounter.OVERTAKING_STAND_ON, Encounter.OVERTAKING_GIVE_WAY)
@@ -109,13 +109,20 @@ def scenario(ship: dict, model: str, safety_filter: bool) -> Scenario:
     })
 
 
-def conduct_right(kind: str, action: str) -> bool:
-    """Whether ``action`` is what the COLREGs ask of the vessel in an encounter of class ``kind``."""
+def conduct_right(kind: str, action: str, clear: bool) -> bool:
+    """Whether ``action`` is what the COLREGs ask of the vessel in an encounter of class ``kind``.
+
+    ``clear``: the vessel kept out of the ship's safe domain.
+    """
     if kind in ("head-on", "crossing-give-way"):
         return action == "starboard"  # rules 14, 15
     if kind == "overtaking-give-way":
-        return action in ("starboard", "port", "slowed")  # rule 13: keep out of the way
-    return action == "held course"  # rule 17(a)(i)
+        return clear  # rule 13: keep out of the way of the vessel overtaken, by any action
+    if kind == "crossing-stand-on":
+        # Rule 17(a)(i) holds course; a ship sailed here never gives way, so the vessel must
+        # act in the end (17(b)), and then not to port for a ship on its port side (17(c)).
+        return action != "port"
+    return action == "held course"  # overtaken: rule 17(a)(i)
 
 
 def share(part: int, whole: int) -> str:
@@ -127,22 +134,30 @@ def study(model: str, n_runs: int, rng: np.random.Generator, safety_filter: bool
     """One line per class."""
     for kind in CLASSES:
         t0 = time.perf_counter()
-        arrived = clear = contact = same_side = 0
+        arrived = clear = contact = same_side = infeasible = infeasible_runs = 0
+        actions: dict[str, int] = {}
         at_risk = class_right = action_right = 0
         closest = math.inf
         for k in range(n_runs):
             print(f"\r  {model} {kind.label}: run {k + 1} of {n_runs}", end="", file=sys.stderr, flush=True)
             log = simulate(scenario(draw_ship(kind, rng), model, safety_filter))
             records = assess_encounters(log)
-            arrived += bool(compute_metrics(log).completed)
+            metrics = compute_metrics(log)
+            arrived += bool(metrics.completed)
+            steps = metrics.safety_filter_infeasible_steps or 0
+            infeasible += steps
+            infeasible_runs += steps > 0
             nearest = min(r["closest_m"] for r in records)
             closest = min(closest, nearest)
-            clear += nearest >= DOMAIN_M - DOMAIN_TOLERANCE_M
+            clear += nearest >= DOMAIN_M - EDGE
             contact += any(r["contact"] for r in records)
             met = [r for r in records if r["onset_s"] is not None]
             at_risk += len(met)
             class_right += sum(r["class"] == kind.label for r in met)
-            action_right += sum(conduct_right(kind.label, r["action"]) for r in met)
+            action_right += sum(conduct_right(kind.label, r["action"],
+                                              r["closest_m"] >= DOMAIN_M - EDGE) for r in met)
+            for r in met:
+                actions[r["action"]] = actions.get(r["action"], 0) + 1
             sides = {r["action"] for r in met if r["action"] in ("starboard", "port")}
             same_side += len(sides) <= 1
         print("\r" + " " * 60 + "\r", end="", file=sys.stderr)
@@ -150,7 +165,10 @@ def study(model: str, n_runs: int, rng: np.random.Generator, safety_filter: bool
               f"outside the domain {share(clear, n_runs)}, hull reached in {contact} "
               f"(closest {closest:.1f} m); {at_risk} vessels at risk: class right "
               f"{share(class_right, at_risk)}, conduct right {share(action_right, at_risk)}; "
-              f"one side in {share(same_side, n_runs)}  "
+              f"one side in {share(same_side, n_runs)}; actions "
+              + ", ".join(f"{a} {c}" for a, c in sorted(actions.items()))
+              + (f"; infeasible vessel-steps {infeasible} in {infeasible_runs} runs" if safety_filter else "")
+              + "  "
               f"[{time.perf_counter() - t0:.0f} s wall]", flush=True)
 
 

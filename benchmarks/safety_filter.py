@@ -151,10 +151,11 @@ def main() -> None:
         proj = np.empty_like(lines)
 
         brute = partial(filter_fleet, pos, vel, desired, v_max, reciprocal, obstacles, SEPARATION, TAU,
-                        TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, RANGE, CAP, out, status)
+                        TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, False, RANGE, CAP, out, status)
         lists_only = partial(grid_neighbours, pos, RANGE, RANGE, lists, counts, dist_sq)
         listed = partial(filter_listed, pos, vel, desired, v_max, reciprocal, lists, counts, obstacles,
-                         SEPARATION, TAU, TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, lines, proj, out, status)
+                         SEPARATION, TAU, TAU_OBSTACLE, TAU_OBSTACLE, DT, MARGIN, False, lines, proj, out,
+                         status)
 
         def grid_and_filter(lists_only=lists_only, listed=listed) -> None:
             lists_only()

@@ -68,8 +68,9 @@ def test_every_gallery_report_opens_in_a_browser(runs, tmp_path):
 
 
 def test_the_crossing_vessel_is_a_ship_met_crossing_from_starboard(runs):
-    """docs/traffic.md: every USV at risk meets it as crossing, give way, and none touches its hull."""
+    """docs/traffic.md: each USV at risk meets it crossing, gives way to starboard, keeps off its hull."""
     m = json.loads((runs / "crossing-vessel" / "metrics.json").read_text())
     met = [e for e in m["traffic_encounters"] if e["onset_s"] is not None]
     assert met and {e["class"] for e in met} == {"crossing-give-way"}
+    assert {e["action"] for e in met} == {"starboard"}  # rule 15
     assert not any(e["contact"] for e in m["traffic_encounters"])

@@ -68,7 +68,14 @@ LIMITED = [
 ]
 
 
+def _unfiltered(s):
+    """``s`` without the safety filter: the NumPy loop has none (test_safety_in_engine checks it)."""
+    f = s.guidance.safety_filter
+    return replace(s, guidance=replace(s.guidance, safety_filter=replace(f, enabled=False)))
+
+
 def _compare(s):
+    s = _unfiltered(s)
     ours, ref = simulate(s), reference_simulate(s)
     assert ours.completed == ref.completed and ours.labels == ref.labels
     for column in EXACT_COLUMNS:

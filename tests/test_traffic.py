@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -212,6 +213,8 @@ def test_actions_by_hand():
     assert vessel_action(np.zeros(5), np.array([1.0, 0.8, 0.3, 0.2, 0.6]))[0] == "slowed"
     # Backing (a kinematic vessel's heading is its velocity's): slowed, not a half turn to port.
     assert vessel_action(deg([0.0, 0.0, -178.0, 175.0, 0.0]), one) == ("slowed", 0.0)
+    # The first manoeuvre decides, not the return to the course after it.
+    assert vessel_action(deg([0.0, 20.0, 30.0, 0.0, -40.0]), one) == ("starboard", pytest.approx(deg(30.0)))
     # Across the +-180 deg seam: a 20 deg turn to starboard.
     assert vessel_action(deg([170.0, 180.0, -170.0]), np.ones(3))[1] == pytest.approx(deg(20.0))
 
@@ -342,7 +345,7 @@ def test_the_crossing_example_is_assessed_as_crossing_give_way(crossing_run, tmp
         centre = np.column_stack([np.interp(t, log.time, log.obstacle_centres[:, -1, c]) for c in (0, 1)])
         fine = np.hypot(*(centre - own).T).min()
         assert fine - 1e-9 >= r["closest_m"] >= fine - 0.05
-        assert r["entered_domain"] == (r["closest_m"] < ship.domain)
+        assert r["entered_domain"] == (r["closest_m"] < ship.domain - 0.01)
         assert r["contact"] == (r["closest_m"] < ship.hull_radius)
         assert encounter_text(r).startswith(f"{r['vessel_name']} and {ship.name}: {r['class']}")
     # metrics.json carries them, and a saved log keeps its ships.
@@ -397,7 +400,9 @@ def test_a_moving_circle_is_a_ship_row_to_the_filter(data):
     v_ship = np.array([data.draw(st.floats(-5.0, 5.0)), data.draw(st.floats(-5.0, 5.0))])
     if np.hypot(*v_ship) < 1e-3 or np.min(np.hypot(*(pos - centre).T)) < radius + 0.5:
         return
-    params = FilterParameters(separation=5.0, dt=1.0, tau=20.0, tau_ship=20.0, neighbour_range=1e6)
+    # ORCA's line (colregs off): the COLREG lines are checked below and in the next tests.
+    params = FilterParameters(separation=5.0, dt=1.0, tau=20.0, tau_ship=20.0, neighbour_range=1e6,
+                              colregs=False)
     as_circle, status_c = filter_velocities(pos, vel, desired, 1.5, params,
                                             obstacles=[[*centre, radius, *v_ship]])
     # The same ship as a fleet row that does not run the filter, at the circle's separation.
@@ -411,11 +416,15 @@ def test_a_moving_circle_is_a_ship_row_to_the_filter(data):
         assert status_c[0] == status_r
         if status_r == Status.FEASIBLE:
             assert as_circle[0] == pytest.approx(row, abs=1e-9)
-    # And the filtered velocity keeps a FEASIBLE vessel outside the circle over the step.
-    for i in np.flatnonzero(status_c == Status.FEASIBLE):
-        rel0, rel_v = centre - pos[i], v_ship - as_circle[i]
-        t = np.clip(-(rel0 @ rel_v) / max(rel_v @ rel_v, 1e-300), 0.0, 1.0)
-        assert np.hypot(*(rel0 + t * rel_v)) >= radius - 1e-9
+    # And, with the COLREG lines or without, the filtered velocity keeps a FEASIBLE vessel
+    # outside the circle over the step.
+    with_colregs = filter_velocities(pos, vel, desired, 1.5, replace(params, colregs=True),
+                                     obstacles=[[*centre, radius, *v_ship]])
+    for out, status in ((as_circle, status_c), with_colregs):
+        for i in np.flatnonzero(status == Status.FEASIBLE):
+            rel0, rel_v = centre - pos[i], v_ship - out[i]
+            t = np.clip(-(rel0 @ rel_v) / max(rel_v @ rel_v, 1e-300), 0.0, 1.0)
+            assert np.hypot(*(rel0 + t * rel_v)) >= radius - 1e-9
 
 
 def test_the_filter_keeps_a_kinematic_fleet_out_of_a_fast_ships_domain(tmp_path):
@@ -435,6 +444,9 @@ def test_the_filter_keeps_a_kinematic_fleet_out_of_a_fast_ships_domain(tmp_path)
         closest[name] = min(r["closest_m"] for r in records)
         if name == "on":
             assert np.all(log.filter_status == 0), "every plan feasible: the guarantee applies"
+            # Rule 14: every vessel at risk alters to starboard (the ship is 3 m to starboard of
+            # the fleet's axis, where ORCA's nearer side would be to port for some of them).
+            assert {r["action"] for r in records if r["onset_s"] is not None} == {"starboard"}
     print(f"head-on ship at 4 m/s, 30 m domain: closest {closest['off']:.3f} m without the filter, "
           f"{closest['on']:.6f} m with it")
     assert closest["off"] < 30.0 - 1.0
@@ -444,9 +456,89 @@ def test_the_filter_keeps_a_kinematic_fleet_out_of_a_fast_ships_domain(tmp_path)
 
 def test_the_ship_horizon_is_read_and_checked(tmp_path):
     s = load_scenario(write(tmp_path, FLEET + "[guidance.safety_filter]\nenabled = true\n"))
-    assert s.guidance.safety_filter.ship_horizon == 60.0
+    assert s.guidance.safety_filter.ship_horizon == 60.0 and s.guidance.safety_filter.colregs
+    s = load_scenario(write(tmp_path, FLEET + "[guidance.safety_filter]\nenabled = true\ncolregs = false\n"))
+    assert not s.guidance.safety_filter.colregs
     path = write(tmp_path, FLEET + "[guidance.safety_filter]\nenabled = true\nship_horizon_s = 0.5\n")
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     assert info.value.field == "guidance.safety_filter.ship_horizon_s"
     assert "at least the plan's step" in str(info.value)
+
+
+def ship_passes_clear(rel: np.ndarray, w: np.ndarray, radius: float) -> bool:
+    """Whether a ship at ``rel`` (from the vessel) stays outside ``radius`` for all t >= 0.
+
+    ``w = v - v_o``: the ship is at ``rel - t w`` after ``t``.
+    """
+    t = max(float(rel @ w) / max(float(w @ w), 1e-300), 0.0)
+    return bool(np.hypot(*(rel - t * w)) >= radius * (1 - 1e-9))
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi), dist=st.floats(10.0, 500.0), radius=st.floats(1.0, 9.0),
+       vo=st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0)), v=st.tuples(st.floats(-6.0, 6.0),
+                                                                             st.floats(-6.0, 6.0)))
+def test_beyond_the_starboard_leg_a_ship_passes_clear_on_the_port_side(angle, dist, radius, vo, v):
+    from musv.safety.orca import starboard_line
+
+    rel = dist * np.array([math.cos(angle), math.sin(angle)])
+    px, py, dx, dy = starboard_line(rel[0], rel[1], vo[0], vo[1], radius)
+    assert (px, py) == vo and math.hypot(dx, dy) == pytest.approx(1.0)
+    w = np.array(v) - np.array(vo)
+    beyond = dx * (v[1] - py) - dy * (v[0] - px) >= 0.0
+    if beyond and np.hypot(*w) > 1e-9:
+        assert ship_passes_clear(rel, w, radius)
+        # ... and, closing, with the ship on the vessel's port side: w turns to starboard of r.
+        if rel @ w > 0.0:
+            assert rel[0] * w[1] - rel[1] * w[0] >= 0.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi), dist=st.floats(10.0, 300.0), radius=st.floats(2.0, 9.0),
+       vo=st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)), course=st.floats(-math.pi, math.pi),
+       speed=st.floats(0.1, 2.0))
+def test_the_turn_to_starboard_is_the_least_that_clears_the_line(angle, dist, radius, vo, course, speed):
+    from musv.safety.orca import starboard_line, turn_to_starboard
+
+    rel = dist * np.array([math.cos(angle), math.sin(angle)])
+    line = np.array([starboard_line(rel[0], rel[1], vo[0], vo[1], radius)])
+    v = speed * np.array([math.cos(course), math.sin(course)])
+    tx, ty = turn_to_starboard(line, 0, v[0], v[1])
+
+    def beyond(x, y):
+        px, py, dx, dy = line[0]
+        return dx * (y - py) - dy * (x - px)
+
+    assert math.hypot(tx, ty) == pytest.approx(speed)
+    if beyond(*v) >= 0.0:
+        assert (tx, ty) == (v[0], v[1])
+        return
+    turned = (math.atan2(ty, tx) - course) % (2 * math.pi)
+    # A brute-force search over starboard turns at the same speed, every 0.01 deg.
+    thetas = np.radians(np.arange(0.0, 180.0 + 1e-9, 0.01))
+    ok = [beyond(speed * math.cos(course + t), speed * math.sin(course + t)) >= 0.0 for t in thetas]
+    if not any(ok):
+        assert (tx, ty) == (v[0], v[1])  # no turn reaches it: left to the program
+        return
+    least = thetas[ok.index(True)]
+    assert beyond(tx, ty) >= -1e-9
+    assert turned == pytest.approx(least, abs=math.radians(0.011))
+
+
+def test_a_ship_nearly_head_on_is_passed_port_to_port_only_with_colregs():
+    """3 m to starboard of the bow: ORCA's nearer side is to port; rule 14 asks for starboard."""
+    from musv.safety import FilterParameters, Status, filter_velocities
+
+    pos, vel = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]])
+    ship = [[100.0, 3.0, 30.0, -3.0, 0.0]]  # 30 m domain, 3 m/s reciprocal course
+    for colregs, side in ((True, 1.0), (False, -1.0)):
+        params = FilterParameters(separation=5.0, dt=1.0, colregs=colregs)
+        out, status = filter_velocities(pos, vel, vel, 1.0, params, obstacles=ship)
+        assert status[0] == Status.FEASIBLE
+        assert np.sign(out[0, 1]) == side, (colregs, out)
+    # With rule 14 it keeps its speed and turns instead of creeping (rule 8(b)).
+    params = FilterParameters(separation=5.0, dt=1.0)
+    out, _ = filter_velocities(pos, vel, vel, 1.0, params, obstacles=ship)
+    assert np.hypot(*out[0]) == pytest.approx(1.0, abs=1e-6)
+    assert math.degrees(math.atan2(out[0, 1], out[0, 0])) > 15.0

@@ -34,6 +34,12 @@ def _velocities(positions: FloatArray, time: FloatArray) -> FloatArray:
     return np.concatenate([v, v[-1:]], axis=0)
 
 
+#: [m] a vessel closer than the domain by less than this is on its edge, not in it: the safety
+#: filter holds a vessel on the edge, which rounding (and a hull's lag) puts either side; a
+#: centimetre is below any boat's position fix.
+EDGE = 0.01
+
+
 def assess_encounters(log: SimLog, criteria: EncounterCriteria | None = None) -> list[dict[str, Any]]:
     """Each (ship, vessel) pair of a run: its class, the action taken, the closest approach, the breaches.
 
@@ -48,7 +54,8 @@ def assess_encounters(log: SimLog, criteria: EncounterCriteria | None = None) ->
     class ``no-risk``, and no action. The closest approach (to the ship's
     centre) is taken at the samples and on the straight segments between.
 
-    Breaches: the safe domain entered, or the hull's circle (``contact``); a
+    Breaches: the safe domain entered (by more than :data:`EDGE`), or the
+    hull's circle (``contact``); a
     turn to port by a vessel giving way head-on (rule 14) or crossing (rule
     15, which has it pass astern of the ship), or standing on in a crossing
     with the ship to port (rule 17(c)).
@@ -74,14 +81,14 @@ def assess_encounters(log: SimLog, criteria: EncounterCriteria | None = None) ->
             record: dict[str, Any] = {
                 "ship": ship["name"], "vessel": i + 1, "vessel_name": name, "domain_m": domain,
                 "closest_m": closest, "closest_time_s": float(time[closest_step]),
-                "entered_domain": closest < domain, "contact": closest < hull,
+                "entered_domain": closest < domain - EDGE, "contact": closest < hull,
             }
             breaches = []
             if closest < hull:
                 breaches.append(f"contact: {closest:.2f} m from the ship's centre, inside its hull's "
                                 f"{hull:.2f} m circle")
-            elif closest < domain:
-                breaches.append(f"entered the safe domain: {closest:.2f} m of {domain:.2f} m")
+            elif closest < domain - EDGE:
+                breaches.append(f"entered the safe domain: {closest:.3f} m of {domain:.3f} m")
             if at_risk.size == 0:
                 record.update({"class": Encounter.NO_RISK.label, "onset_s": None, "action": None,
                                "turn_deg": None})

@@ -17,7 +17,8 @@ One step, for all vessels at once, is one call of the engine
    priority (:mod:`musv.nsb.speed_bound`);
 4. with the safety filter on (``spec.safety_filter``, :mod:`musv.safety`), the
    plan is replaced by the velocity nearest it that keeps each vessel clear of
-   the others and of the fixed circles for the filter's horizon;
+   the others, of the fixed circles and of the ships (moving circles, given
+   way to starboard head-on and crossing) for the filter's horizons;
 5. the expected heading (eq. 7) and speed are derived.
 """
 
@@ -317,7 +318,7 @@ def filter_parameters(spec: GuidanceSpec, plan_step: float) -> FilterParameters 
     if not f.enabled:
         return None
     return FilterParameters(separation=f.separation, dt=plan_step, tau=f.horizon,
-                            tau_obstacle=f.obstacle_horizon, tau_ship=f.ship_horizon,
+                            tau_obstacle=f.obstacle_horizon, tau_ship=f.ship_horizon, colregs=f.colregs,
                             max_neighbours=f.max_neighbours,
                             obstacle_margin=f.obstacle_margin)
 

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from musv.compiled import kernel
 from musv.geometry import FloatArray
 from musv.obstacles import Obstacle
 
@@ -75,6 +76,11 @@ class Encounter(IntEnum):
     def gives_way(self) -> bool:
         """Whether the vessel must keep out of the ship's way (head-on: both do, rule 14)."""
         return self in (Encounter.HEAD_ON, Encounter.OVERTAKING_GIVE_WAY, Encounter.CROSSING_GIVE_WAY)
+
+
+#: :class:`Encounter` as plain integers for compiled code.
+NO_RISK, HEAD_ON, OVERTAKING_GIVE_WAY, OVERTAKING_STAND_ON, CROSSING_GIVE_WAY, CROSSING_STAND_ON = (
+    int(e) for e in Encounter)
 
 
 @dataclass(frozen=True)
@@ -193,15 +199,26 @@ def relative_bearings(own_position: FloatArray, own_heading: float, ship_positio
 
     ``beta`` in ``[0, 2 pi)`` (clockwise from the bow: to starboard first) and
     ``alpha`` in ``[-pi, pi)``, as the traffic generator's
-    ``calculate_relative_bearing`` returns them.
+    ``calculate_relative_bearing`` returns them (:func:`bearings`).
     """
     dx, dy = (np.asarray(ship_position, dtype=float) - np.asarray(own_position, dtype=float)).tolist()
-    bearing = math.atan2(dy, dx)  # from the own ship to the ship
+    beta, alpha = bearings(dx, dy, own_heading, ship_heading)
+    return float(beta), float(alpha)
+
+
+@kernel(inline="always")
+def bearings(dx: float, dy: float, own_heading: float, ship_heading: float) -> tuple[float, float]:
+    """:func:`relative_bearings` of a ship at ``(dx, dy)`` [m] from the own ship, compiled."""
     two_pi = 2.0 * math.pi
+    bearing = math.atan2(dy, dx)  # from the own ship to the ship
     beta = (bearing - own_heading) % two_pi
     alpha = (bearing + math.pi - ship_heading + math.pi) % two_pi - math.pi
     # x % 2 pi is 2 pi itself for a tiny negative x: keep each in its half-open range.
-    return (0.0 if beta >= two_pi else beta), (-math.pi if alpha >= math.pi else alpha)
+    if beta >= two_pi:
+        beta = 0.0
+    if alpha >= math.pi:
+        alpha = -math.pi
+    return beta, alpha
 
 
 def classify(beta: float, alpha: float, criteria: EncounterCriteria = EncounterCriteria()) -> Encounter:
@@ -214,41 +231,55 @@ def classify(beta: float, alpha: float, criteria: EncounterCriteria = EncounterC
     way), crossing with it to port (stand on); otherwise no risk.
     """
     c = criteria
+    return Encounter(encounter_code(beta, alpha, c.overtaking, c.head_on, c.crossing, c.abaft_beam))
+
+
+#: The generator's slack on its "<=" limits [rad].
+SLACK = 0.001
+
+
+@kernel(inline="always")
+def encounter_code(beta: float, alpha: float, overtaking: float, head_on: float, crossing: float,
+                   abaft: float) -> int:
+    """:func:`classify` as an :class:`Encounter` code, compiled (limits as in :class:`EncounterCriteria`)."""
     two_pi = 2.0 * math.pi
     alpha_0_2pi = alpha if alpha >= 0.0 else alpha + two_pi
     beta_pm = beta if beta <= math.pi else beta - two_pi
-    abaft = c.abaft_beam
-    tol = 0.001  # [rad] the generator's slack on its "<=" limits
-    if abaft < beta < two_pi - abaft and abs(alpha) <= c.overtaking + tol:
-        return Encounter.OVERTAKING_STAND_ON
-    if abaft < alpha_0_2pi < two_pi - abaft and abs(beta_pm) <= c.overtaking + tol:
-        return Encounter.OVERTAKING_GIVE_WAY
-    if abs(beta_pm) <= c.head_on + tol and abs(alpha) <= c.head_on + tol:
-        return Encounter.HEAD_ON
-    if 0.0 < beta < abaft and -abaft < alpha <= c.crossing + tol:
-        return Encounter.CROSSING_GIVE_WAY
-    if 0.0 < alpha_0_2pi < abaft and -abaft < beta_pm <= c.crossing + tol:
-        return Encounter.CROSSING_STAND_ON
-    return Encounter.NO_RISK
+    if abaft < beta < two_pi - abaft and abs(alpha) <= overtaking + SLACK:
+        return OVERTAKING_STAND_ON
+    if abaft < alpha_0_2pi < two_pi - abaft and abs(beta_pm) <= overtaking + SLACK:
+        return OVERTAKING_GIVE_WAY
+    if abs(beta_pm) <= head_on + SLACK and abs(alpha) <= head_on + SLACK:
+        return HEAD_ON
+    if 0.0 < beta < abaft and -abaft < alpha <= crossing + SLACK:
+        return CROSSING_GIVE_WAY
+    if 0.0 < alpha_0_2pi < abaft and -abaft < beta_pm <= crossing + SLACK:
+        return CROSSING_STAND_ON
+    return NO_RISK
 
 
 def vessel_action(heading: FloatArray, speed: FloatArray) -> tuple[str, float]:
     """What a vessel did from the onset (``heading[0]``, ``speed[0]``) to the closest approach.
 
-    ``("starboard" | "port", turn)`` when, under way (at least
+    The action is the vessel's first manoeuvre, not its return to its course
+    after it: ``("starboard" | "port", turn)`` when, under way (at least
     :data:`ACTION_SLOWED` of its speed at the onset) and heading forward
     (within :data:`REVERSED` of its onset heading), it turned by more than
-    :data:`ACTION_TURN`: the larger of its largest turns to either side
-    (positive to starboard) [rad]; else ``("slowed", 0)`` when its speed fell
-    below that share or it backed; else ``("held course", largest turn)``.
+    :data:`ACTION_TURN`; the side is that of the first such turn, ``turn``
+    the largest turn to that side (positive to starboard) [rad]. Else
+    ``("slowed", 0)`` when its speed fell below that share or it backed;
+    else ``("held course", largest turn)``.
     """
     turn = np.angle(np.exp(1j * (np.asarray(heading, dtype=float) - heading[0])))
     under_way = np.asarray(speed, dtype=float) >= ACTION_SLOWED * speed[0]
     forward = under_way & (np.abs(turn) <= REVERSED)
-    right = float(turn[forward].max(initial=0.0))
-    left = float(-turn[forward].min(initial=0.0))
-    if max(right, left) > ACTION_TURN:
-        return ("starboard", right) if right >= left else ("port", -left)
+    acted = np.flatnonzero(forward & (np.abs(turn) > ACTION_TURN))
+    if acted.size:
+        if turn[acted[0]] > 0.0:
+            return "starboard", float(turn[forward].max())
+        return "port", float(turn[forward].min())
     if not under_way.all() or np.any(under_way & ~forward):
         return "slowed", 0.0
+    right = float(turn[forward].max(initial=0.0))
+    left = float(-turn[forward].min(initial=0.0))
     return "held course", right if right >= left else -left

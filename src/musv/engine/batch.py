@@ -349,12 +349,14 @@ def _safety(parameters: FilterParameters | None, v_max: np.ndarray, n_obstacles:
     """The engine's :class:`~musv.engine.groups.Safety` for ``parameters`` (None: off), one type both ways."""
     reciprocal = np.ones(v_max.shape, dtype=np.bool_)
     if parameters is None:
-        return Safety(enabled=False, separation=0.0, tau=1.0, tau_obstacle=1.0, tau_ship=1.0, dt=1.0,
-                      obstacle_margin=0.0, max_neighbours=0, reach=0.0, n_lines=0, reciprocal=reciprocal)
+        return Safety(enabled=False, separation=0.0, tau=1.0, tau_obstacle=1.0, tau_ship=1.0, colregs=False,
+                      dt=1.0, obstacle_margin=0.0, max_neighbours=0, reach=0.0, n_lines=0,
+                      reciprocal=reciprocal)
     p = parameters
     k = int(p.max_neighbours)
     return Safety(enabled=True, separation=float(p.separation), tau=float(p.tau),
-                  tau_obstacle=float(p.tau_obstacle), tau_ship=float(p.tau_ship), dt=float(p.dt),
+                  tau_obstacle=float(p.tau_obstacle), tau_ship=float(p.tau_ship), colregs=bool(p.colregs),
+                  dt=float(p.dt),
                   obstacle_margin=float(p.obstacle_margin),
                   max_neighbours=k, reach=float(p.separation + 2.0 * p.tau * float(v_max.max(initial=0.0))),
                   n_lines=int(n_obstacles) + k, reciprocal=reciprocal)

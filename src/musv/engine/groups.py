@@ -170,6 +170,7 @@ class Safety(NamedTuple):
         separation: ``R`` [m], the distance two vessels keep centre to centre.
         tau: [s] the vessels' time horizon; tau_obstacle: [s] the fixed
             circles'; tau_ship: [s] the moving circles' (ships').
+        colregs: give way to ships to starboard (head-on, crossing).
         dt: [s] how long each plan is held (the guarantee's step).
         obstacle_margin: [m] added to every fixed circle's radius.
         max_neighbours: K, the nearest vessels each one's program takes.
@@ -185,6 +186,7 @@ class Safety(NamedTuple):
     tau: float
     tau_obstacle: float
     tau_ship: float
+    colregs: bool
     dt: float
     obstacle_margin: float
     max_neighbours: int

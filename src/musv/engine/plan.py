@@ -13,8 +13,9 @@ Everything the guidance computes for one vessel happens in
    running the fusion and then the bound, :mod:`musv.nsb.speed_bound`);
 4. the plan (bounded or not); with the safety filter on
    (:class:`~musv.engine.groups.Safety`), replaced by the velocity nearest
-   it that keeps the vessel clear of its neighbours and of the fixed circles
-   (:mod:`musv.safety`: ORCA's half-planes, solved exactly); then the
+   it that keeps the vessel clear of its neighbours, of the fixed circles and
+   of the moving ones, the ships (:mod:`musv.safety`: ORCA's half-planes,
+   solved exactly; COLREG conduct against ships); then the
    expected heading (eq. 7) and speed are derived.
 
 Vessels go in blocks of :data:`~musv.nsb.stack.BLOCK`, their state in rows of
@@ -359,7 +360,7 @@ def filter_block(w, state, index, world, stack, grid, out, safe):
         vx, vy, status = filter_vessel(i, world.pos[fb], grid.velocity[fb], out.velocity[fb], stack.v_max[fb],
                                        safety.reciprocal[fb], ids, 0, count, circles, safety.separation,
                                        safety.tau, safety.tau_obstacle, safety.tau_ship, safety.dt,
-                                       safety.obstacle_margin,
+                                       safety.obstacle_margin, safety.colregs,
                                        lines, proj)
         state[PLAN_X + k], state[PLAN_Y + k] = vx, vy
         state[PLAN_SPEED + k] = math.sqrt(vx * vx + vy * vy)

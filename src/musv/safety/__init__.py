@@ -38,6 +38,9 @@ class FilterParameters:
         tau_obstacle: the time horizon [s] against fixed obstacles (``>= dt``).
         tau_ship: the time horizon [s] against moving circles (ships, ``>= dt``):
             long, so that a vessel gives way to a fast ship while it still can.
+        colregs: give way to a moving circle met head-on or crossing to
+            starboard (COLREG rules 14 and 15): beyond its velocity
+            obstacle's starboard leg (:func:`musv.safety.orca.starboard_line`).
         neighbour_range: [m]: the vessels each one avoids are those nearer
             than this. The guarantee needs at least ``separation + dt (v_i + v_j)``
             for every pair; RVO2's usual ``separation + 2 tau v_max`` reacts earlier.
@@ -51,6 +54,7 @@ class FilterParameters:
     tau: float = 5.0
     tau_obstacle: float = 5.0
     tau_ship: float = 60.0
+    colregs: bool = True
     neighbour_range: float = 30.0
     max_neighbours: int = 16
     obstacle_margin: float = 0.0
@@ -118,7 +122,7 @@ def filter_velocities(positions: ArrayLike, velocities: ArrayLike, desired: Arra
     status = np.empty(n, dtype=np.int64)
     if neighbours is None:
         filter_fleet(pos, vel, want, vmax, rec, obs, p.separation, p.tau, p.tau_obstacle, p.tau_ship, p.dt,
-                     p.obstacle_margin, p.neighbour_range, p.max_neighbours, out, status)
+                     p.obstacle_margin, p.colregs, p.neighbour_range, p.max_neighbours, out, status)
         return out, status
     lists = np.ascontiguousarray(neighbours, dtype=np.int64).reshape(n, -1)
     count = (np.full(n, lists.shape[1], dtype=np.int64) if counts is None
@@ -130,7 +134,7 @@ def filter_velocities(positions: ArrayLike, velocities: ArrayLike, desired: Arra
         raise ValueError("neighbours must be vessel numbers 0 .. N - 1")
     lines = np.empty((obs.shape[0] + lists.shape[1], 4))
     filter_listed(pos, vel, want, vmax, rec, lists, count, obs, p.separation, p.tau, p.tau_obstacle,
-                  p.tau_ship, p.dt, p.obstacle_margin, lines, np.empty_like(lines), out, status)
+                  p.tau_ship, p.dt, p.obstacle_margin, p.colregs, lines, np.empty_like(lines), out, status)
     return out, status
 
 

@@ -79,6 +79,14 @@ from enum import IntEnum
 import numpy as np
 
 from musv.compiled import kernel
+from musv.traffic import (
+    CROSSING_GIVE_WAY,
+    CROSSING_STAND_ON,
+    HEAD_ON,
+    EncounterCriteria,
+    bearings,
+    encounter_code,
+)
 
 
 class Status(IntEnum):
@@ -107,6 +115,77 @@ PARALLEL = 1e-12
 TOUCH = 1e-9
 #: Below this a length [m or m/s] is zero.
 TINY = 1e-12
+
+#: DNV's encounter limits (:class:`musv.traffic.EncounterCriteria`'s defaults) [rad].
+OVERTAKING_LIMIT, HEAD_ON_LIMIT, CROSSING_LIMIT, ABAFT_BEAM = (
+    EncounterCriteria().overtaking, EncounterCriteria().head_on, EncounterCriteria().crossing,
+    EncounterCriteria().abaft_beam)
+
+
+@kernel(inline="always")
+def closes_within(rx: float, ry: float, wx: float, wy: float, radius: float, horizon: float) -> bool:
+    """Whether a circle at ``r`` comes within ``radius`` in ``[0, horizon]`` at relative velocity ``w``.
+
+    ``w = v - v_o``, the vessel's velocity less the circle's: the circle is at
+    ``r - t w`` after ``t``.
+    """
+    ww = wx * wx + wy * wy
+    t = 0.0 if ww <= 0.0 else min(max((rx * wx + ry * wy) / ww, 0.0), horizon)
+    cx, cy = rx - t * wx, ry - t * wy
+    return cx * cx + cy * cy < radius * radius
+
+
+@kernel(inline="always")
+def turn_to_starboard(lines: np.ndarray, k: int, vx: float, vy: float) -> tuple[float, float]:
+    """``v`` turned to starboard, at its speed, by the least angle that puts it beyond line ``k``.
+
+    Giving way, a vessel alters course, substantially (rule 8(b): an
+    alteration of course alone may be the most effective action) rather than
+    creeping to the line as the least change would, slowing and turning a
+    little: the program then starts from the turned velocity. Unchanged
+    where ``v`` is beyond the line already, or no turn of up to 180 degrees
+    at its speed reaches it (the program's least change then decides).
+    """
+    px, py, dx, dy = lines[k, PX], lines[k, PY], lines[k, DX], lines[k, DY]
+    if det(dx, dy, vx - px, vy - py) >= 0.0:
+        return vx, vy
+    speed = math.sqrt(vx * vx + vy * vy)
+    # Beyond the line: n . v >= n . p with n = (-dy, dx), i.e. speed cos(psi + theta - eta) >= k.
+    need = -dy * px + dx * py
+    if speed <= TINY or need > speed:
+        return vx, vy
+    eta = math.atan2(dx, -dy)
+    psi = math.atan2(vy, vx)
+    theta = (-math.acos(need / speed) - (psi - eta)) % (2.0 * math.pi)
+    if theta > math.pi:
+        return vx, vy
+    # A hair further, so that rounding leaves it on the allowed side.
+    theta = min(theta + 1e-9, math.pi)
+    return speed * math.cos(psi + theta), speed * math.sin(psi + theta)
+
+
+@kernel(inline="always")
+def starboard_line(rx: float, ry: float, ovx: float, ovy: float,
+                   radius: float) -> tuple[float, float, float, float]:
+    """Give way to starboard: relative velocities beyond the starboard leg of a ship's velocity obstacle.
+
+    The velocity obstacle of a circle of ``radius`` at ``r`` (outside it) is
+    the cone from the origin of relative velocities ``w = v - v_o`` about
+    ``r``, of half-angle ``phi = asin(radius / |r|)``. Its starboard leg is
+    ``r`` turned by ``+phi``; the half-plane beyond it holds the relative
+    velocities that pass the ship with it on the vessel's port side, which
+    is what an alteration to starboard does head-on and crossing from
+    starboard (COLREG rules 14 and 15; Kuwata et al. 2014). It lies outside the whole cone,
+    not only its ``tau`` part: a velocity in it never closes within
+    ``radius``. In velocity space the line passes through ``v_o``.
+
+    Returns:
+        The line ``(px, py, dx, dy)``: allowed ``det(d, v - p) >= 0``.
+    """
+    dist = math.sqrt(rx * rx + ry * ry)
+    s = radius / dist
+    c = math.sqrt(max(1.0 - s * s, 0.0))
+    return ovx, ovy, (rx * c - ry * s) / dist, (rx * s + ry * c) / dist
 
 
 @kernel(inline="always")
@@ -372,11 +451,11 @@ def solve_velocity(lines: np.ndarray, n_hard: int, n_lines: int, v_max: float, d
 
 
 @kernel
-def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: np.ndarray,
-                 reciprocal: np.ndarray, neighbours: np.ndarray, first: int, n_neighbours: int,
-                 obstacles: np.ndarray,
+def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray,
+                 v_max: np.ndarray, reciprocal: np.ndarray, neighbours: np.ndarray, first: int,
+                 n_neighbours: int, obstacles: np.ndarray,
                  separation: float, tau: float, tau_obstacle: float, tau_ship: float, dt: float,
-                 obstacle_margin: float, lines: np.ndarray) -> tuple[int, int]:
+                 obstacle_margin: float, colregs: bool, lines: np.ndarray) -> tuple[int, int, int]:
     """Write vessel ``i``'s lines into ``lines``: fixed circles' (hard), moving ones', neighbours'.
 
     A fixed circle is left out when even ``v_max`` cannot reach its velocity
@@ -386,12 +465,26 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
     the half-plane of a neighbour that does not run the filter (share 1, its
     own horizon ``tau_ship``), soft as a neighbour's (``v = 0`` need not be
     safe from it), left out beyond ``R_o + tau_ship (v_max_i + |v_o|)``.
+    With ``colregs``, the encounter's class (:func:`musv.traffic.encounter_code`,
+    from the vessel's desired course and the ship's course) decides:
+
+    * head-on, crossing from starboard (the vessel gives way, rules 14 and
+      15) or from port (it stands on, but a ship sailed by musv never gives
+      way, so it must act, rule 17(b), and not to port, 17(c)):
+      :func:`starboard_line` while the desired velocity would bring the
+      vessel inside ``R_o`` within ``tau_ship`` (:func:`closes_within`);
+    * otherwise (overtaking, being overtaken, no risk) ORCA's line.
+
+    A starboard line is taken only where some velocity within ``v_max``
+    lies beyond it (a ship too fast to pass astern of keeps ORCA's line).
 
     Args:
         i: the vessel.
         positions: (N, 2) [m], every vessel's.
         velocities: (N, 2) [m/s], every vessel's current velocity (ORCA's
             "optimal" velocities).
+        desired: (N, 2) [m/s], every vessel's desired velocity (its course
+            decides the COLREG class of an encounter with a ship).
         v_max: (N,) [m/s].
         reciprocal: (N,) bool: whether each vessel runs the filter (share
             1/2 against it, else 1).
@@ -409,10 +502,12 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
         tau_ship: the moving circles' time horizon [s] (``>= dt``).
         dt: the step [s].
         obstacle_margin: [m], added to each obstacle's radius.
+        colregs: give way to ships to starboard (head-on, crossing).
         lines: (L, 4) out, ``L >= M + n_neighbours`` (more lines are dropped).
 
     Returns:
-        ``(n_hard, n_lines)``.
+        ``(n_hard, n_lines, n_starboard)``: the fixed circles' lines are
+        ``lines[:n_hard]``, the starboard lines ``lines[n_hard:n_hard + n_starboard]``.
     """
     px, py = positions[i, 0], positions[i, 1]
     vx, vy = velocities[i, 0], velocities[i, 1]
@@ -431,6 +526,7 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
             orca_line(rx, ry, vx, vy, r_o, inv_tau_o, inv_dt, 1.0, vx, vy)
         n += 1
     n_hard = n
+    n_starboard = 0
     for q in range(obstacles.shape[0]):  # the moving ones: a ship that does not give way, share 1
         ovx, ovy = obstacles[q, OVX], obstacles[q, OVY]
         if ovx == 0.0 and ovy == 0.0:
@@ -440,6 +536,29 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
         limit = r_o + tau_ship * (v_max[i] + math.sqrt(ovx * ovx + ovy * ovy))
         if rx * rx + ry * ry >= limit * limit or n >= capacity:
             continue
+        if colregs and rx * rx + ry * ry > r_o * r_o:
+            dvx, dvy = desired[i, 0], desired[i, 1]
+            # The vessel's course: where it wants to go, else where it is going.
+            if dvx * dvx + dvy * dvy > TINY * TINY:
+                course = math.atan2(dvy, dvx)
+            else:
+                course = math.atan2(vy, vx)
+            beta, alpha = bearings(rx, ry, course, math.atan2(ovy, ovx))
+            kind = encounter_code(beta, alpha, OVERTAKING_LIMIT, HEAD_ON_LIMIT, CROSSING_LIMIT, ABAFT_BEAM)
+            # Rules 14, 15 and 17(c): alter to starboard, where the vessel can make it.
+            if ((kind == HEAD_ON or kind == CROSSING_GIVE_WAY or kind == CROSSING_STAND_ON)
+                    and closes_within(rx, ry, dvx - ovx, dvy - ovy, r_o, tau_ship)):
+                lpx, lpy, ldx, ldy = starboard_line(rx, ry, ovx, ovy, r_o)
+                if det(ldx, ldy, lpx, lpy) <= v_max[i]:
+                    # Kept together after the hard lines: the first soft line there moves to n.
+                    first_soft = n_hard + n_starboard
+                    lines[n, PX], lines[n, PY] = lines[first_soft, PX], lines[first_soft, PY]
+                    lines[n, DX], lines[n, DY] = lines[first_soft, DX], lines[first_soft, DY]
+                    lines[first_soft, PX], lines[first_soft, PY] = lpx, lpy
+                    lines[first_soft, DX], lines[first_soft, DY] = ldx, ldy
+                    n_starboard += 1
+                    n += 1
+                    continue
         lines[n, PX], lines[n, PY], lines[n, DX], lines[n, DY] = \
             orca_line(rx, ry, vx - ovx, vy - ovy, r_o, inv_tau_s, inv_dt, 1.0, vx, vy)
         n += 1
@@ -452,7 +571,7 @@ def vessel_lines(i: int, positions: np.ndarray, velocities: np.ndarray, v_max: n
             orca_line(positions[j, 0] - px, positions[j, 1] - py, vx - velocities[j, 0],
                       vy - velocities[j, 1], separation, inv_tau, inv_dt, share, vx, vy)
         n += 1
-    return n_hard, n
+    return n_hard, n, n_starboard
 
 
 @kernel
@@ -460,7 +579,7 @@ def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired
                   v_max: np.ndarray, reciprocal: np.ndarray, neighbours: np.ndarray, first: int,
                   n_neighbours: int, obstacles: np.ndarray, separation: float, tau: float,
                   tau_obstacle: float, tau_ship: float, dt: float, obstacle_margin: float,
-                  lines: np.ndarray, proj: np.ndarray) -> tuple[float, float, int]:
+                  colregs: bool, lines: np.ndarray, proj: np.ndarray) -> tuple[float, float, int]:
     """Vessel ``i``'s filtered velocity: :func:`vessel_lines` then :func:`solve_velocity`.
 
     The per-vessel kernel, apart from any neighbour search: the engine calls
@@ -474,9 +593,13 @@ def filter_vessel(i: int, positions: np.ndarray, velocities: np.ndarray, desired
     """
     if not reciprocal[i]:
         return desired[i, 0], desired[i, 1], PASSED
-    n_hard, n = vessel_lines(i, positions, velocities, v_max, reciprocal, neighbours, first, n_neighbours,
-                             obstacles, separation, tau, tau_obstacle, tau_ship, dt, obstacle_margin, lines)
-    return solve_velocity(lines, n_hard, n, v_max[i], desired[i, 0], desired[i, 1], proj)
+    n_hard, n, n_starboard = vessel_lines(i, positions, velocities, desired, v_max, reciprocal, neighbours,
+                                          first, n_neighbours, obstacles, separation, tau, tau_obstacle,
+                                          tau_ship, dt, obstacle_margin, colregs, lines)
+    want_x, want_y = desired[i, 0], desired[i, 1]
+    for k in range(n_hard, n_hard + n_starboard):
+        want_x, want_y = turn_to_starboard(lines, k, want_x, want_y)
+    return solve_velocity(lines, n_hard, n, v_max[i], want_x, want_y, proj)
 
 
 @kernel
@@ -523,8 +646,8 @@ def nearest_neighbours(positions: np.ndarray, neighbour_range: float, neighbours
 def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, v_max: np.ndarray,
                   reciprocal: np.ndarray, neighbours: np.ndarray, counts: np.ndarray, obstacles: np.ndarray,
                   separation: float, tau: float, tau_obstacle: float, tau_ship: float, dt: float,
-                  obstacle_margin: float, lines: np.ndarray, proj: np.ndarray, out: np.ndarray,
-                  status: np.ndarray) -> None:
+                  obstacle_margin: float, colregs: bool, lines: np.ndarray, proj: np.ndarray,
+                  out: np.ndarray, status: np.ndarray) -> None:
     """Filter every vessel given its neighbour list: :func:`filter_vessel` in a loop.
 
     ``O(N (M + K^2))`` (``K^2`` the worst case of the incremental program).
@@ -545,6 +668,7 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
         tau_ship: [s].
         dt: [s].
         obstacle_margin: [m].
+        colregs: give way to ships to starboard (:func:`vessel_lines`).
         lines: (L, 4) scratch, ``L >= M + K``.
         proj: (L, 4) scratch.
         out: (N, 2) out, the filtered velocities [m/s].
@@ -555,14 +679,14 @@ def filter_listed(positions: np.ndarray, velocities: np.ndarray, desired: np.nda
     for i in range(positions.shape[0]):
         vx, vy, st = filter_vessel(i, positions, velocities, desired, v_max, reciprocal, flat, i * width,
                                    counts[i], obstacles, separation, tau, tau_obstacle, tau_ship, dt,
-                                   obstacle_margin, lines, proj)
+                                   obstacle_margin, colregs, lines, proj)
         out[i, 0], out[i, 1], status[i] = vx, vy, st
 
 
 @kernel
 def filter_fleet(positions: np.ndarray, velocities: np.ndarray, desired: np.ndarray, v_max: np.ndarray,
                  reciprocal: np.ndarray, obstacles: np.ndarray, separation: float, tau: float,
-                 tau_obstacle: float, tau_ship: float, dt: float, obstacle_margin: float,
+                 tau_obstacle: float, tau_ship: float, dt: float, obstacle_margin: float, colregs: bool,
                  neighbour_range: float, max_neighbours: int, out: np.ndarray, status: np.ndarray) -> None:
     """Filter a fleet: :func:`nearest_neighbours` by brute force, then :func:`filter_listed`.
 
@@ -578,4 +702,5 @@ def filter_fleet(positions: np.ndarray, velocities: np.ndarray, desired: np.ndar
     lines = np.empty((obstacles.shape[0] + cap, 4), dtype=np.float64)
     proj = np.empty_like(lines)
     filter_listed(positions, velocities, desired, v_max, reciprocal, neighbours, counts, obstacles,
-                  separation, tau, tau_obstacle, tau_ship, dt, obstacle_margin, lines, proj, out, status)
+                  separation, tau, tau_obstacle, tau_ship, dt, obstacle_margin, colregs, lines, proj, out,
+                  status)

@@ -625,10 +625,11 @@ def _safety_filter(r: _Reader, separation: float, plan_step: float) -> SafetyFil
         raise r.error("ship_horizon_s", f"expected a number of seconds {low}, got {ship_horizon:g}")
     max_neighbours = r.integer("max_neighbours", 16, low=1)
     margin = r.number("obstacle_margin_m", 0.0, low=0.0)
+    colregs = r.flag("colregs", True)
     r.finish()
     return SafetyFilterSpec(enabled=enabled, separation=separation, horizon=horizon,
                             obstacle_horizon=obstacle_horizon, ship_horizon=ship_horizon,
-                            max_neighbours=max_neighbours, obstacle_margin=margin)
+                            max_neighbours=max_neighbours, obstacle_margin=margin, colregs=colregs)
 
 
 def _params(r: _Reader, params_type: type) -> Any:

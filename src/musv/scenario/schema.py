@@ -173,6 +173,8 @@ class SafetyFilterSpec:
         obstacle_horizon: [s] the fixed obstacles' horizon (the loader's default: ``horizon``).
         ship_horizon: [s] the moving circles' (ships') horizon: long, so that a
             vessel gives way to a fast ship while it still can.
+        colregs: give way to a ship met head-on or crossing by altering to
+            starboard (COLREG rules 14 and 15), not by ORCA's nearer side.
         max_neighbours: the nearest vessels each one's program takes.
         obstacle_margin: [m] added to every fixed circle's radius.
     """
@@ -182,6 +184,7 @@ class SafetyFilterSpec:
     horizon: float = 5.0
     obstacle_horizon: float = 5.0
     ship_horizon: float = 60.0
+    colregs: bool = True
     max_neighbours: int = 16
     obstacle_margin: float = 0.0
 
