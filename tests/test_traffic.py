@@ -18,6 +18,7 @@ from musv.encounters import assess_encounters, encounter_text
 from musv.exceptions import ScenarioError
 from musv.log import SimLog
 from musv.metrics import compute_metrics
+from musv.obstacles import Obstacle
 from musv.scenario import load_scenario
 from musv.simulate import simulate
 from musv.traffic import (
@@ -282,7 +283,14 @@ def test_a_scenario_built_in_code_keeps_ships_and_obstacles_together(tmp_path):
                 speed=1.0)
     both = with_traffic(s, (ship,))
     assert both.traffic == (ship,) and both.obstacles[-1] == ship.obstacle()
-    with pytest.raises(ValueError, match="last obstacles"):
+    assert both.traffic_obstacles() == (len(s.obstacles),)
+    # More ships go after the first ones, before any obstacle added since.
+    extra = dataclasses.replace(both, obstacles=both.obstacles + (Obstacle(centre=(50.0, 50.0), radius=2.0),))
+    tug2 = dataclasses.replace(ship, name="tug 2", position=(200.0, 0.0))
+    three = with_traffic(extra, (tug2,))
+    assert [three.obstacles[k] for k in three.traffic_obstacles()] == [ship.obstacle(), tug2.obstacle()]
+    assert three.obstacles[-1].centre == (50.0, 50.0)
+    with pytest.raises(ValueError, match="traffic ships must be obstacles"):
         type(s)(name="x", vessels=s.vessels, target=s.target, traffic=(ship,))
 
 
@@ -542,3 +550,15 @@ def test_a_ship_nearly_head_on_is_passed_port_to_port_only_with_colregs():
     out, _ = filter_velocities(pos, vel, vel, 1.0, params, obstacles=ship)
     assert np.hypot(*out[0]) == pytest.approx(1.0, abs=1e-6)
     assert math.degrees(math.atan2(out[0, 1], out[0, 0])) > 15.0
+
+
+def test_a_live_view_with_a_lost_vessel_keeps_the_ships_where_they_were(tmp_path):
+    """``musv live`` adds lost vessels as obstacles after the scenario's: the ships stay where they are."""
+    pytest.importorskip("pymavlink")
+    from musv.bridges.mavlink.live import FleetView, view_scenario
+
+    s = load_scenario(write(tmp_path, CROSSING))
+    lost = Obstacle(centre=(5.0, 5.0), radius=3.0)
+    view = view_scenario(s, FleetView(members=(0, 1, 2, 3), lost=(4,)), (lost,))
+    assert view.obstacles[-1] == lost
+    assert [view.obstacles[k] for k in view.traffic_obstacles()] == [ship.obstacle() for ship in s.traffic]

@@ -157,9 +157,14 @@ class Ship:
 
 
 def with_traffic(scenario: Scenario, ships: tuple[Ship, ...]) -> Scenario:
-    """``scenario`` with ``ships`` added to its traffic, each sailed as a last moving obstacle."""
-    return dataclasses.replace(scenario, obstacles=scenario.obstacles + tuple(s.obstacle() for s in ships),
-                               traffic=scenario.traffic + tuple(ships))
+    """``scenario`` with ``ships`` added to its traffic, each sailed as a moving circle after its ships'."""
+    circles = tuple(s.obstacle() for s in ships)
+    if not scenario.traffic:
+        return dataclasses.replace(scenario, obstacles=scenario.obstacles + circles, traffic=tuple(ships),
+                                   traffic_at=len(scenario.obstacles))
+    end = scenario.traffic_at + len(scenario.traffic)
+    obstacles = scenario.obstacles[:end] + circles + scenario.obstacles[end:]
+    return dataclasses.replace(scenario, obstacles=obstacles, traffic=scenario.traffic + tuple(ships))
 
 
 def traffic_records(scenario: Scenario) -> tuple[dict[str, Any], ...]:

@@ -301,6 +301,7 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
                     for i, v in enumerate(vessel_tables))
     obstacles = tuple(_obstacle(o) for o in root.tables("obstacles"))
     traffic = tuple(_ship(t, k) for k, t in enumerate(root.tables("traffic")))
+    traffic_at = len(obstacles)
     obstacles += tuple(ship.obstacle() for ship in traffic)  # each ship sails as a moving circle
     formation = _formation(root.sub("formation"), len(vessels))
     guidance = _guidance(root.sub("guidance"), sim.dt * sim.guidance_every)
@@ -316,7 +317,7 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
         name=name, vessels=vessels, target=target, obstacles=obstacles, formation=formation,
         guidance=guidance, simulation=sim, environment=environment, legs=legs,
         description=description, source=source, reference=reference, live=live, path=path,
-        traffic=traffic,
+        traffic=traffic, traffic_at=traffic_at,
     )
     check_scenario(scenario)
     return scenario

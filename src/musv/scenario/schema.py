@@ -366,14 +366,16 @@ class Scenario:
     live: LiveSpec = LiveSpec()
     path: PathSpec | None = None
     traffic: tuple[Ship, ...] = ()
+    traffic_at: int = 0
 
     def __post_init__(self) -> None:
-        """Check that the traffic's ships are the last obstacles."""
-        # A ship is sailed as the last obstacles' moving circles (musv.traffic);
-        # the avoidance, the plots and the metrics read them there.
-        tail = self.obstacles[len(self.obstacles) - len(self.traffic):] if self.traffic else ()
-        if tuple(tail) != tuple(ship.obstacle() for ship in self.traffic):
-            raise ValueError("a scenario's traffic ships must be its last obstacles, as "
+        """Check that the traffic's ships have their circles among the obstacles."""
+        # A ship is sailed as a moving circle (musv.traffic), obstacles[traffic_at + k]
+        # for ship k: the avoidance, the plots and the metrics read it there. Obstacles
+        # may follow them (a live session's lost vessels) or be changed (a sweep's margin).
+        if self.traffic and not 0 <= self.traffic_at <= len(self.obstacles) - len(self.traffic):
+            raise ValueError(f"a scenario's {len(self.traffic)} traffic ships must be obstacles "
+                             f"{self.traffic_at} on of its {len(self.obstacles)}, as "
                              "musv.traffic.with_traffic puts them")
 
     @property
@@ -382,9 +384,8 @@ class Scenario:
         return len(self.vessels)
 
     def traffic_obstacles(self) -> tuple[int, ...]:
-        """Where each ship of :attr:`traffic` is in :attr:`obstacles` (the last ones)."""
-        first = len(self.obstacles) - len(self.traffic)
-        return tuple(range(first, len(self.obstacles)))
+        """Where each ship of :attr:`traffic` is in :attr:`obstacles` (from :attr:`traffic_at` on)."""
+        return tuple(range(self.traffic_at, self.traffic_at + len(self.traffic)))
 
     def initial_positions(self) -> FloatArray:
         """(N, 2) [m] start positions."""
