@@ -46,19 +46,18 @@ def assess_encounters(log: SimLog, criteria: EncounterCriteria | None = None) ->
     The risk of collision begins (rule 7) at the first logged sample at which
     the ship's DCPA to the vessel, from both velocities over ground then, is
     inside the ship's safe domain with a TCPA neither past nor beyond
-    ``criteria.risk_horizon``. The class is taken
-    there, from the vessel's heading and the ship's course. The action is the
-    vessel's (:func:`vessel_action`) until its closest approach: a turn to
-    ``starboard`` or ``port``, ``slowed`` (or stopped, or backed), or ``held
-    course``. A pair never at risk has the
-    class ``no-risk``, and no action. The closest approach (to the ship's
-    centre) is taken at the samples and on the straight segments between.
+    ``criteria.risk_horizon``. The class is taken there, from the vessel's
+    heading and the ship's course. The action is the vessel's
+    (:func:`musv.traffic.vessel_action`) until its closest approach: a turn
+    to ``starboard`` or ``port``, ``slowed`` (or stopped, or backed), or
+    ``held course``. A pair never at risk has the class ``no-risk``, and no
+    action. The closest approach (to the ship's centre) is taken at the
+    samples and on the straight segments between.
 
     Breaches: the safe domain entered (by more than :data:`EDGE`), or the
-    hull's circle (``contact``); a
-    turn to port by a vessel giving way head-on (rule 14) or crossing (rule
-    15, which has it pass astern of the ship), or standing on in a crossing
-    with the ship to port (rule 17(c)).
+    hull's circle (``contact``); a turn to port by a vessel giving way
+    head-on (rule 14) or crossing (rule 15, which has it pass astern of the
+    ship), or standing on in a crossing with the ship to port (rule 17(c)).
     """
     criteria = criteria or EncounterCriteria()
     out: list[dict[str, Any]] = []
