@@ -111,7 +111,7 @@ class Metrics:
             velocity and took the safest one (``log.filter_status``); None
             when the filter was off.
         traffic_encounters: each (ship, vessel) pair of a run with ships in
-            traffic (:func:`musv.traffic.assess_encounters`): its COLREG
+            traffic (:func:`musv.encounters.assess_encounters`): its COLREG
             class when the risk of collision began, the vessel's action, the
             closest approach and the breaches; empty without traffic.
     """

@@ -108,6 +108,11 @@ class EncounterCriteria:
     risk_horizon: float = 120.0
 
 
+def hull_radius(length: float, beam: float) -> float:
+    """[m] the radius of the circle about a ship's centre that holds a hull ``length`` by ``beam`` [m]."""
+    return 0.5 * math.hypot(length, beam)
+
+
 @dataclass(frozen=True)
 class Ship:
     """One ship in traffic, as a ``[[traffic]]`` table gives it.
@@ -137,7 +142,7 @@ class Ship:
     @property
     def hull_radius(self) -> float:
         """[m] the radius of the circle about the ship's centre that holds its hull."""
-        return 0.5 * math.hypot(self.length, self.beam)
+        return hull_radius(self.length, self.beam)
 
     def obstacle(self) -> Obstacle:
         """The moving circle that musv sails for it: the hull's circle, the rest of the domain its margin."""

@@ -38,7 +38,7 @@ import socket
 from dataclasses import dataclass, field
 
 from musv.bridges.mavlink.geo import GeoOrigin
-from musv.traffic import Ship
+from musv.traffic import Ship, hull_radius
 
 #: One knot [m/s] (1852 m per hour).
 KNOT = 1852.0 / 3600.0
@@ -203,7 +203,7 @@ class AisPicture:
             else:
                 length, beam = self.default_length, self.default_beam
             length, beam = max(length, beam), min(length, beam)
-            domain = max(self.domain_lengths * length, self.min_domain_m, 0.5 * math.hypot(length, beam))
+            domain = max(self.domain_lengths * length, self.min_domain_m, hull_radius(length, beam))
             out.append(Ship(name=t.name or f"MMSI {mmsi}", length=length, beam=beam, domain=domain,
                             position=(x, y), course=t.course, speed=t.speed))
         return tuple(out)

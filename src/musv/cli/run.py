@@ -211,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"  obstacle clearance    {_value(m.min_obstacle_clearance_m, 2, 'm', 'no obstacles')}")
         say(f"  formation RMS error   {m.formation_rms_error_m:.2f} m "
             f"(in transit {_value(m.formation_transit_rms_m, 2, 'm', 'no transit')})")
-        for e in m.traffic_encounters:  # musv.traffic.assess_encounters
+        for e in m.traffic_encounters:  # musv.encounters.assess_encounters
             if e["onset_s"] is not None or e["breaches"]:
                 say(f"  traffic               {encounter_text(e)}")
 

@@ -48,7 +48,7 @@ from musv.scenario.schema import (
     VesselSpec,
 )
 from musv.tasks import TASK_TYPES
-from musv.traffic import Ship
+from musv.traffic import Ship, hull_radius
 
 TOP_LEVEL = ("scenario", "simulation", "mission", "formation", "guidance", "fleet", "vessel",
              "obstacles", "traffic", "environment", "reference", "live")
@@ -462,7 +462,7 @@ def _ship(r: _Reader, index: int) -> Ship:
     beam = r.number("beam_m", low=0.0, low_open=True)
     if beam > length:
         raise r.error("beam_m", f"expected at most length_m ({length:g} m), got {beam:g}")
-    hull = 0.5 * math.hypot(length, beam)
+    hull = hull_radius(length, beam)
     domain = r.number("safe_domain_m", 2.0 * length, low=hull)
     if r.has("track"):
         for key in ("position_m", "course_deg", "speed_mps"):
