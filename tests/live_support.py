@@ -79,7 +79,8 @@ def old_velocity_yaw_message(cmd, target_system: int, t: float):  # noqa: ANN001
 def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
                 link_up: Callable[[int, float], bool] = lambda i, t: True,
                 on_tick: Callable[[Bridge, float], None] | None = None,
-                message: Callable | None = None) -> LoopResult:
+                message: Callable | None = None,
+                ships: Callable[[float], dict] | None = None) -> LoopResult:
     """The bridge and one VesselSim per vessel, exchanging messages on one simulated clock.
 
     Args:
@@ -90,6 +91,7 @@ def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
         on_tick: called after each guidance step.
         message: ``message(command, target_system, t)`` builds what is sent (default:
             the bridge's own :func:`~musv.bridges.mavlink.live.command_message`).
+        ships: ``ships(t)`` the traffic picture handed to each tick (an AIS picture's).
     """
     rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
                            attitude_hz=4.0, vfr_hud_hz=0.0)
@@ -130,7 +132,7 @@ def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
             next_tick = t
         assert next_tick is not None or t < 10.0, f"the bridge never started: {bridge.missing()}"
         if next_tick is not None and t >= next_tick - 1e-9:
-            commands = bridge.tick(t)
+            commands = bridge.tick(t, ships(t) if ships is not None else None)
             sent.append(commands)
             for cmd in commands:
                 if link_up(cmd.vessel, t):

@@ -796,8 +796,10 @@ def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
     ok = _scenario_text(tmp_path, '[live]\nconnections = ["udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600"]\n'
                         'sysids = [3, 4]\nrate_hz = 4\ncommand = "attitude"\nposition = "global"\n'
                         'origin_lat_deg = 47.0\norigin_lon_deg = 8.0\nstale_after_s = 2.0\n'
-                        'lost_after_missed = 8\nground_station = "udpout:127.0.0.1:14550"\n')
+                        'lost_after_missed = 8\nground_station = "udpout:127.0.0.1:14550"\n'
+                        'ais_port = 10110\nais_slots = 4\nais_max_age_s = 30\n')
     live = load_scenario(ok).live
+    assert (live.ais_port, live.ais_slots, live.ais_max_age) == (10110, 4, 30.0)
     assert live.lost_after_missed == 8 and live.ground_station == "udpout:127.0.0.1:14550"
     assert live.connections == ("udpin:0.0.0.0:14550", "/dev/ttyUSB0,57600")
     assert live.sysids == (3, 4) and live.rate_hz == 4.0 and live.command == "attitude"
@@ -812,6 +814,9 @@ def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
         "rate_hz = 0": "live.rate_hz",
         "lost_after_missed = -1": "live.lost_after_missed: expected an integer >= 0",
         "ground_station = 14550": "live.ground_station",
+        "ais_port = 10110": "live.ais_port: AIS positions are geodetic",
+        "ais_port = 70000": "live.ais_port: expected an integer 0-65535",
+        "ais_slots = 0": "live.ais_slots: expected an integer 1-64",
     }
     for line, message in bad.items():
         with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
@@ -835,6 +840,10 @@ def test_live_table_is_read_and_validated(tmp_path: Path) -> None:
       "--lost-after-missed", "-1"], "lost-after-missed: expected an integer >= 0"),
     (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551",
       "--ground-station", "udpout:127.0.0.1:x"], "--ground-station: expected a port"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--ais-port", "10110"],
+     "ais-port: AIS positions are geodetic and need the frame's origin"),
+    (["--connect", "udpin:127.0.0.1:14550", "--connect", "udpin:127.0.0.1:14551", "--origin", "47,8",
+      "--ais-slots", "0"], "ais-slots: expected an integer 1-64"),
 ])
 def test_command_line_mistakes_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture, args: list,
                                             message: str) -> None:

@@ -228,6 +228,36 @@ class Guidance:
         m = Memory.initial(self._batches[0], fleet.headings[None])
         return GuidanceMemory(instance=m.instance[0], onset=m.onset[0], heading=m.heading[0], free=m.free[0])
 
+    def move_circle(self, q: int, centre: tuple[float, float], velocity: tuple[float, float], *,
+                    radius: float, safe_distance: float, time: float) -> None:
+        """Obstacle ``q``, a circle, is at ``centre`` at ``time`` and moves on at ``velocity``.
+
+        For what is sensed as a session goes, a ship heard on AIS above all:
+        the stack keeps its levels and the memory its instances (no new
+        guidance, no fresh start), and every later :meth:`step`, on every
+        leg, plans with the circle where this report puts it, of this size,
+        for collision avoidance and the safety filter alike.
+
+        Args:
+            q: the obstacle's index in the collision avoidance's obstacles
+                (the scenario's ``[[obstacles]]`` and ships, in order).
+            centre: ``(x, y)`` [m] at ``time``.
+            velocity: ``(vx, vy)`` [m/s] from then on.
+            radius: [m] the circle (a ship's hull circle).
+            safe_distance: [m] its safe distance: radius plus influence radius
+                (a ship's safe domain).
+            time: [s] on the clock of :attr:`FleetState.time`.
+
+        Raises:
+            ValueError: if obstacle ``q`` is not a circle of constant velocity
+                (a fixed one included) of this guidance, or the sizes are not
+                ``0 < radius <= safe_distance``.
+        """
+        if not 0.0 < radius <= safe_distance:
+            raise ValueError(f"expected 0 < radius <= safe_distance, got {radius} and {safe_distance}")
+        for planner in self._planners:
+            planner.place_circle(q, centre, velocity, radius, safe_distance, time)
+
     def _shape_problem(self, fleet: FleetState, memory: GuidanceMemory) -> str:
         """What :meth:`step` says when ``fleet`` or ``memory`` is not of this guidance's shapes."""
         (n, _), slots, _ = self._shapes

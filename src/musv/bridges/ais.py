@@ -185,7 +185,11 @@ class AisPicture:
         axis, else the course's), with a constant velocity from ``now`` on
         (the ship's ``position`` is its centre at ``now``). Sorted by MMSI.
         """
-        out = []
+        return tuple(self.by_mmsi(now).values())
+
+    def by_mmsi(self, now: float) -> dict[int, Ship]:
+        """:meth:`ships`, each under its MMSI (what :class:`musv.bridges.ship_slots.ShipSlots` takes)."""
+        out = {}
         for mmsi in sorted(self.targets):
             t = self.targets[mmsi]
             if not math.isfinite(t.time) or now - t.time > self.max_age_s:
@@ -204,9 +208,9 @@ class AisPicture:
                 length, beam = self.default_length, self.default_beam
             length, beam = max(length, beam), min(length, beam)
             domain = max(self.domain_lengths * length, self.min_domain_m, hull_radius(length, beam))
-            out.append(Ship(name=t.name or f"MMSI {mmsi}", length=length, beam=beam, domain=domain,
-                            position=(x, y), course=t.course, speed=t.speed))
-        return tuple(out)
+            out[mmsi] = Ship(name=t.name or f"MMSI {mmsi}", length=length, beam=beam, domain=domain,
+                             position=(x, y), course=t.course, speed=t.speed)
+        return out
 
 
 class AisUdp:

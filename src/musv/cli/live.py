@@ -79,6 +79,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="forward every vessel's telemetry to this MAVLink address (e.g. "
                           "udpout:127.0.0.1:14550 for QGroundControl or MAVProxy) and send the "
                           "bridge's status there as STATUSTEXT (default: [live] ground_station)")
+    traffic = parser.add_argument_group("traffic (AIS)")
+    traffic.add_argument("--ais-port", type=int, metavar="PORT",
+                         help="read NMEA !AIVDM sentences on this UDP port (10110 is usual) and avoid "
+                              "the ships heard, in the frame of --origin (default: [live] ais_port)")
+    traffic.add_argument("--ais-slots", type=int, metavar="N",
+                         help="how many ships are avoided at once, the nearest (default: [live] "
+                              "ais_slots, 8)")
     run_group = parser.add_argument_group("session")
     run_group.add_argument("--speedup", type=float, default=1.0, metavar="K",
                            help="session seconds per wall-clock second, for a dry run against "
@@ -161,6 +168,7 @@ def settings(args: argparse.Namespace, scenario: Any) -> Any:
         fresh_samples=pick(args.fresh_samples, spec.fresh_samples),
         lost_after_missed=pick(args.lost_after_missed, spec.lost_after_missed),
         ground_station=pick(args.ground_station, spec.ground_station),
+        ais_port=pick(args.ais_port, spec.ais_port), ais_slots=pick(args.ais_slots, spec.ais_slots),
         command=pick(args.command, spec.command), position=pick(args.position, spec.position),
         thrust_map=pick(args.thrust_map, spec.thrust_map),
         cruise_speed=pick(args.cruise_speed, spec.cruise_speed), wait=pick(args.wait, spec.wait))

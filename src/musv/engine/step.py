@@ -155,10 +155,10 @@ class FleetPlanner:
                       poly, index)
         memory_in, memory_out = ws.memories
         self._workspace = ws
-        self._state = StepState(world, batch.stack, ws.grid, ws.no_diagnostics, memory_in, memory_out,
-                                ws.output, pack_motion(list(batch.obstacles)), batch.moving_obstacles,
-                                scratch(batch.stack.max_levels, batch.stack.max_neighbours,
-                                        batch.stack.safety.n_lines, batch.stack.safety.max_neighbours))
+        self._world, self._motion = world, pack_motion(list(batch.obstacles))
+        #: Circles placed by :meth:`place_circle`: index -> (start x, y, vx, vy, radius, safe distance).
+        self._placed: dict[int, tuple[float, ...]] = {}
+        self._state = self._step_state(batch.moving_obstacles)
         out = ws.output
         # The (N, ...) views of the buffers, copied out after each call.
         self._outputs = (out.velocity[0], memory_out.heading[0], out.speed[0], out.unbounded[0],
@@ -213,13 +213,70 @@ class FleetPlanner:
         if not np.isfinite(positions).all():  # this path's cost is not the hot path's
             warn_not_finite(positions)
         batch, grid = self.batch, self._workspace.grid  # rebuilt by every step
-        w = world(batch, positions[None], headings[None], speeds[None], batch.obstacles_at(time))
+        w = world(batch, positions[None], headings[None], speeds[None], self._obstacles_at(time))
         memory = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset, free)))
         diag = self._workspace.diagnostics(batch)
         velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset, new_free, status = \
             plan_fleet(w, batch.stack, grid, memory, diag)
         return ((velocity[0], new_heading[0], speed[0], unbounded[0], left_out[0], new_instance[0],
                  new_onset[0], new_free[0], status[0]), Diagnostics(*(a[0] for a in diag)))
+
+    def _step_state(self, moving: bool) -> StepState:
+        ws, batch = self._workspace, self.batch
+        memory_in, memory_out = ws.memories
+        return StepState(self._world, batch.stack, ws.grid, ws.no_diagnostics, memory_in, memory_out,
+                         ws.output, self._motion, moving,
+                         scratch(batch.stack.max_levels, batch.stack.max_neighbours,
+                                 batch.stack.safety.n_lines, batch.stack.safety.max_neighbours))
+
+    def place_circle(self, q: int, centre: tuple[float, float], velocity: tuple[float, float],
+                     radius: float, safe_distance: float, time: float) -> None:
+        """Put circle ``q`` at ``centre`` at ``time``, moving on at ``velocity``, with a new size.
+
+        For obstacles sensed as the session goes (a ship heard on AIS): the
+        stack keeps its levels and the memory its instances, and from the next
+        call on the circle is where its last report puts it. Its timed track,
+        if it had one, is replaced by the constant velocity.
+
+        Args:
+            q: the obstacle's index (a circle's) in the batch.
+            centre: ``(x, y)`` [m] at ``time``.
+            velocity: ``(vx, vy)`` [m/s].
+            radius: [m] the circle's radius.
+            safe_distance: [m] its safe distance (radius and influence radius).
+            time: [s] the instant of ``centre``, on the plans' clock.
+
+        Raises:
+            ValueError: if obstacle ``q`` is not a circle of the batch.
+        """
+        shapes = self._world.shapes
+        if not 0 <= q < shapes.shape[0] or shapes[q] != CIRCLE:
+            raise ValueError(f"obstacle {q} is not a circle of this guidance's {shapes.shape[0]} obstacles")
+        motion = self._motion
+        if motion.starts[q + 1] != motion.starts[q]:
+            raise ValueError(f"obstacle {q} sails a timed track; only a constant-velocity circle is placed")
+        vx, vy = float(velocity[0]), float(velocity[1])
+        row = (float(centre[0]) - vx * time, float(centre[1]) - vy * time, vx, vy, float(radius),
+               float(safe_distance))
+        # Written into the arrays the compiled state holds (the same memory), so no new state.
+        motion.start[0, q] = row[0:2]
+        motion.velocity[0, q] = row[2:4]
+        self._world.circles[0, q, 2:4] = row[4:6]
+        if not self._placed and not self.batch.moving_obstacles:
+            self._state = self._step_state(True)  # from now on the circles move each step
+        self._placed[q] = row
+
+    def _obstacles_at(self, time: float) -> tuple[np.ndarray, ...]:
+        """The batch's obstacles at ``time``, with the circles :meth:`place_circle` placed."""
+        packed = self.batch.obstacles_at(time)
+        if not self._placed:
+            return packed
+        shapes, circles, velocities, poly, index = packed
+        circles, velocities = circles.copy(), velocities.copy()
+        for q, (x0, y0, vx, vy, radius, safe) in self._placed.items():
+            circles[0, q] = (x0 + vx * time, y0 + vy * time, radius, safe)
+            velocities[0, q] = (vx, vy)
+        return shapes, circles, velocities, poly, index
 
     def _compile(self) -> Any:
         """The compiled entry of :func:`plan_step` for this state and arrays of any strides."""
@@ -230,9 +287,11 @@ class FleetPlanner:
         return plan_step.get_overload(signature)
 
     def __getstate__(self) -> dict:
-        """What a copy or a pickle keeps: the batch (the state is built again)."""
-        return {"batch": self.batch}
+        """What a copy or a pickle keeps: the batch and the placed circles (the state is built again)."""
+        return {"batch": self.batch, "placed": dict(self._placed)}
 
     def __setstate__(self, state: dict) -> None:
-        """Build the state again from the batch."""
+        """Build the state again from the batch, the placed circles placed again."""
         self.__init__(state["batch"])  # type: ignore[misc]
+        for q, (x0, y0, vx, vy, radius, safe) in state.get("placed", {}).items():
+            self.place_circle(q, (x0, y0), (vx, vy), radius, safe, 0.0)

@@ -134,10 +134,12 @@ class _Reader:
             raise self.error(key, f"expected {expected}, got {value!r}{_suggest(value, choices)}")
         return value
 
-    def integer(self, key: str, default: Any = ..., *, low: int = 1) -> int:
-        value = self.raw(key, default, expected=f"an integer >= {low}")
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise self.error(key, f"expected an integer >= {low}, got {value!r}")
+    def integer(self, key: str, default: Any = ..., *, low: int = 1, high: int | None = None) -> int:
+        expected = f"an integer >= {low}" if high is None else f"an integer {low}-{high}"
+        value = self.raw(key, default, expected=expected)
+        if (isinstance(value, bool) or not isinstance(value, int) or value < low
+                or (high is not None and value > high)):
+            raise self.error(key, f"expected {expected}, got {value!r}")
         return value
 
     def gains(self, key: str, default: Any = ...) -> tuple[float, float, float]:
@@ -712,7 +714,14 @@ def _live(r: _Reader, n_vessels: int) -> LiveSpec:
         cruise_speed=cruise,
         wait=r.number("wait_s", 30.0, low=0.0, low_open=True),
         ground_station=station,
+        ais_port=r.integer("ais_port", low=0, high=65535) if r.has("ais_port") else None,
+        ais_slots=r.integer("ais_slots", 8, low=1, high=64),
+        ais_max_age=r.number("ais_max_age_s", 60.0, low=0.0, low_open=True),
     )
+    r.used.add("ais_port")
+    if spec.ais_port is not None and origin is None:
+        raise r.error("ais_port", "AIS positions are geodetic: set origin_lat_deg and origin_lon_deg, "
+                      "the scenario frame's origin")
     r.finish()
     return spec
 

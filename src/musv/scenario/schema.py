@@ -329,6 +329,11 @@ class LiveSpec:
         ground_station: a MAVLink address (``udpout:127.0.0.1:14550``) to which
             every vessel's telemetry is forwarded and the bridge's status sent
             as STATUSTEXT (:mod:`musv.bridges.mavlink.ground_station`); ``None``: none.
+        ais_port: the UDP port on which NMEA ``!AIVDM`` sentences (an AIS
+            receiver's) are read, each ship heard avoided as a moving circle
+            (:mod:`musv.bridges.ais`); ``None``: no AIS. Needs ``origin``.
+        ais_slots: how many ships the guidance avoids at once (the nearest).
+        ais_max_age: [s] a ship not heard from for longer leaves the picture.
     """
 
     connections: tuple[str, ...] = ()
@@ -345,6 +350,9 @@ class LiveSpec:
     cruise_speed: float | None = None
     wait: float = 30.0
     ground_station: str | None = None
+    ais_port: int | None = None
+    ais_slots: int = 8
+    ais_max_age: float = 60.0
 
 
 @dataclass(frozen=True)

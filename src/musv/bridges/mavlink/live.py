@@ -38,7 +38,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -46,6 +46,7 @@ import numpy as np
 
 from musv.bridges.mavlink import rover
 from musv.bridges.mavlink.geo import GeoOrigin
+from musv.bridges.ship_slots import ShipSlots
 from musv.dynamics import voltage_for_speed
 from musv.exceptions import MusvError
 from musv.fleet import FleetState
@@ -61,7 +62,7 @@ from musv.scenario.schema import (
     LiveSpec,
     Scenario,
 )
-from musv.traffic import traffic_records
+from musv.traffic import Ship, traffic_records
 
 #: A lost vessel's obstacle: influence radius as a share of its radius (IV.A's r_in = 0.2 r).
 LOST_INFLUENCE_SHARE = 0.2
@@ -116,6 +117,9 @@ def check_live(spec: LiveSpec) -> LiveSpec:
         ("cruise-speed", spec.cruise_speed is None or (
             math.isfinite(spec.cruise_speed) and spec.cruise_speed > 0.0), "a speed > 0 m/s"),
         ("wait", math.isfinite(spec.wait) and spec.wait > 0.0, "a time > 0 s"),
+        ("ais-port", spec.ais_port is None or 0 <= spec.ais_port <= 65535, "a UDP port 0-65535"),
+        ("ais-slots", 1 <= spec.ais_slots <= 64, "an integer 1-64"),
+        ("ais-max-age", math.isfinite(spec.ais_max_age) and spec.ais_max_age > 0.0, "a time > 0 s"),
     ]
     for name, ok, expected in checks:
         if not ok:
@@ -128,6 +132,9 @@ def check_live(spec: LiveSpec) -> LiveSpec:
     if spec.position == "global" and spec.origin is None:
         raise LiveError("live: position: 'global' needs the frame's origin (--origin LAT,LON[,ALT] "
                         "or [live] origin_lat_deg, origin_lon_deg)")
+    if spec.ais_port is not None and spec.origin is None:
+        raise LiveError("live: ais-port: AIS positions are geodetic and need the frame's origin "
+                        "(--origin LAT,LON[,ALT] or [live] origin_lat_deg, origin_lon_deg)")
     return spec
 
 
@@ -586,10 +593,13 @@ def view_scenario(base: Scenario, view: FleetView, lost_obstacles: tuple[Obstacl
                    formation=custom(base.slot_offsets()), legs=legs)
 
 
-def level_key(label: str, view: FleetView, n_base_obstacles: int) -> tuple:
+def level_key(label: str, view: FleetView, n_base_obstacles: int,
+              n_scenario_obstacles: int | None = None) -> tuple:
     """An identity for a level of a view's guidance (its label), stable across views.
 
     Avoidance levels are ``("obstacle", k)`` for the scenario's obstacles,
+    ``("ais", s)`` for ship slot ``s`` (the base's obstacles from
+    ``n_scenario_obstacles`` on, when given: :mod:`musv.bridges.ship_slots`),
     ``("lost", j)`` for lost vessel ``j``'s obstacle and ``("usv", j)`` for
     vessel ``j`` (0-based indices of the full fleet); other levels are
     ``(label,)``. Labels are the log's level names (``avoid_obstacle_2``,
@@ -600,6 +610,8 @@ def level_key(label: str, view: FleetView, n_base_obstacles: int) -> tuple:
             k = int(label[len(prefix):]) - 1
             if kind == "usv":
                 return ("usv", view.members[k])
+            if n_scenario_obstacles is not None and n_scenario_obstacles <= k < n_base_obstacles:
+                return ("ais", k - n_scenario_obstacles)
             if k < n_base_obstacles:
                 return ("obstacle", k)
             return ("lost", view.lost[k - n_base_obstacles])
@@ -610,10 +622,13 @@ def full_label(key: tuple) -> str:
     """The level of the full fleet's log a level key is written to.
 
     A lost vessel's obstacle goes to that vessel's own avoidance column:
-    ``avoid_usv_j`` then means "keeping clear of USV j", alive or lost.
+    ``avoid_usv_j`` then means "keeping clear of USV j", alive or lost. Ship
+    slot ``s`` is ``avoid_ais_{s + 1}``.
     """
     if key[0] == "obstacle":
         return f"avoid_obstacle_{key[1] + 1}"
+    if key[0] == "ais":
+        return f"avoid_ais_{key[1] + 1}"
     if key[0] in ("lost", "usv"):
         return f"avoid_usv_{key[1] + 1}"
     return key[0]
@@ -724,6 +739,8 @@ class Bridge:
         self.ignored: collections.Counter = collections.Counter()
         self.started_at: float | None = None
         self._plan: _Plan | None = None
+        self._slots: ShipSlots | None = None  # the ships heard on AIS (start(), with ais_port)
+        self._guided = scenario
         self._memory: GuidanceMemory | None = None
         self._heading = np.zeros(n)
         self._arrived = np.zeros(n, dtype=bool)
@@ -913,8 +930,19 @@ class Bridge:
         self._reboots = [t.reboots for t in self.telemetry]
         self._fleet_time = 0.0
         self._last_now = now
-        self._full = Guidance.from_scenario(scenario)
-        self._labels = self._full.labels
+        self._slots = None
+        self._guided = scenario  # what the guidance is built on: with the ship slots, if any
+        if self.config.ais_port is not None:
+            if "collision_avoidance" not in scenario.guidance.stack:
+                raise LiveError("live: ais-port: the guidance's stack has no collision_avoidance, so "
+                                "no ship heard on AIS would be avoided")
+            self._slots = ShipSlots(scenario, self.config.ais_slots, self.period)
+            self._guided = self._slots.guided(scenario)
+        self._full = Guidance.from_scenario(self._guided)
+        everyone = FleetView(members=tuple(range(scenario.n_vessels)))
+        self._labels = tuple(full_label(level_key(label, everyone, len(self._guided.obstacles),
+                                                  len(scenario.obstacles)))
+                             for label in self._full.labels)
         self._goals_full = scenario.goals()
         self._heading = np.array([t.heading for t in self.telemetry], dtype=float)
         self._thrust = [thrust_function(self.config, scenario, i) for i in range(scenario.n_vessels)]
@@ -951,10 +979,10 @@ class Bridge:
         return params.vessel_safe_distance_m
 
     def _make_plan(self, view: FleetView, obstacles: tuple[Obstacle, ...]) -> _Plan:
-        scenario = view_scenario(self.scenario, view, obstacles)
-        guidance = self._full if scenario is self.scenario else Guidance.from_scenario(scenario)
-        n_obs = len(self.scenario.obstacles)
-        columns = np.array([self._labels.index(full_label(level_key(label, view, n_obs)))
+        scenario = view_scenario(self._guided, view, obstacles)
+        guidance = self._full if scenario is self._guided else Guidance.from_scenario(scenario)
+        n_obs, n_scenario = len(self._guided.obstacles), len(self.scenario.obstacles)
+        columns = np.array([self._labels.index(full_label(level_key(label, view, n_obs, n_scenario)))
                             for label in guidance.labels], dtype=int)
         return _Plan(view=view, scenario=scenario, guidance=guidance, columns=columns,
                      goals=scenario.goals())
@@ -978,13 +1006,20 @@ class Bridge:
             return False
         return bool(self._arrived[list(self._plan.view.members)].all())
 
-    def tick(self, now: float) -> list[Command]:
+    def tick(self, now: float, ships: Mapping[Hashable, Ship] | None = None) -> list[Command]:
         """One guidance step at session time ``now`` [s]: a command for every vessel.
 
         Lost vessels are stopped; the others get the guidance's plan as
         heading and speed (the speed along the current heading under
         ``speed_reference = "projected"``, as the offline loop's autopilot
         takes it), clamped to their limits.
+
+        Args:
+            now: session time [s].
+            ships: the traffic picture at ``now`` by a key of each ship (its
+                MMSI: :meth:`musv.bridges.ais.AisPicture.by_mmsi`), read when
+                ``config.ais_port`` is set; the nearest ``config.ais_slots``
+                are avoided (:mod:`musv.bridges.ship_slots`).
         """
         if self.started_at is None:
             raise RuntimeError("tick() before start()")
@@ -1031,8 +1066,14 @@ class Bridge:
         active = np.zeros((n, n_levels), dtype=bool)
         leg = self._memory.leg if self._memory is not None else 0
         commands: dict[int, Command] = {}
+        if self._slots is not None:
+            for line in self._slots.update(ships or {}, positions[list(members)],
+                                           [self.telemetry[i].name for i in members], t):
+                self._event(now, line)
         if members:
             assert plan is not None  # built above for these members
+            if self._slots is not None:
+                self._slots.place(plan.guidance, t)
             rows = list(members)
             fleet = FleetState(positions[rows], headings[rows], speeds[rows], time=t)
             if self._memory is None:
@@ -1176,6 +1217,7 @@ class Bridge:
             "ignored": dict(self.ignored),
             "commands_sent": self.commands_sent,
             "loss_detection": {k: v for k, v in self.loss_detection().items() if k != "text"},
+            **({"ais": self._slots.record()} if self._slots is not None else {}),
             **(meta or {}),
         }
         fixed = dict(

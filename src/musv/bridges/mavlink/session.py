@@ -172,10 +172,25 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
             for link in links:
                 link.connection.close()
             raise LiveCliError(f"live: --ground-station: {exc}") from None
+    ais = None
+    if config.ais_port is not None:
+        from musv.bridges.ais import AisPicture, AisUdp
+        from musv.bridges.mavlink.live import origin_of
+
+        origin = origin_of(config)
+        assert origin is not None  # check_live: an AIS port needs the origin
+        try:
+            ais = AisUdp(AisPicture(origin, max_age_s=config.ais_max_age), port=config.ais_port)
+        except OSError as exc:
+            for link in links:
+                link.connection.close()
+            if station is not None:
+                station.close()
+            raise LiveCliError(f"live: --ais-port {config.ais_port}: cannot listen for AIS: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     session = _Session(bridge, links, speedup=speedup, wait=config.wait, max_time=max_time, out=out,
                        arm=arm, guided=guided, save_every=save_every,
-                       events=(out / "events.log").open("w", buffering=1), station=station)
+                       events=(out / "events.log").open("w", buffering=1), station=station, ais=ais)
     stop = {"requested": False}
 
     def request_stop(signum: int, frame: object) -> None:
@@ -199,6 +214,8 @@ def run_session(scenario: Any, config: Any, *, speedup: float, max_time: float, 
                 link.connection.close()
         if station is not None:
             station.close()
+        if ais is not None:
+            ais.close()
     return SessionOutcome(log=log, interrupted=stop["requested"], arrived=bridge.done,
                           packets_sent=session.sent, messages_ignored=sum(bridge.ignored.values()))
 
@@ -208,7 +225,7 @@ class _Session:
 
     def __init__(self, bridge: Any, links: list[_Link], *, speedup: float, wait: float,
                  max_time: float, out: Path, arm: bool, guided: bool, save_every: float,
-                 events: Any, station: Any = None) -> None:
+                 events: Any, station: Any = None, ais: Any = None) -> None:
         self.bridge = bridge
         self.links = links
         self.speedup = speedup
@@ -228,6 +245,9 @@ class _Session:
         self._saver: threading.Thread | None = None
         #: The ground station (a GroundStation, or None): every vessel's messages, and the status.
         self.station = station
+        #: The AIS receiver (an AisUdp, or None): the ships each tick hands the bridge.
+        self.ais = ais
+        self.ais_sentences = 0
         self._schedule: Any = None
         if station is not None:
             from musv.bridges.mavlink.ground_station import StatusSchedule
@@ -253,6 +273,8 @@ class _Session:
     # ------------------------------------------------------------ I/O
 
     def _read(self, now: float) -> None:
+        if self.ais is not None:
+            self.ais_sentences += self.ais.poll(now)
         for link in self.links:
             if link.datagrams:
                 self._read_datagrams(link, now)
@@ -380,7 +402,7 @@ class _Session:
         return out
 
     def _select(self, timeout: float) -> None:
-        fds = []
+        fds = [self.ais.sock.fileno()] if self.ais is not None else []
         for link in self.links:
             fd = getattr(link.connection, "fd", None)
             if isinstance(fd, int) and fd >= 0:
@@ -440,7 +462,8 @@ class _Session:
                 self._heartbeat()
                 next_beat = now + HEARTBEAT_PERIOD_S
             if now >= next_tick:
-                self._send_commands(bridge.tick(now), now)
+                ships = self.ais.picture.by_mmsi(now) if self.ais is not None else None
+                self._send_commands(bridge.tick(now, ships), now)
                 # Keep the rate in session time; after a stall, do not burst.
                 next_tick = max(next_tick + period, now + 0.5 * period)
                 if bridge.done:
@@ -604,6 +627,9 @@ class _Session:
             meta["ground_station"] = {"address": self.station.address, "forwarded": st.forwarded,
                                       "texts": st.texts, "received": st.received,
                                       "send_errors": st.send_errors}
+        if self.ais is not None:
+            meta["ais_receiver"] = {"address": list(self.ais.address), "sentences": self.ais_sentences,
+                                    "ignored": self.ais.picture.ignored}
         return meta
 
     def finish(self, *, interrupted: bool) -> Any:
