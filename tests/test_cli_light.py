@@ -40,6 +40,9 @@ def test_the_parser_repeats_the_library_choices():
     from musv.studies.paper import GROUPS
 
     assert tuple(run.METHODS) == tuple(METHODS)
+    from musv.scenario.schema import SAFETY_FILTERS
+
+    assert tuple(run.SAFETY_FILTERS) == tuple(SAFETY_FILTERS)
     assert tuple(reproduce.GROUPS) == tuple(GROUPS)
 
 

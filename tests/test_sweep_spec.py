@@ -142,6 +142,10 @@ BAD = [
      "[sweep]\nbase = 'toy.toml'\nsamples = 3\n[grid]\nr_c_m = [20.0]\n"),
     ("sweep.max_time_s", "expected at least one step", _replace("seed = 7", "seed = 7\nmax_time_s = 0.5")),
     ("gird", "unknown table (did you mean 'grid'?)", TOY_SWEEP + "\n[gird]\n"),
+    ("grid.safety_filter[1]", "expected one of 'off', 'musv', 'pyrvo', 'cbf-qp', got 'orca'",
+     _replace("[grid]", "[grid]\nsafety_filter = ['off', 'orca']")),
+    ("perturb.safety_filter", "cannot be drawn at random",
+     _replace("[perturb]", "[perturb]\nsafety_filter = 'musv'")),
 ]
 
 
@@ -367,3 +371,15 @@ def test_current_speed_sets_a_uniform_current_across_the_course():
     assert s.environment.current == (0.0, 0.3)
     s2 = SETTERS["current_speed_mps"](s, 0.1)  # keeps the direction it has
     assert s2.environment.current == pytest.approx((0.0, 0.1))
+
+
+def test_the_safety_filter_is_gridded_by_name(tmp_path):
+    """grid.safety_filter: each run's [guidance.safety_filter] off, or on with that method."""
+    text = _replace("[grid]", "[grid]\nsafety_filter = ['off', 'musv', 'cbf-qp']")
+    spec = load_sweep(write_toy(tmp_path, text))
+    kinds = {}
+    for settings in plan_runs(spec):
+        f = scenario_for(spec, settings).guidance.safety_filter
+        kinds[dict(settings.values)["safety_filter"]] = (f.enabled, f.kind)
+    assert kinds == {"off": (False, "musv"), "musv": (True, "musv"), "cbf-qp": (True, "cbf-qp")}
+

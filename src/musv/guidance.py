@@ -340,12 +340,15 @@ class Guidance:
 def filter_parameters(spec: GuidanceSpec, plan_step: float) -> FilterParameters | None:
     """``spec.safety_filter`` as :class:`musv.safety.FilterParameters` for plans held ``plan_step`` [s].
 
-    None when the filter is off. The engine takes each pair's neighbour range
-    itself (``separation + tau (v_max_i + v_max_j)``): ``neighbour_range`` is
-    not used.
+    None when the filter is off, or is one of the comparison methods
+    (``method = "pyrvo"`` or ``"cbf-qp"``), which the engine does not run:
+    :func:`musv.simulate.simulate` runs them after the guidance
+    (:mod:`musv.safety.baselines`). The engine takes each pair's neighbour
+    range itself (``separation + tau (v_max_i + v_max_j)``):
+    ``neighbour_range`` is not used.
     """
     f = spec.safety_filter
-    if not f.enabled:
+    if not f.enabled or f.kind != "musv":
         return None
     return FilterParameters(separation=f.separation, dt=plan_step, tau=f.horizon,
                             tau_obstacle=f.obstacle_horizon, tau_ship=f.ship_horizon, colregs=f.colregs,

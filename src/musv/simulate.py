@@ -82,8 +82,18 @@ def simulate(scenario: Scenario, *, progress: ProgressFn | None = None) -> SimLo
     :data:`LEVELS_LOGGED_UP_TO` vessels x levels; a larger fleet's log has no
     level columns and empty ``labels`` (with a ``MusvWarning``): those arrays
     grow with the square of the fleet, 34 MB a step for 1000 vessels.
+
+    With ``[guidance.safety_filter] method = "pyrvo"`` or ``"cbf-qp"`` (and
+    the filter enabled) the run is :func:`musv.sim.baseline.simulate_baseline`'s:
+    the kinematic model, the comparison filter after the guidance.
     """
     sim = scenario.simulation
+    f = scenario.guidance.safety_filter
+    if f.enabled and f.kind != "musv":
+        # A comparison filter (pyrvo, CBF-QP) runs in Python, outside the compiled loop.
+        from musv.sim.baseline import simulate_baseline
+
+        return simulate_baseline(scenario, progress=progress)
     guidance = Guidance.from_scenario(scenario)
     levels = scenario.n_vessels * len(guidance.labels) <= LEVELS_LOGGED_UP_TO
     if not levels:

@@ -16,6 +16,8 @@ from typing import Any
 #: The guidance methods ``--method`` takes: :data:`musv.scenario.METHODS`, repeated here
 #: so that building the parser imports no NumPy (a test keeps the two equal).
 METHODS = ("ansb", "nsb")
+#: The safety filters ``--safety-filter`` takes: :data:`musv.scenario.schema.SAFETY_FILTERS`, likewise.
+SAFETY_FILTERS = ("musv", "pyrvo", "cbf-qp")
 
 
 class Progress:
@@ -149,6 +151,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "written), 2 for a mistake in the input. See docs/outputs.md.")
     parser.add_argument("scenario", help="scenario file (TOML)")
     parser.add_argument("--method", choices=METHODS, help="override the scenario's guidance.method")
+    parser.add_argument("--safety-filter", choices=("off", *SAFETY_FILTERS), metavar="FILTER",
+                        help="override [guidance.safety_filter]: off, musv (the engine's own), or a "
+                             "comparison method, pyrvo (RVO2's ORCA) or cbf-qp (barrier certificate, "
+                             "Clarabel), which run the kinematic model (docs/safety.md)")
     parser.add_argument("--out", help="output folder (default results/<name>-<method>/)")
     parser.add_argument("--parquet", action="store_true",
                         help="also write the per-step log as log.parquet (needs pyarrow)")
@@ -174,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.method:
         scenario = scenario.with_method(args.method)
+    if args.safety_filter:
+        scenario = scenario.with_safety_filter(args.safety_filter)
     method = scenario.guidance.method
     out = Path(args.out) if args.out else Path("results") / f"{scenario.name}-{method}"
     if out.exists() and not out.is_dir():
@@ -218,6 +226,7 @@ def run(args: argparse.Namespace) -> int:
     held: list[dict] = []
     short: list[dict] = []
     command = " ".join(["musv run", shlex.quote(str(args.scenario)), "--method", method,
+                        *(["--safety-filter", args.safety_filter] if args.safety_filter else []),
                         "--out", shlex.quote(str(out)),
                         *(["--parquet"] if args.parquet else []),
                         *(["--no-animation"] if args.no_animation else [])])

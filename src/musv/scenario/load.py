@@ -34,6 +34,7 @@ from musv.scenario.schema import (
     METHODS,
     PATH_KINDS,
     PER_VESSEL_FORMATION,
+    SAFETY_FILTERS,
     TASK_SETS,
     FormationSpec,
     GuidanceSpec,
@@ -629,10 +630,17 @@ def _safety_filter(r: _Reader, separation: float, plan_step: float) -> SafetyFil
     max_neighbours = r.integer("max_neighbours", 16, low=1)
     margin = r.number("obstacle_margin_m", 0.0, low=0.0)
     colregs = r.flag("colregs", True)
+    kind = r.text("method", "musv", choices=SAFETY_FILTERS)
+    gain = (r.number("barrier_gain_per_s", None, low=0.0, low_open=True)
+            if r.has("barrier_gain_per_s") else None)
+    r.used.add("barrier_gain_per_s")
+    if gain is not None and kind != "cbf-qp":
+        raise r.error("barrier_gain_per_s", f'is read only with method = "cbf-qp", got method = "{kind}"')
     r.finish()
     return SafetyFilterSpec(enabled=enabled, separation=separation, horizon=horizon,
                             obstacle_horizon=obstacle_horizon, ship_horizon=ship_horizon,
-                            max_neighbours=max_neighbours, obstacle_margin=margin, colregs=colregs)
+                            max_neighbours=max_neighbours, obstacle_margin=margin, colregs=colregs,
+                            kind=kind, barrier_gain=gain)
 
 
 def _params(r: _Reader, params_type: type) -> Any:

@@ -177,6 +177,14 @@ class SafetyFilterSpec:
             starboard (COLREG rules 14 and 15), not by ORCA's nearer side.
         max_neighbours: the nearest vessels each one's program takes.
         obstacle_margin: [m] added to every fixed circle's radius.
+        kind: which filter (:data:`SAFETY_FILTERS`): ``"musv"``, musv's own,
+            compiled in the engine; or a comparison method, run by a Python
+            loop on the kinematic model (:mod:`musv.safety.baselines`):
+            ``"pyrvo"``, RVO2's ORCA through ``pyrvo``, or ``"cbf-qp"``, the
+            barrier certificate of Wang, Ames and Egerstedt solved by Clarabel.
+        barrier_gain: [1/s] the CBF-QP's class-K gain ``gamma`` (``dh/dt >=
+            -gamma h``); None: ``1 / (2 dt)`` of the plan's step (any gain up to
+            ``1 / dt`` keeps the separation from step to step).
     """
 
     enabled: bool = False
@@ -187,6 +195,12 @@ class SafetyFilterSpec:
     colregs: bool = True
     max_neighbours: int = 16
     obstacle_margin: float = 0.0
+    kind: str = "musv"
+    barrier_gain: float | None = None
+
+
+#: The safety filters ``[guidance.safety_filter] method`` names.
+SAFETY_FILTERS = ("musv", "pyrvo", "cbf-qp")
 
 
 @dataclass(frozen=True)
@@ -520,6 +534,14 @@ class Scenario:
         if self.legs:
             return self.leg_scenario(len(self.legs)).goals()
         return np.asarray(self.target, dtype=float) + self.slot_offsets()
+
+    def with_safety_filter(self, kind: str) -> Scenario:
+        """The same scenario with its safety filter ``"off"`` or on, of a kind of :data:`SAFETY_FILTERS`."""
+        if kind not in ("off", *SAFETY_FILTERS):
+            raise ValueError(f"safety filter must be one of {('off', *SAFETY_FILTERS)}, got {kind!r}")
+        f = self.guidance.safety_filter
+        f = replace(f, enabled=False) if kind == "off" else replace(f, enabled=True, kind=kind)
+        return replace(self, guidance=replace(self.guidance, safety_filter=f))
 
     def with_method(self, method: Method) -> Scenario:
         """The same scenario run with another method (``"ansb"`` or ``"nsb"``)."""

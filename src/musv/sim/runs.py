@@ -96,6 +96,9 @@ def batch_problems(scenario: Scenario) -> list[str]:
     problems = []
     if scenario.n_legs != 1:
         problems.append("mission waypoints (one leg only: each leg is a stack of its own)")
+    f = scenario.guidance.safety_filter
+    if f.enabled and f.kind != "musv":
+        problems.append(f'the comparison filter method = "{f.kind}" (it runs in Python: musv.sim.baseline)')
     return problems
 
 

@@ -204,7 +204,12 @@ def apply_settings(base: Scenario, settings: RunSettings, *, max_time: float | N
     """The scenario of one run: ``base`` with ``settings`` (and ``max_time`` [s]) applied."""
     s = base
     for name, value in settings.values:
-        s = s.with_method(value) if name == "method" else SETTERS[name](s, float(value))
+        if name == "method":
+            s = s.with_method(value)
+        elif name == "safety_filter":
+            s = s.with_safety_filter(value)
+        else:
+            s = SETTERS[name](s, float(value))
     if settings.start_positions is not None:
         s = replace(s, vessels=tuple(replace(v, position=p)
                                      for v, p in zip(s.vessels, settings.start_positions, strict=True)))

@@ -39,6 +39,7 @@ from musv.exceptions import MusvError, MusvWarning
 from musv.scenario import METHODS, Scenario, load_scenario
 from musv.scenario.load import _Reader as TableReader
 from musv.scenario.load import read_toml
+from musv.scenario.schema import SAFETY_FILTERS
 
 TOP_LEVEL = ("sweep", "grid", "perturb")
 SWEEP_KEYS = ("name", "description", "base", "seed", "samples", "method", "paired", "max_time_s",
@@ -109,9 +110,14 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
               None, False, 6),
 )}
 
+#: Grid parameters whose values are names: ``safety_filter`` (``[guidance.safety_filter]``
+#: off, or on with that method: :data:`musv.scenario.schema.SAFETY_FILTERS`).
+CHOICES: dict[str, tuple[str, ...]] = {"safety_filter": ("off", *SAFETY_FILTERS)}
+
 #: Labels of the other columns a sweep can be summarised by.
 LABELS: dict[str, str] = {
     "method": "guidance method",
+    "safety_filter": "safety filter",
     "start_shift_max_m": "largest start displacement of any vessel [m]",
     "obstacle_shift_max_m": "largest obstacle displacement [m]",
     **{name: p.label for name, p in PARAMETERS.items()},
@@ -330,20 +336,22 @@ def parse_sweep(data: Mapping[str, Any], *, source: str | None = None,
 
 
 def _grid(r: _Reader) -> list[tuple[str, tuple[Any, ...]]]:
-    valid = ("method", *PARAMETERS)
+    valid = ("method", *CHOICES, *PARAMETERS)
     out: list[tuple[str, tuple[Any, ...]]] = []
     for key, values in r.table.items():
         if key not in valid:
             raise r.error(key, f"unknown parameter{_hint(key, valid)}")
-        if key == "method":
-            expected = f"a non-empty list of methods from {_quoted(METHODS)}"
+        if key == "method" or key in CHOICES:
+            choices = METHODS if key == "method" else CHOICES[key]
+            kind = "methods" if key == "method" else "names"
+            expected = f"a non-empty list of {kind} from {_quoted(choices)}"
             ok = isinstance(values, list) and values and all(isinstance(v, str) for v in values)
             if not ok:
                 raise r.error(key, f"expected {expected}, got {values!r}")
             for i, v in enumerate(values):
-                if v not in METHODS:
-                    raise r.error(f"{key}[{i}]", f"expected one of {_quoted(METHODS)}, got {v!r}"
-                                  f"{_suggest(v, METHODS)}")
+                if v not in choices:
+                    raise r.error(f"{key}[{i}]", f"expected one of {_quoted(choices)}, got {v!r}"
+                                  f"{_suggest(v, choices)}")
             parsed: tuple[Any, ...] = tuple(values)
         else:
             p = PARAMETERS[key]
@@ -386,6 +394,8 @@ def _perturb(r: _Reader, grid_r: _Reader) -> tuple[float, float, list[tuple[str,
         if key == "method":
             raise r.error(key, "the method cannot be drawn at random; grid it with "
                           "grid.method = [\"ansb\", \"nsb\"]")
+        if key in CHOICES:
+            raise r.error(key, f"cannot be drawn at random; grid it (grid.{key} = [...])")
         if key not in valid:
             raise r.error(key, f"unknown perturbation{_hint(key, valid)}")
         if key in grid_r.table:
@@ -423,7 +433,7 @@ def _distribution(r: _Reader, key: str, p: Parameter) -> Distribution:
 def _check_against_base(spec: SweepSpec, grid_r: _Reader, pert: _Reader) -> None:
     """Refuse parameters that would have no effect on the base scenario."""
     base = spec.base
-    swept = [(grid_r, name) for name, _ in spec.grid if name != "method"]
+    swept = [(grid_r, name) for name, _ in spec.grid if name != "method" and name not in CHOICES]
     swept += [(pert, name) for name, _ in spec.distributions]
     for reader, name in swept:
         p = PARAMETERS[name]

@@ -46,7 +46,7 @@ METRIC_COLUMNS = (
 TIMING_COLUMNS = ("wall_time_s",)
 INT_COLUMNS = frozenset({"run_id", "grid_point", "sample", "steps", "speed_bound_violations"})
 BOOL_COLUMNS = frozenset({"success", "completed"})
-TEXT_COLUMNS = frozenset({"method", "failure", "error"})
+TEXT_COLUMNS = frozenset({"method", "safety_filter", "failure", "error"})
 FAILURES = ("timeout", "obstacle", "collision", "error")
 
 
