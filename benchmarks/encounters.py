@@ -31,9 +31,10 @@ at risk turned to the same side; how many of the vessels at risk took each
 action; with the filter, the vessel-steps it found infeasible.
 
 Run: ``python benchmarks/encounters.py [--runs N] [--nominal-runs N] [--seed S]
-[--safety-filter]`` (defaults 100 and 20 per class; ``--safety-filter``
-switches on ``[guidance.safety_filter]`` at its defaults, which keeps a
-vessel out of a ship's safe domain, docs/safety.md). Not a speed benchmark: every figure is a
+[--safety-filter [musv|pyrvo|cbf-qp]]`` (defaults 100 and 20 per class;
+``--safety-filter`` switches on ``[guidance.safety_filter]`` at its defaults,
+which keeps a vessel out of a ship's safe domain, docs/safety.md; ``pyrvo``
+or ``cbf-qp``, a comparison method, kinematic runs only). Not a speed benchmark: every figure is a
 property of the runs; the wall time is printed for orientation only.
 """
 
@@ -90,8 +91,8 @@ def draw_ship(kind: Encounter, rng: np.random.Generator) -> dict:
                     "course_deg": math.degrees(course), "speed_mps": speed}
 
 
-def scenario(ship: dict, model: str, safety_filter: bool) -> Scenario:
-    """The fleet's mission with ``ship`` in traffic, on ``model``, with or without the safety filter."""
+def scenario(ship: dict, model: str, safety_filter: str | None) -> Scenario:
+    """The fleet's mission with ``ship`` in traffic, on ``model``, with the safety filter of that method."""
     sim = ({"model": "nomoto", "dt_s": 0.1, "max_time_s": 1500.0, "speed_reference": "projected"}
            if model == "nomoto" else {"model": "kinematic", "dt_s": 1.0, "max_time_s": 1500.0})
     return parse_scenario({
@@ -102,7 +103,8 @@ def scenario(ship: dict, model: str, safety_filter: bool) -> Scenario:
         "guidance": {"method": "ansb", "task_set": "barycentre",
                      "target_reaching": {"regulation_radius_m": 70.0},
                      "collision_avoidance": {"vessel_safe_distance_m": 5.0},
-                     "safety_filter": {"enabled": safety_filter}},
+                     "safety_filter": {"enabled": safety_filter is not None,
+                                       "method": safety_filter or "musv"}},
         "fleet": {"v_max_mps": FLEET_SPEED},
         "vessel": [{"position_m": [0.0, y]} for y in (-12.0, -6.0, 0.0, 6.0, 12.0)],
         "traffic": [ship],
@@ -130,7 +132,7 @@ def share(part: int, whole: int) -> str:
     return f"{100.0 * part / whole:.0f} %" if whole else "-"
 
 
-def study(model: str, n_runs: int, rng: np.random.Generator, safety_filter: bool) -> None:
+def study(model: str, n_runs: int, rng: np.random.Generator, safety_filter: str | None) -> None:
     """One line per class."""
     for kind in CLASSES:
         t0 = time.perf_counter()
@@ -168,6 +170,7 @@ def study(model: str, n_runs: int, rng: np.random.Generator, safety_filter: bool
               f"one side in {share(same_side, n_runs)}; actions "
               + ", ".join(f"{a} {c}" for a, c in sorted(actions.items()))
               + (f"; infeasible vessel-steps {infeasible} in {infeasible_runs} runs" if safety_filter else "")
+              + (f"; filter {safety_filter}" if safety_filter else "")
               + "  "
               f"[{time.perf_counter() - t0:.0f} s wall]", flush=True)
 
@@ -177,15 +180,16 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=100, help="kinematic runs per class (0: skip)")
     parser.add_argument("--nominal-runs", type=int, default=20, help="Dolphin-I runs per class (0: skip)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--safety-filter", action="store_true",
-                        help="switch on [guidance.safety_filter] (its defaults) in every run")
+    parser.add_argument("--safety-filter", nargs="?", const="musv", choices=("musv", "pyrvo", "cbf-qp"),
+                        help="switch on [guidance.safety_filter] (its defaults) in every run, musv's own "
+                             "or a comparison method (pyrvo, cbf-qp: kinematic runs only)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     print(f"ship {LENGTH_M:g} m x {BEAM_M:g} m, safe domain {DOMAIN_M:g} m; "
           f"fleet of 5 at {FLEET_SPEED:g} m/s, meeting at ({MEET_X_M:g}, 0) m, t = {MEET_TIME_S:g} s")
     if args.runs:
         study("kinematic", args.runs, rng, args.safety_filter)
-    if args.nominal_runs:
+    if args.nominal_runs and args.safety_filter in (None, "musv"):
         study("nomoto", args.nominal_runs, rng, args.safety_filter)
 
 

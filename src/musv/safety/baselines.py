@@ -12,7 +12,10 @@ fused plans in the same runs (``[guidance.safety_filter] method``):
     and its neighbour count; each fixed circle the regular 16-gon whose
     sides touch it (RVO2 takes polygons); each moving circle (a ship) an
     agent at its centre and velocity, of radius ``r_s - R / 2`` so that a
-    vessel keeps its safe distance ``r_s``. RVO2 makes every agent take half
+    vessel keeps its safe distance ``r_s``, each vessel's neighbour range
+    widened to reach it (``r_s + tau (v_max + |v_s|)``: RVO2 ranges centres,
+    and a 40 m domain would be inside before a 15 m range saw it); the
+    agents' one horizon ``tau`` serves against ships too. RVO2 makes every agent take half
     of each avoidance, a ship included, which does not give way: that is
     the method as published, not a flaw of the comparison.
 ``"cbf-qp"``
@@ -133,11 +136,18 @@ class PyrvoFilter:
             moving: (S, 5) the ships now ``(cx, cy, safe distance, vx, vy)``.
         """
         sim, n, half = self._sim, self.n, 0.5 * self.params.separation
+        ships = np.asarray(moving, dtype=float).reshape(-1, 5)
+        # RVO2 looks for neighbours within a range of centres: wide enough for each ship's
+        # domain, as musv's filter reaches a ship (its safe distance and the horizon's travel).
+        reach = self.params.separation + 2.0 * self.params.tau * self.v_max
+        for _, _, safe, vx, vy in ships:
+            reach = np.maximum(reach, safe + self.params.tau * (self.v_max + math.hypot(vx, vy)))
         for i in range(n):
+            sim.set_agent_neighbor_dist(i, float(reach[i]))
             sim.set_agent_position(i, (float(positions[i, 0]), float(positions[i, 1])))
             sim.set_agent_velocity(i, (float(current[i, 0]), float(current[i, 1])))
             sim.set_agent_pref_velocity(i, (float(desired[i, 0]), float(desired[i, 1])))
-        for s, (cx, cy, safe, vx, vy) in enumerate(np.asarray(moving, dtype=float).reshape(-1, 5)):
+        for s, (cx, cy, safe, vx, vy) in enumerate(ships):
             k = n + s
             sim.set_agent_position(k, (float(cx), float(cy)))
             sim.set_agent_velocity(k, (float(vx), float(vy)))
