@@ -109,7 +109,8 @@ def time_grid(n: int, repeat: int) -> float:
     batch = Batch.pack([g.tasks], g.v_max)
     ws = Workspace(batch)
     fleet = world(batch, pos[None], head[None], spd[None], batch.obstacles_at(0.0))
-    args = (0, 1, fleet, batch.stack, ws.grid)
+    memory_in, memory_out = ws.memories
+    args = (0, 1, fleet, batch.stack, ws.grid, memory_in, memory_out, ws.output)
     prepare_share(*args)
     return best_of(lambda: prepare_share(*args), repeat)
 

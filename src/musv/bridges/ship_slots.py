@@ -151,8 +151,11 @@ class ShipSlots:
                                      safe_distance=1.0, time=t)
                 continue
             velocity = (ship.speed * math.cos(ship.course), ship.speed * math.sin(ship.course))
-            guidance.move_circle(self.first + k, ship.position, velocity, radius=ship.hull_radius,
-                                 safe_distance=ship.domain, time=t)
+            # A domain is at least the hull (the AIS picture and [[traffic]] see to it); a
+            # source that does not is not let stop the session.
+            hull = max(ship.hull_radius, 1e-3)
+            guidance.move_circle(self.first + k, ship.position, velocity, radius=hull,
+                                 safe_distance=max(ship.domain, hull), time=t)
 
     def record(self) -> dict[str, Any]:
         """What the session log keeps (``meta["live"]["ais"]``): every ship avoided, with its track."""
