@@ -311,10 +311,11 @@ def figure_step(args: argparse.Namespace) -> None:
     if scenario.guidance.method != "ansb":
         scenario = replace(scenario, guidance=replace(scenario.guidance, method="ansb"))
     mission = sail(scenario)
+    filtered = sail(scenario.with_safety_filter("musv"))  # issue 17: the filter within the target too
     n_calls = len(mission.times)
-    same = replay_matches(mission)  # also the warm-up
+    same = replay_matches(mission) and replay_matches(filtered)  # also the warm-up
     contenders = [step_round(mission, args.step_cycles), step_round(mission, args.step_cycles, levels=True),
-                  step_round(mission, args.step_cycles, levels=False)]
+                  step_round(mission, args.step_cycles, levels=False), step_round(filtered, args.step_cycles)]
     orca = have_pyrvo()
     if orca:
         contenders += [orca_round(scenario, n_calls, 10 * args.step_cycles, obstacles)
@@ -325,16 +326,18 @@ def figure_step(args: argparse.Namespace) -> None:
             f"arguments, FleetState per call, {n_calls}-call mission x {args.step_cycles} per round: "
             f"{t[0] * 1e6:.1f} us per call")
     if orca:
-        ratio = t[0] / t[3]
-        print(f"{head}; pyrvo ORCA do_step, 5 agents: {t[3] * 1e6:.2f} us; ratio {ratio:.1f}x; "
-              f"target <= {TARGET_STEP_OVER_ORCA:g}x pyrvo ({TARGET_STEP_OVER_ORCA * t[3] * 1e6:.1f} us "
+        ratio = t[0] / t[4]
+        print(f"{head}; pyrvo ORCA do_step, 5 agents: {t[4] * 1e6:.2f} us; ratio {ratio:.1f}x; "
+              f"target <= {TARGET_STEP_OVER_ORCA:g}x pyrvo ({TARGET_STEP_OVER_ORCA * t[4] * 1e6:.1f} us "
               f"here): {verdict(ratio, TARGET_STEP_OVER_ORCA)} [load {before} -> {load()}]", flush=True)
     else:
         print(f"{head}; target <= {TARGET_STEP_OVER_ORCA:g}x pyrvo's step: not measured (no pyrvo) "
               f"[load {before} -> {load()}]", flush=True)
-    info = (f"   information: levels=True {t[1] * 1e6:.1f} us per call, levels=False {t[2] * 1e6:.1f} us")
+    info = (f"   information: levels=True {t[1] * 1e6:.1f} us per call, levels=False {t[2] * 1e6:.1f} us; "
+            f"with the safety filter ([guidance.safety_filter] enabled, its mission) {t[3] * 1e6:.1f} us")
     if orca:
-        info += f"; pyrvo with the obstacle too (16-gon) {t[4] * 1e6:.2f} us"
+        info += (f" ({t[3] / t[4]:.1f}x pyrvo: {verdict(t[3] / t[4], TARGET_STEP_OVER_ORCA)}); "
+                 f"pyrvo with the obstacle too (16-gon) {t[5] * 1e6:.2f} us")
     if not same:
         info += "; WARNING: the replayed mission planned differently from the sailed one"
     print(info, flush=True)

@@ -28,6 +28,7 @@ from musv.engine.plan import STACK_TYPED, plan_fleet, plan_range, prepare_fleet,
 from musv.exceptions import MusvWarning
 from musv.geometry import FloatArray
 from musv.obstacles import CIRCLE, circle_at, pack_motion
+from musv.safety.orca import PASSED
 
 
 @structref.register
@@ -165,6 +166,13 @@ class FleetPlanner:
                          out.left_out[0], memory_out.instance[0], memory_out.onset[0], memory_out.free[0],
                          out.filter_status[0])
         self._entry: Any = None
+        # What a call need not copy: with the filter off every status reads PASSED (one
+        # read-only array serves every call), and without a set-based avoidance the free
+        # plan is never written (the memory's own passes on). Two copies of the nine.
+        self._filtering, self._free_plan = bool(batch.stack.safety.enabled), bool(batch.stack.free_plan)
+        passed = np.full(n, PASSED, dtype=out.filter_status.dtype)
+        passed.flags.writeable = False
+        self._passed = passed
 
     def __call__(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
                  heading: FloatArray, instance: np.ndarray, onset: FloatArray,
@@ -200,7 +208,8 @@ class FleetPlanner:
         velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status = \
             self._outputs
         return (velocity.copy(), new_heading.copy(), speed.copy(), unbounded.copy(), left_out.copy(),
-                new_instance.copy(), new_onset.copy(), new_free.copy(), status.copy())
+                new_instance.copy(), new_onset.copy(), new_free.copy() if self._free_plan else free,
+                status.copy() if self._filtering else self._passed)
 
     def with_levels(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
                     heading: FloatArray, instance: np.ndarray, onset: FloatArray,
