@@ -231,6 +231,12 @@ def _scenario_section(scenario: Scenario, log: SimLog) -> str:
         rows += [("Heading PID (Kp, Ki, Kd)", _value(sim.heading_pid)),
                  ("Speed PID (Kp, Ki, Kd)", _value(sim.speed_pid)),
                  ("Speed reference", sim.speed_reference)]
+    f = scenario.guidance.safety_filter
+    if f.enabled:
+        name = {"musv": "musv's (ORCA half-planes, compiled)",
+                "pyrvo": "RVO2's ORCA through pyrvo (comparison)",
+                "cbf-qp": "CBF-QP barrier certificate, Clarabel (comparison)"}.get(f.kind, f.kind)
+        rows.append(("Safety filter", f"{name}; separation {f.separation:g} m, horizon {f.horizon:g} s"))
     if sim.heading_rate_limit != "off":
         rates = ", ".join(f"{math.degrees(r):.2f}" for r in scenario.heading_rates())
         rows.append(("Heading-reference turn-rate limit", f"{sim.heading_rate_limit}: {rates} deg/s"))
