@@ -115,8 +115,7 @@ def test_the_comparison_methods_run_from_the_scenario_and_the_command_line(tmp_p
     assert main(["run", str(text), "--safety-filter", "pyrvo", "--out", str(tmp_path / "orca"),
                  "--no-animation", "-q"]) == 0
     assert (tmp_path / "orca" / "metrics.json").exists()
-    assert "RVO2&#x27;s ORCA through pyrvo" in (tmp_path / "orca" / "report.html").read_text() or \
-        "RVO2's ORCA through pyrvo" in (tmp_path / "orca" / "report.html").read_text()
+    assert "ORCA through pyrvo (comparison)" in (tmp_path / "orca" / "report.html").read_text()
     bad = {
         '{ method = "rvo" }': "safety_filter.method",
         '{ method = "pyrvo", barrier_gain_per_s = 1.0 }': 'is read only with method = "cbf-qp"',
