@@ -76,6 +76,20 @@ def old_velocity_yaw_message(cmd, target_system: int, t: float):  # noqa: ANN001
         0.0, 0.0, 0.0, vn, ve, 0.0, 0.0, 0.0, 0.0, cmd.heading, 0.0)
 
 
+def rover_sims(scenario: Scenario, *, armed: bool) -> list[VesselSim]:
+    """One VesselSim per vessel at its start, in GUIDED, telemetry at 4 Hz (no VFR_HUD); armed if asked."""
+    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
+                           attitude_hz=4.0, vfr_hud_hz=0.0)
+    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
+                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
+            for i, v in enumerate(scenario.vessels)]
+    if armed:
+        for i, sim in enumerate(sims):
+            sim.handle(mavlink.MAVLink_command_long_message(i + 1, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                            0, 1, 0, 0, 0, 0, 0, 0), 0.0)
+    return sims
+
+
 def closed_loop(scenario: Scenario, config: LiveSpec, *, t_end: float,
                 link_up: Callable[[int, float], bool] = lambda i, t: True,
                 on_tick: Callable[[Bridge, float], None] | None = None,

@@ -24,6 +24,7 @@ from live_support import (  # noqa: E402
     SimConnection,
     closed_loop,
     old_velocity_yaw_message,
+    rover_sims,
     short_scenario,
     with_target,
 )
@@ -57,7 +58,7 @@ from musv.bridges.mavlink.live import (  # noqa: E402
     wrap_yaw,
 )
 from musv.bridges.mavlink.session import _Link, _Session  # noqa: E402
-from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig  # noqa: E402
+from musv.bridges.mavlink.vessel_sim import VesselSim, VesselSimConfig  # noqa: E402
 from musv.cli import main  # noqa: E402
 from musv.dynamics import NomotoParams, speed_map  # noqa: E402
 from musv.exceptions import ScenarioError  # noqa: E402
@@ -642,11 +643,7 @@ def _sailing_session(tmp_path: Path, drop=lambda i, outgoing: False):  # noqa: A
     --guided, at --speedup 1: the exit's rounds (every 0.5 s) and its bound (stale_after, 3 s)
     are then wall-clock seconds, which a busy machine does not take up."""
     s = short_scenario(tmp_path)
-    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
-                           attitude_hz=4.0, vfr_hud_hz=0.0)
-    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
-                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
-            for i, v in enumerate(s.vessels)]
+    sims = rover_sims(s, armed=False)
     bridge = Bridge(s, s.live)
     session: list[_Session] = []
     conn = SimConnection(sims, lambda: session[0].now(), drop)
@@ -681,14 +678,7 @@ def test_a_ground_station_sees_every_vessel_and_the_bridges_status(tmp_path: Pat
     listener.settimeout(0.0)
     station = GroundStation(f"udpout:127.0.0.1:{listener.getsockname()[1]}", sysids=range(1, 6))
     s = short_scenario(tmp_path)
-    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
-                           attitude_hz=4.0, vfr_hud_hz=0.0)
-    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
-                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
-            for i, v in enumerate(s.vessels)]
-    for i, sim in enumerate(sims):
-        sim.handle(mavlink.MAVLink_command_long_message(i + 1, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM,
-                                                        0, 1, 0, 0, 0, 0, 0, 0), 0.0)
+    sims = rover_sims(s, armed=True)
     session: list[_Session] = []
     conn = SimConnection(sims, lambda: session[0].now())
     link = _Link(address="sim", connection=conn, vessels=list(range(5)))

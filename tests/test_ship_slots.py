@@ -177,14 +177,12 @@ def test_musv_lives_network_loop_reads_ais_on_udp_and_avoids_the_ship(tmp_path: 
     import socket
 
     pyais = pytest.importorskip("pyais")
-    from live_support import ORIGIN, SimConnection, short_scenario
+    from live_support import ORIGIN, SimConnection, rover_sims, short_scenario
 
     from musv.bridges.ais import AisPicture, AisUdp
-    from musv.bridges.mavlink import rover
     from musv.bridges.mavlink.geo import GeoOrigin
     from musv.bridges.mavlink.live import Bridge
     from musv.bridges.mavlink.session import _Link, _Session
-    from musv.bridges.mavlink.vessel_sim import TelemetryRates, VesselSim, VesselSimConfig
 
     s = short_scenario(tmp_path)
     lat, lon, alt = (float(v) for v in ORIGIN.split(","))
@@ -198,13 +196,7 @@ def test_musv_lives_network_loop_reads_ais_on_udp_and_avoids_the_ship(tmp_path: 
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     lines = pyais.encode_dict({"type": 1, "mmsi": 257000077, "lat": la, "lon": lo, "speed": 0.0,
                                "course": 0.0, "heading": 511}, sentence_type="VDM")
-    rates = TelemetryRates(heartbeat_hz=1.0, global_position_hz=4.0, local_position_hz=4.0,
-                           attitude_hz=4.0, vfr_hud_hz=0.0)
-    sims = [VesselSim(VesselSimConfig(sysid=i + 1, start_north_m=v.position[0], start_east_m=v.position[1],
-                                      initial_mode=rover.RoverMode.GUIDED, rates=rates))
-            for i, v in enumerate(s.vessels)]
-    for i, sim in enumerate(sims):
-        sim.handle(mavlink_arm(i + 1), 0.0)
+    sims = rover_sims(s, armed=True)
     session: list[_Session] = []
     conn = SimConnection(sims, lambda: session[0].now())
     link = _Link(address="sim", connection=conn, vessels=list(range(5)))
@@ -232,12 +224,3 @@ def test_musv_lives_network_loop_reads_ais_on_udp_and_avoids_the_ship(tmp_path: 
     (record,) = log.meta["live"]["ais"]["ships"]
     assert record["closest_m"] < record["safe_domain_m"]
 
-
-def mavlink_arm(sysid: int):  # noqa: ANN201
-    """An arm command (COMMAND_LONG) for system ``sysid``."""
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    from musv.bridges.mavlink import rover
-
-    return mavlink.MAVLink_command_long_message(sysid, 1, rover.MAV_CMD_COMPONENT_ARM_DISARM,
-                                                0, 1, 0, 0, 0, 0, 0, 0)

@@ -44,7 +44,6 @@ class _Seen:
 
     key: Hashable
     ship: Ship
-    slot: int
     track: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
     closest: float = math.inf
     closest_vessel: str = ""
@@ -94,8 +93,12 @@ class ShipSlots:
         """
         self._tick += 1
         events = []
+        # Each ship's range to every vessel, once: the ranking and the closest approach read it.
+        gaps = {key: np.hypot(positions[:, 0] - ship.position[0], positions[:, 1] - ship.position[1])
+                for key, ship in ships.items()} if len(positions) else {}
         if len(positions):
-            ranked = sorted(ships, key=lambda key: (_range(ships[key], positions), str(key)))
+            # Nearest first: range to the nearest vessel less the ship's safe domain.
+            ranked = sorted(ships, key=lambda key: (float(gaps[key].min()) - ships[key].domain, str(key)))
         else:
             ranked = [key for key in self._occupant if key is not None and key in ships]
         wanted = set(ranked[:self.n_slots])
@@ -114,7 +117,7 @@ class ShipSlots:
             self._occupant[k] = key
             ship = ships[key]
             if key not in self._seen:
-                self._seen[key] = _Seen(key=key, ship=ship, slot=k)
+                self._seen[key] = _Seen(key=key, ship=ship)
             events.append(f"AIS: {ship.name} avoided as slot {k + 1} (length {ship.length:g} m, safe "
                           f"domain {ship.domain:g} m, {ship.speed:.1f} m/s on "
                           f"{math.degrees(ship.course) % 360.0:.0f} deg)")
@@ -129,15 +132,15 @@ class ShipSlots:
             if key is None:
                 continue
             ship, seen = ships[key], self._seen[key]
-            seen.ship, seen.slot = ship, k
+            seen.ship = ship
             self.current.append((k, ship))
             seen.track.append((t, float(ship.position[0]), float(ship.position[1])))
             if len(positions):
-                gaps = np.hypot(positions[:, 0] - ship.position[0], positions[:, 1] - ship.position[1])
-                i = int(np.argmin(gaps))
-                if gaps[i] < seen.closest:
-                    seen.closest, seen.closest_vessel, seen.closest_t = float(gaps[i]), names[i], t
-                if gaps[i] < ship.domain:
+                i = int(np.argmin(gaps[key]))
+                nearest = float(gaps[key][i])
+                if nearest < seen.closest:
+                    seen.closest, seen.closest_vessel, seen.closest_t = nearest, names[i], t
+                if nearest < ship.domain:
                     seen.inside_domain_s += self.period
         return events
 
@@ -172,8 +175,3 @@ class ShipSlots:
                 "track": [list(row) for row in seen.track]})
         return {"slots": self.n_slots, "ships": ships}
 
-
-def _range(ship: Ship, positions: np.ndarray) -> float:
-    """How near a ship is: its centre's range to the nearest vessel less its safe domain [m]."""
-    gaps = np.hypot(positions[:, 0] - ship.position[0], positions[:, 1] - ship.position[1])
-    return float(gaps.min()) - ship.domain

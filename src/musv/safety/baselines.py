@@ -189,35 +189,34 @@ class CbfQpFilter:
         self._settings.verbose = False
 
     def rows(self, positions: FloatArray, moving: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The barrier rows ``A u <= b`` of this instant: pairs, fixed circles, moving circles."""
+        """The barrier rows ``A u <= b`` of this instant: pairs, fixed circles, moving circles.
+
+        A pair's row is ``-2 e . u_i + 2 e . u_j <= gamma h`` (``e = p_i - p_j``);
+        a circle's, for each vessel, ``-2 e . u_i <= gamma h - 2 e . v_c``
+        (``e = p_i - c``, ``v_c`` zero for a fixed one).
+        """
         p, n, gamma = np.asarray(positions, dtype=float), self.n, self.params.barrier_gain
-        big_r = self.params.separation
-        a_rows, b = [], []
-        for i in range(n - 1):
-            e = p[i] - p[i + 1:]
-            h = np.sum(e * e, axis=1) - big_r * big_r
-            for k, j in enumerate(range(i + 1, n)):
-                row = np.zeros(2 * n)
-                row[2 * i:2 * i + 2], row[2 * j:2 * j + 2] = -2.0 * e[k], 2.0 * e[k]
-                a_rows.append(row)
-                b.append(gamma * h[k])
-        margin = self.params.obstacle_margin
-        for cx, cy, r in self.fixed:
-            for i in range(n):
-                e = p[i] - (cx, cy)
-                row = np.zeros(2 * n)
-                row[2 * i:2 * i + 2] = -2.0 * e
-                a_rows.append(row)
-                b.append(gamma * (e @ e - (r + margin) ** 2))
-        for cx, cy, safe, vx, vy in np.asarray(moving, dtype=float).reshape(-1, 5):
-            for i in range(n):
-                e = p[i] - (cx, cy)
-                row = np.zeros(2 * n)
-                row[2 * i:2 * i + 2] = -2.0 * e
-                a_rows.append(row)
-                # dh/dt = 2 e . (u_i - v_s) >= -gamma h
-                b.append(gamma * (e @ e - safe * safe) - 2.0 * (e @ (vx, vy)))
-        return np.array(a_rows).reshape(-1, 2 * n), np.array(b, dtype=float)
+        i, j = np.triu_indices(n, 1)  # every pair once, i < j, in the order of i then j
+        e = p[i] - p[j]
+        pairs = np.zeros((len(i), 2 * n))
+        r = np.arange(len(i))
+        pairs[r, 2 * i], pairs[r, 2 * i + 1] = -2.0 * e[:, 0], -2.0 * e[:, 1]
+        pairs[r, 2 * j], pairs[r, 2 * j + 1] = 2.0 * e[:, 0], 2.0 * e[:, 1]
+        b_pairs = gamma * (np.sum(e * e, axis=1) - self.params.separation ** 2)
+        # The fixed circles (radius and margin, at rest) and then the moving ones (their safe distance).
+        fixed = self.fixed
+        at_rest = np.column_stack([fixed[:, :2], fixed[:, 2] + self.params.obstacle_margin,
+                                   np.zeros((len(fixed), 2))])
+        circles = np.concatenate([at_rest, np.asarray(moving, dtype=float).reshape(-1, 5)])
+        e = (p[None, :, :] - circles[:, None, :2]).reshape(-1, 2)  # circle by circle, vessel by vessel
+        vessel = np.tile(np.arange(n), len(circles))
+        around = np.zeros((len(e), 2 * n))
+        r = np.arange(len(e))
+        around[r, 2 * vessel], around[r, 2 * vessel + 1] = -2.0 * e[:, 0], -2.0 * e[:, 1]
+        radius, velocity = np.repeat(circles[:, 2], n), np.repeat(circles[:, 3:], n, axis=0)
+        # dh/dt = 2 e . (u_i - v_c) >= -gamma h
+        b_around = gamma * (np.sum(e * e, axis=1) - radius * radius) - 2.0 * np.sum(e * velocity, axis=1)
+        return np.concatenate([pairs, around]), np.concatenate([b_pairs, b_around])
 
     def __call__(self, positions: FloatArray, current: FloatArray, desired: FloatArray,
                  moving: FloatArray) -> tuple[FloatArray, np.ndarray]:
@@ -253,8 +252,7 @@ class CbfQpFilter:
         a_all = sparse.csc_matrix(sparse.vstack(blocks))
         solver = clarabel.DefaultSolver(self._p, q, a_all, np.concatenate(rhs), cone_list, self._settings)
         solution = solver.solve()
-        ok = str(solution.status) in ("Solved", "AlmostSolved", "SolverStatus.Solved",
-                                      "SolverStatus.AlmostSolved")
+        ok = solution.status in (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
         return np.asarray(solution.x, dtype=float), ok
 
 

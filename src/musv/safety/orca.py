@@ -117,9 +117,9 @@ TOUCH = 1e-9
 TINY = 1e-12
 
 #: DNV's encounter limits (:class:`musv.traffic.EncounterCriteria`'s defaults) [rad].
+_DNV = EncounterCriteria()
 OVERTAKING_LIMIT, HEAD_ON_LIMIT, CROSSING_LIMIT, ABAFT_BEAM = (
-    EncounterCriteria().overtaking, EncounterCriteria().head_on, EncounterCriteria().crossing,
-    EncounterCriteria().abaft_beam)
+    _DNV.overtaking, _DNV.head_on, _DNV.crossing, _DNV.abaft_beam)
 
 
 @kernel(inline="always")

@@ -90,10 +90,10 @@ def simulate_baseline(scenario: Scenario, *,
     hold = spec.heading_hold_speed
     rows: dict[str, list] = {key: [] for key in (
         "time", "positions", "velocity", "unbounded_velocity", "heading", "task_velocity", "contribution",
-        "active", "arrived", "actual_heading", "actual_speed", "command", "leg", "obstacle_distance",
-        "obstacle_centres", "filter_status")}
+        "active", "arrived", "actual_speed", "leg", "obstacle_distance", "obstacle_centres", "filter_status")}
     interrupted = False
     velocity = np.zeros((n, 2))
+    sailed = np.zeros((n, 2))  # speed along the heading: what each vessel sails over the step
     out = None
     status = np.zeros(n, dtype=np.int8)
     last_leg = scenario.n_legs - 1
@@ -105,16 +105,14 @@ def simulate_baseline(scenario: Scenario, *,
                 arrived |= np.linalg.norm(positions - goals, axis=1) <= sim.arrival_tolerance
             done = bool(arrived.all()) or k == max_steps
             if k % sim.guidance_every == 0 or out is None:
-                current = speeds[:, None] * np.column_stack([np.cos(headings), np.sin(headings)])
                 fleet = FleetState(positions, headings, speeds, time=t)
                 out, memory = guidance.step(fleet, memory, levels=True)
                 ships = np.array([(*obstacles[q].centre_at(t), obstacles[q].safe_distance,
                                    *obstacles[q].velocity_at(t)) for q in moving_k]).reshape(-1, 5)
-                velocity, status = filt(positions, current, out.velocity, ships)
-                new_speeds = np.linalg.norm(velocity, axis=1)
-                turn = new_speeds > hold
-                headings = np.where(turn, np.arctan2(velocity[:, 1], velocity[:, 0]), headings)
-                speeds = new_speeds
+                velocity, status = filt(positions, sailed, out.velocity, ships)
+                speeds = np.linalg.norm(velocity, axis=1)
+                headings = np.where(speeds > hold, np.arctan2(velocity[:, 1], velocity[:, 0]), headings)
+                sailed = speeds[:, None] * np.column_stack([np.cos(headings), np.sin(headings)])
             distance, _, _ = boundary(obstacles, positions, t)
             centres = np.array([o.centre_at(t) for o in obstacles]).reshape(-1, 2)
             rows["time"].append(t)
@@ -126,17 +124,14 @@ def simulate_baseline(scenario: Scenario, *,
             rows["contribution"].append(out.contribution)
             rows["active"].append(out.active)
             rows["arrived"].append(arrived.copy())
-            rows["actual_heading"].append(headings.copy())
             rows["actual_speed"].append(speeds.copy())
-            rows["command"].append(np.column_stack([headings, speeds]))
             rows["leg"].append(leg)
             rows["obstacle_distance"].append(distance)
             rows["obstacle_centres"].append(centres)
             rows["filter_status"].append(status.copy())
             if done:
                 break
-            positions = positions + sim.dt * speeds[:, None] * np.column_stack([np.cos(headings),
-                                                                                 np.sin(headings)])
+            positions = positions + sim.dt * sailed
             if progress is not None and k % 200 == 0:
                 progress(t, sim.max_time)
     except KeyboardInterrupt:
@@ -148,13 +143,16 @@ def simulate_baseline(scenario: Scenario, *,
         arrays = {key: np.zeros((0, *shape)) for key, shape in (
             ("time", ()), ("positions", (n, 2)), ("velocity", (n, 2)), ("unbounded_velocity", (n, 2)),
             ("heading", (n,)), ("task_velocity", (n, n_levels, 2)), ("contribution", (n, n_levels, 2)),
-            ("active", (n, n_levels)), ("arrived", (n,)), ("actual_heading", (n,)), ("actual_speed", (n,)),
-            ("command", (n, 2)), ("leg", ()), ("obstacle_distance", (n, len(obstacles))),
-            ("obstacle_centres", (len(obstacles), 2)), ("filter_status", (n,)))}
+            ("active", (n, n_levels)), ("arrived", (n,)), ("actual_speed", (n,)), ("leg", ()),
+            ("obstacle_distance", (n, len(obstacles))), ("obstacle_centres", (len(obstacles), 2)),
+            ("filter_status", (n,)))}
     arrays["active"] = arrays["active"].astype(bool)
     arrays["arrived"] = arrays["arrived"].astype(bool)
     arrays["leg"] = arrays["leg"].astype(np.int64)
     arrays["filter_status"] = arrays["filter_status"].astype(np.int8)
+    # The kinematic vessel sails its command: heading and speed, as planned (filtered).
+    arrays["actual_heading"] = arrays["heading"].copy()
+    arrays["command"] = np.stack([arrays["heading"], arrays["actual_speed"]], axis=-1)
     leg_offsets = np.stack([scenario.leg_scenario(q).slot_offsets() for q in range(scenario.n_legs)])
     return SimLog(
         scenario=scenario.name, method=spec.method, model=sim.model,
