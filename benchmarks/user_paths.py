@@ -7,8 +7,9 @@ figure with its target and whether it is met:
 1. **step**: ``musv.guidance.Guidance.step`` on the paper's 5-vessel fleet
    (``scenarios/paper/condition1.toml``, ANSB), called from Python as a
    user's own loop calls it: ``Guidance.from_scenario``, ``initial_memory``,
-   then ``step(fleet, memory)`` with the default arguments and a
-   ``FleetState(...)`` built for every call. The fleet state changes from call
+   then ``step(fleet, memory)`` with the default arguments, a
+   ``FleetState(...)`` built for every call and the plan's ``heading`` and
+   ``speed`` (the commands an autopilot is sent) read after it. The fleet state changes from call
    to call: the plan is sailed kinematically (``p <- p + v dt``, heading and
    speed those of the plan) from the start until every vessel is within the
    arrival tolerance of its goal; that mission's states are computed once,
@@ -261,9 +262,10 @@ def step_round(mission: Mission, cycles: int, **kwargs: object) -> Round:
 
         def body() -> int:
             for memory in memories:
-                for k in range(n):  # the user's loop: a FleetState, then the step
+                for k in range(n):  # the user's loop: a FleetState, the step, its commands read
                     fleet = FleetState(positions[k], headings[k], speeds[k], time=times[k])
-                    _, memory = g.step(fleet, memory, **kwargs)
+                    plan, memory = g.step(fleet, memory, **kwargs)
+                    plan.heading, plan.speed  # noqa: B018 - what an autopilot is sent
             return cycles * n
 
         return body

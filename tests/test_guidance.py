@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import fields, replace
 
 import numpy as np
@@ -203,20 +204,54 @@ def test_a_memory_or_fleet_of_another_guidance_is_refused():
         g.step(FleetState.at_rest(four.initial_positions()), memory)
     with pytest.raises(ValueError, match="memory is shaped for another fleet or stack"):
         g.step(fleet, replace(memory, instance=memory.instance[:, :3], onset=memory.onset[:, :3]))
+    with pytest.raises(ValueError, match="memory is shaped for another fleet or stack"):
+        g.step(fleet, replace(memory, onset=memory.onset[:, :3]))  # arrays that do not fit together
     out, _ = g.step(fleet, memory)  # its own memory is taken
     assert out.velocity.shape == (3, 2)
 
 
+def test_a_packed_memory_is_the_memory_of_its_fields():
+    # A step's memory is one packed array, its fields read out of it when asked for. Built
+    # again from those fields (replace, a pickle), or by hand, it plans the same next step.
+    s = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0]], obstacles=[((30.0, 5.0), 4.0, 3.0)])
+    g = Guidance.from_scenario(s)
+    fleet = FleetState.at_rest(s.initial_positions())
+    memory = g.initial_memory(fleet)
+    near = FleetState(s.initial_positions() + [[24.0, 3.0]] * 3, [0.2, 0.1, 0.0], [1.0, 1.2, 1.4], time=5.0)
+    for _ in range(3):
+        _, memory = g.step(near, memory)
+    assert np.any(memory.instance >= 0)  # the obstacle is being avoided: slots in use
+    by_hand = GuidanceMemory(instance=memory.instance.tolist(), onset=memory.onset, heading=memory.heading,
+                             leg=memory.leg, free=memory.free)
+    expected, _ = g.step(near, memory)
+    for other in (replace(memory, leg=memory.leg), pickle.loads(pickle.dumps(memory)), by_hand):
+        got, _ = g.step(near, other)
+        assert np.array_equal(got.velocity, expected.velocity)
+        assert np.array_equal(got.heading, expected.heading)
+    assert pickle.loads(pickle.dumps(expected)).velocity.tolist() == expected.velocity.tolist()
+
+
 def test_a_step_returns_every_field_and_arrays_no_later_step_writes():
-    # Guidance.step builds its results without their __init__ and its planner writes into
-    # buffers of its own: every field is there, and what a step returned stays as it was.
+    # Guidance.step builds its results without their __init__, packed, and its planner
+    # writes into buffers of its own: every field reads as the levels path (arrays of
+    # their own) gives it, of its type, and what a step returned stays as it was.
     s = make_scenario([[0.0, 0.0], [0.0, 10.0], [0.0, 20.0]], obstacles=[((30.0, 5.0), 4.0, 3.0)])
     g = Guidance.from_scenario(s)
     fleet = FleetState.at_rest(s.initial_positions())
     memory = g.initial_memory(fleet)
     first, after = g.step(fleet, memory)
-    assert set(vars(first)) == {f.name for f in fields(GuidanceOutput)}
-    assert set(vars(after)) == {f.name for f in fields(GuidanceMemory)}
+    full, full_after = g.step(fleet, memory, levels=True)
+    for name in ("velocity", "heading", "speed", "unbounded_velocity", "left_out", "filter_status", "leg"):
+        got, expected = getattr(first, name), getattr(full, name)
+        assert np.asarray(got).dtype == np.asarray(expected).dtype, name
+        assert np.array_equal(got, expected), name
+    assert first.task_velocity.shape == (3, 0, 2) and first.labels == ()
+    for name in ("instance", "onset", "heading", "free", "leg"):
+        got, expected = getattr(after, name), getattr(full_after, name)
+        assert np.asarray(got).dtype == np.asarray(expected).dtype, name
+        assert np.array_equal(got, expected, equal_nan=True), name
+    assert {f.name for f in fields(GuidanceOutput)} <= set(dir(first))
+    assert {f.name for f in fields(GuidanceMemory)} <= set(dir(after))
     kept = {name: np.copy(getattr(first, name)) for name in ("velocity", "heading", "speed", "left_out")}
     kept_memory = (after.instance.copy(), after.onset.copy(), after.heading.copy())
     moved = FleetState(s.initial_positions() + [[25.0, 2.0]] * 3, [0.5, -0.5, 1.0], [1.0, 1.0, 1.0])

@@ -40,13 +40,20 @@ class FleetState:
         control cycle, and the frozen dataclass's ``__init__`` would set each
         field through ``object.__setattr__`` and then again after conversion.
         """
-        p = np.asarray(positions, dtype=float)
-        if p.ndim != 2 or p.shape[1] != 2:
-            raise ValueError(f"positions must be shaped (N, 2), got {p.shape}")
-        n = p.shape[0]
+        p = positions if type(positions) is np.ndarray and positions.dtype is _FLOAT else \
+            np.asarray(positions, dtype=float)
+        shape = p.shape
+        if len(shape) != 2 or shape[1] != 2:
+            raise ValueError(f"positions must be shaped (N, 2), got {shape}")
+        n = shape[0]
         # Copies of their own (a caller may reuse its arrays); broadcast only when
-        # given one value for all.
-        h, s = _own(headings, n, "headings"), _own(speeds, n, "speeds")
+        # given one value for all. The common case, float arrays of one value per
+        # vessel, is tested here rather than in _own (a call less for each).
+        one = (n,)
+        h = headings.copy() if type(headings) is np.ndarray and headings.dtype is _FLOAT and \
+            headings.shape == one else _own(headings, n, "headings")
+        s = speeds.copy() if type(speeds) is np.ndarray and speeds.dtype is _FLOAT and \
+            speeds.shape == one else _own(speeds, n, "speeds")
         fields = self.__dict__  # frozen: no attribute is set after this
         fields["positions"], fields["headings"], fields["speeds"], fields["time"] = p, h, s, time
 

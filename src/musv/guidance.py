@@ -30,7 +30,15 @@ from typing import Any
 import numpy as np
 
 from musv.engine import Batch, Memory
-from musv.engine.step import FleetPlanner
+from musv.engine.step import (
+    PLAN_FIELDS,
+    PLAN_HEADING,
+    PLAN_SPEED,
+    FleetPlanner,
+    memory_fields,
+    pack_memory,
+    plan_field,
+)
 from musv.fleet import FleetState
 from musv.geometry import FloatArray
 from musv.safety import FilterParameters
@@ -75,6 +83,59 @@ class GuidanceMemory:
         object.__setattr__(self, "heading", np.asarray(self.heading, dtype=float))
         free = np.full((self.heading.shape[0], 2), np.nan) if self.free is None else self.free
         object.__setattr__(self, "free", np.asarray(free, dtype=float))
+
+
+class _Unpacked:
+    """Fields of a step's result read out of the result's packed buffer when first asked for.
+
+    :meth:`Guidance.step` leaves its plan and its memory each as one packed
+    array (``_packed`` in the object's ``__dict__``, :mod:`musv.engine.step`)
+    rather than nine copies of small arrays, each a quarter of a microsecond,
+    every control cycle. A non-data descriptor: a field in the object's
+    ``__dict__`` (an object built by its ``__init__``, or a field already read)
+    is found before it, so only a packed result's first read of a field comes
+    here, and the arrays it makes are kept for the next.
+    """
+
+    def __init__(self, read: Any) -> None:
+        """``read(packed, name)`` makes a dict of fields, ``name``'s among them, of a packed buffer."""
+        self._read = read
+        self._name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        """Learn the field's name."""
+        self._name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        """The field of ``obj``'s packed buffer, kept in its ``__dict__`` from now on."""
+        if obj is None:
+            return self
+        fields = self._read(obj.__dict__["_packed"], self._name)
+        obj.__dict__.update(fields)
+        return fields[self._name]
+
+
+class _PackedMemory:
+    """A memory built field by field, packed for the compiled step the first time a step reads it."""
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        """``obj``'s fields packed (:func:`musv.engine.step.pack_memory`), kept in its ``__dict__``.
+
+        Raises:
+            ValueError: the memory's arrays do not fit together.
+        """
+        if obj is None:
+            return self
+        d = obj.__dict__
+        packed = d["_packed"] = pack_memory(d["heading"], d["free"], d["instance"], d["onset"])
+        return packed
+
+
+# Installed once the dataclasses are made, so that dataclass does not take them for defaults.
+for _name in ("instance", "onset", "heading", "free"):
+    setattr(GuidanceMemory, _name, _Unpacked(lambda packed, name: memory_fields(packed)))
+    getattr(GuidanceMemory, _name).__set_name__(GuidanceMemory, _name)
+GuidanceMemory._packed = _PackedMemory()
 
 
 @dataclass(frozen=True)
@@ -126,6 +187,12 @@ class GuidanceOutput:
     leg: int = 0
     left_out: np.ndarray | None = None
     filter_status: np.ndarray | None = None
+
+
+
+for _name in PLAN_FIELDS:
+    setattr(GuidanceOutput, _name, _Unpacked(lambda packed, name: {name: plan_field(packed, name)}))
+    getattr(GuidanceOutput, _name).__set_name__(GuidanceOutput, _name)
 
 
 def leg_tasks(scenario: Scenario) -> tuple[tuple[Task, ...], ...]:
@@ -203,8 +270,10 @@ class Guidance:
         object.__setattr__(self, "_no_levels", (np.zeros((n, 0, 2)), np.zeros((n, 0, 2)),
                                                 np.zeros((n, 0), dtype=bool), np.zeros((n, 0))))
         # The shapes step() checks, and the last leg (a step on it has no leg to end).
-        object.__setattr__(self, "_shapes", ((n, 2), (n, batches[0].slots), (n,)))
+        object.__setattr__(self, "_shapes", ((n, 2), self._planners[0].memory_shape))
         object.__setattr__(self, "_last_leg", len(batches) - 1)
+        object.__setattr__(self, "_command_slices", (slice(PLAN_HEADING * n, (PLAN_HEADING + 1) * n),
+                                                     slice(PLAN_SPEED * n, (PLAN_SPEED + 1) * n)))
 
     @property
     def tasks(self) -> tuple[Task, ...]:
@@ -260,7 +329,7 @@ class Guidance:
 
     def _shape_problem(self, fleet: FleetState, memory: GuidanceMemory) -> str:
         """What :meth:`step` says when ``fleet`` or ``memory`` is not of this guidance's shapes."""
-        (n, _), slots, _ = self._shapes
+        n, slots = len(self.v_max), (len(self.v_max), self._batches[0].slots)
         problem = _state_problem(fleet, n)
         if problem is not None:
             return problem
@@ -301,40 +370,50 @@ class Guidance:
                 velocity is NaN: the caller should hold its last commands or
                 leave the vessel out (a new guidance for the fleet without it).
         """
-        positions, headings, speeds = fleet.positions, fleet.headings, fleet.speeds
-        instance, onset, heading, free = memory.instance, memory.onset, memory.heading, memory.free
-        vector, slots, scalar = self._shapes
-        if (positions.shape != vector or headings.shape != scalar or speeds.shape != scalar
-                or instance.shape != slots or onset.shape != slots or heading.shape != scalar
-                or free.shape != vector):  # type: ignore[union-attr] # set by __post_init__
+        positions = fleet.positions
+        try:
+            kept = memory._packed
+        except ValueError:  # a memory of arrays that do not fit together
+            raise ValueError(self._shape_problem(fleet, memory)) from None
+        vector, packed_shape = self._shapes
+        if positions.shape != vector or kept.shape != packed_shape:
             # The compiled code reads the arrays unchecked (a wrong shape would read
-            # out of bounds or fail deep in NumPy): refuse them, saying which is wrong.
-            # Only tuples already at hand are compared above, so a good call pays nothing.
+            # out of bounds): refuse them, saying which is wrong. A FleetState's
+            # headings and speeds are one per row of its positions (its constructor
+            # checks), and a packed memory's shape is (N, 3 + 2K): two comparisons of
+            # tuples at hand, so a good call pays next to nothing.
             raise ValueError(self._shape_problem(fleet, memory))
-        # The compiled entry reads float64 (int64) arrays of any strides, unchecked: a
-        # FleetState and a GuidanceMemory hold arrays of those types (their constructors
-        # convert, and step builds its memories of them).
-        arrays = (positions, headings, speeds, float(fleet.time), heading, instance, onset, free)
+        # The compiled entry reads float64 arrays of any strides, unchecked: a FleetState
+        # holds arrays of that type (its constructor converts), a packed memory is a
+        # C-contiguous float64 array of its own.
+        arrays = (positions, fleet.headings, fleet.speeds, float(fleet.time), kept)
         leg = memory.leg
         if levels:
             (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status), \
-                diag = self._planners[leg].with_levels(*arrays)
-            task_velocity, contribution, active, scale = diag
+                (task_velocity, contribution, active, scale) = self._planners[leg].with_levels(*arrays)
+            plan = _built(GuidanceOutput, {
+                "velocity": velocity, "heading": new_heading, "speed": speed, "unbounded_velocity": unbounded,
+                "task_velocity": task_velocity, "contribution": contribution, "active": active,
+                "scale": scale, "labels": self.labels, "leg": leg, "left_out": left_out,
+                "filter_status": status})
+            fields = {"instance": new_instance, "onset": new_onset, "heading": new_heading, "free": new_free}
         else:
-            velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status = \
-                self._planners[leg](*arrays)
+            packed_plan, new_kept = self._planners[leg](*arrays)
             task_velocity, contribution, active, scale = self._no_levels
-        plan = _built(GuidanceOutput, {
-            "velocity": velocity, "heading": new_heading, "speed": speed, "unbounded_velocity": unbounded,
-            "task_velocity": task_velocity, "contribution": contribution, "active": active, "scale": scale,
-            "labels": self.labels if levels else (), "leg": leg, "left_out": left_out,
-            "filter_status": status})
+            # The other arrays are read out of the two packed buffers when first asked
+            # for (GuidanceOutput, GuidanceMemory): two copies a step, not nine.
+            heading, speed = self._command_slices  # the commands, which every loop reads, as views
+            plan = _built(GuidanceOutput, {
+                "_packed": packed_plan, "heading": packed_plan[heading], "speed": packed_plan[speed],
+                "task_velocity": task_velocity, "contribution": contribution, "active": active,
+                "scale": scale, "labels": (), "leg": leg})
+            fields = {"_packed": new_kept}
         if leg < self._last_leg:
             centre = positions.mean(axis=0)
             if np.linalg.norm(centre - self.waypoints[leg]) <= self.arrival_radii[leg]:
                 leg += 1  # the next plan is for the next leg
-        return plan, _built(GuidanceMemory, {"instance": new_instance, "onset": new_onset,
-                                             "heading": new_heading, "leg": leg, "free": new_free})
+        fields["leg"] = leg
+        return plan, _built(GuidanceMemory, fields)
 
 
 def filter_parameters(spec: GuidanceSpec, plan_step: float) -> FilterParameters | None:
