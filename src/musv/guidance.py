@@ -190,8 +190,18 @@ class GuidanceOutput:
 
 
 
+def _no_levels(packed: np.ndarray, name: str) -> dict[str, np.ndarray]:
+    """A packed plan's level records: none (``step`` without ``levels``), shaped for its N vessels."""
+    n = plan_field(packed, "speed").shape[0]
+    return {"task_velocity": np.zeros((n, 0, 2)), "contribution": np.zeros((n, 0, 2)),
+            "active": np.zeros((n, 0), dtype=bool), "scale": np.zeros((n, 0))}
+
+
 for _name in PLAN_FIELDS:
     setattr(GuidanceOutput, _name, _Unpacked(lambda packed, name: {name: plan_field(packed, name)}))
+    getattr(GuidanceOutput, _name).__set_name__(GuidanceOutput, _name)
+for _name in ("task_velocity", "contribution", "active", "scale"):
+    setattr(GuidanceOutput, _name, _Unpacked(_no_levels))
     getattr(GuidanceOutput, _name).__set_name__(GuidanceOutput, _name)
 
 
@@ -267,10 +277,9 @@ class Guidance:
         object.__setattr__(self, "_batches", batches)
         object.__setattr__(self, "_planners", tuple(FleetPlanner(b) for b in batches))
         n = len(self.v_max)
-        object.__setattr__(self, "_no_levels", (np.zeros((n, 0, 2)), np.zeros((n, 0, 2)),
-                                                np.zeros((n, 0), dtype=bool), np.zeros((n, 0))))
         # The shapes step() checks, and the last leg (a step on it has no leg to end).
-        object.__setattr__(self, "_shapes", ((n, 2), self._planners[0].memory_shape))
+        object.__setattr__(self, "_shapes",
+                           ((n, 2), self._planners[0].memory_shape, (n, batches[0].slots), (n,)))
         object.__setattr__(self, "_last_leg", len(batches) - 1)
         object.__setattr__(self, "_command_slices", (slice(PLAN_HEADING * n, (PLAN_HEADING + 1) * n),
                                                      slice(PLAN_SPEED * n, (PLAN_SPEED + 1) * n)))
@@ -371,26 +380,21 @@ class Guidance:
                 leave the vessel out (a new guidance for the fleet without it).
         """
         positions = fleet.positions
-        try:
-            kept = memory._packed
-        except ValueError:  # a memory of arrays that do not fit together
-            raise ValueError(self._shape_problem(fleet, memory)) from None
-        vector, packed_shape = self._shapes
-        if positions.shape != vector or kept.shape != packed_shape:
-            # The compiled code reads the arrays unchecked (a wrong shape would read
-            # out of bounds): refuse them, saying which is wrong. A FleetState's
-            # headings and speeds are one per row of its positions (its constructor
-            # checks), and a packed memory's shape is (N, 3 + 2K): two comparisons of
-            # tuples at hand, so a good call pays next to nothing.
-            raise ValueError(self._shape_problem(fleet, memory))
-        # The compiled entry reads float64 arrays of any strides, unchecked: a FleetState
-        # holds arrays of that type (its constructor converts), a packed memory is a
-        # C-contiguous float64 array of its own.
-        arrays = (positions, fleet.headings, fleet.speeds, float(fleet.time), kept)
+        vector, packed_shape, slots, scalar = self._shapes
         leg = memory.leg
+        # The compiled code reads the arrays unchecked (a wrong shape would read out of
+        # bounds): refuse them, saying which is wrong. A FleetState's headings and speeds
+        # are float64 arrays, one per row of its positions (its constructor converts and
+        # checks), so the fleet's check is one comparison of a tuple at hand.
         if levels:
+            heading, instance, onset, free = memory.heading, memory.instance, memory.onset, memory.free
+            if (positions.shape != vector or instance.shape != slots or onset.shape != slots
+                    or heading.shape != scalar or free.shape != vector):  # type: ignore[union-attr]
+                raise ValueError(self._shape_problem(fleet, memory))
             (velocity, new_heading, speed, unbounded, left_out, new_instance, new_onset, new_free, status), \
-                (task_velocity, contribution, active, scale) = self._planners[leg].with_levels(*arrays)
+                (task_velocity, contribution, active, scale) = self._planners[leg].with_levels(
+                    positions, fleet.headings, fleet.speeds, float(fleet.time), heading, instance, onset,
+                    free)
             plan = _built(GuidanceOutput, {
                 "velocity": velocity, "heading": new_heading, "speed": speed, "unbounded_velocity": unbounded,
                 "task_velocity": task_velocity, "contribution": contribution, "active": active,
@@ -398,15 +402,21 @@ class Guidance:
                 "filter_status": status})
             fields = {"instance": new_instance, "onset": new_onset, "heading": new_heading, "free": new_free}
         else:
-            packed_plan, new_kept = self._planners[leg](*arrays)
-            task_velocity, contribution, active, scale = self._no_levels
+            try:
+                kept = memory._packed  # a C-contiguous float64 array of its own
+            except ValueError:  # a memory of arrays that do not fit together
+                raise ValueError(self._shape_problem(fleet, memory)) from None
+            if positions.shape != vector or kept.shape != packed_shape:  # (N, 3 + 2K): N and K
+                raise ValueError(self._shape_problem(fleet, memory))
+            packed_plan, new_kept = self._planners[leg](positions, fleet.headings, fleet.speeds,
+                                                        float(fleet.time), kept)
             # The other arrays are read out of the two packed buffers when first asked
-            # for (GuidanceOutput, GuidanceMemory): two copies a step, not nine.
+            # for (GuidanceOutput, GuidanceMemory): two copies a step, not nine; the
+            # level records, which have no levels here, are made only if asked for.
             heading, speed = self._command_slices  # the commands, which every loop reads, as views
             plan = _built(GuidanceOutput, {
                 "_packed": packed_plan, "heading": packed_plan[heading], "speed": packed_plan[speed],
-                "task_velocity": task_velocity, "contribution": contribution, "active": active,
-                "scale": scale, "labels": (), "leg": leg})
+                "labels": (), "leg": leg})
             fields = {"_packed": new_kept}
         if leg < self._last_leg:
             centre = positions.mean(axis=0)

@@ -234,11 +234,14 @@ class FleetPlanner:
         return self._plan.copy(), self._kept.copy()
 
     def with_levels(self, positions: FloatArray, headings: FloatArray, speeds: FloatArray, time: float,
-                    memory: FloatArray) -> tuple[tuple, Diagnostics]:
+                    heading: FloatArray, instance: np.ndarray, onset: FloatArray,
+                    free: FloatArray) -> tuple[tuple, Diagnostics]:
         """The plan's and the new memory's arrays, and the dense record of every level (for logs and plots).
 
-        Through Numba's dispatcher, with fresh arrays from compiled code: this
-        path is for diagnostics, not for speed.
+        The memory is given as its four arrays (``heading`` (N,), ``instance`` (N, K)
+        int64, ``onset`` (N, K), ``free`` (N, 2)), not packed. Through Numba's
+        dispatcher, with fresh arrays from compiled code: this path is for
+        diagnostics, not for speed.
 
         Returns:
             ``((velocity, heading, speed, unbounded, left_out, instance, onset,
@@ -249,9 +252,7 @@ class FleetPlanner:
             warn_not_finite(positions)
         batch, grid = self.batch, self._workspace.grid  # rebuilt by every step
         w = world(batch, positions[None], headings[None], speeds[None], self._obstacles_at(time))
-        fields = memory_fields(memory)
-        last = Memory(*(np.ascontiguousarray(fields[name][None])
-                        for name in ("heading", "instance", "onset", "free")))
+        last = Memory(*(np.ascontiguousarray(a[None]) for a in (heading, instance, onset, free)))
         diag = self._workspace.diagnostics(batch)
         velocity, _, speed, unbounded, left_out, new_heading, new_instance, new_onset, new_free, status = \
             plan_fleet(w, batch.stack, grid, last, diag)
