@@ -164,6 +164,25 @@ def test_the_bridge_avoids_a_ship_heard_on_ais_as_the_offline_run_avoids_its_tra
     centres = offline.obstacle_centres[:, k]
     offline_closest = float(np.hypot(*(offline.positions - centres[:, None]).transpose(2, 0, 1)).min())
     assert record["closest_m"] == pytest.approx(offline_closest, abs=0.5)
+    # The session's log has the ship as its traffic, as it was heard: its encounters are
+    # assessed as the offline run's are (the same class for each vessel, the closest
+    # approach within the loopback band), and its chart draws its track.
+    from musv.encounters import assess_encounters
+    from musv.output.plots import plot_paths
+
+    (heard,) = log.traffic
+    assert heard["source"] == "ais" and heard["name"] == record["name"]
+    centres_heard = log.obstacle_centres[:, heard["obstacle"]]
+    span = (log.time >= record["track"][0][0]) & (log.time <= record["track"][-1][0])
+    assert np.isfinite(centres_heard[span]).all() and np.isnan(centres_heard[~span]).all()
+    live_encounters, offline_encounters = assess_encounters(log), assess_encounters(offline)
+    assert len(live_encounters) == len(offline_encounters) == s.n_vessels
+    assert any(e["class"] != "no-risk" for e in offline_encounters)  # a ship in the fleet's way
+    for got, expected in zip(live_encounters, offline_encounters, strict=True):
+        assert got["class"] == expected["class"]
+        assert got["closest_m"] == pytest.approx(expected["closest_m"], abs=0.5)
+    fig = plot_paths(log)
+    assert f"{record['name']}'s track" in [line.get_label() for line in fig.axes[0].get_lines()]
     # The ship was in the fleet's way: a fleet that does not hear it sails nearer its place.
     unheard = simulate(s)
     times = unheard.time[:, None]
@@ -224,3 +243,32 @@ def test_musv_lives_network_loop_reads_ais_on_udp_and_avoids_the_ship(tmp_path: 
     (record,) = log.meta["live"]["ais"]["ships"]
     assert record["closest_m"] < record["safe_domain_m"]
 
+
+
+def test_a_heard_ship_joins_the_log_where_and_while_it_was_heard() -> None:
+    # Two vessels at rest, a ship heard from t = 10 s to t = 20 s sailing 1 m/s along y:
+    # its centre is the track's between reports and unknown (NaN) outside, its distance
+    # from each vessel |p - c| less the hull's radius, and infinite where it is unknown.
+    from musv.bridges.ship_slots import heard_traffic
+
+    time = np.arange(0.0, 31.0, 5.0)  # 0, 5, ..., 30
+    positions = np.broadcast_to(np.array([[0.0, 0.0], [30.0, 0.0]]), (len(time), 2, 2))
+    record = {"ships": [
+        {"key": "1", "name": "MMSI 1", "length_m": 10.0, "beam_m": 4.0, "safe_domain_m": 25.0,
+         "hull_radius_m": 5.0, "track": [[10.0, 0.0, 40.0], [14.0, 0.0, 44.0], [20.0, 0.0, 50.0]]},
+        {"key": "2", "name": "MMSI 2", "length_m": 10.0, "beam_m": 4.0, "safe_domain_m": 25.0,
+         "hull_radius_m": 5.0, "track": [[21.0, 0.0, 0.0]]}]}  # between two samples: left out
+    specs, centres, distance, traffic = heard_traffic(record, time, positions, first=3)
+    assert len(specs) == len(traffic) == 1 and centres.shape == (7, 1, 2) and distance.shape == (7, 2, 1)
+    assert traffic[0]["obstacle"] == 3 and traffic[0]["source"] == "ais" and traffic[0]["domain"] == 25.0
+    heard = (time >= 10.0) & (time <= 20.0)
+    np.testing.assert_allclose(centres[heard, 0], [[0.0, 40.0], [0.0, 45.0], [0.0, 50.0]])
+    assert np.isnan(centres[~heard]).all()
+    np.testing.assert_allclose(distance[heard, 0, 0], [35.0, 40.0, 45.0])  # straight north of vessel 1
+    np.testing.assert_allclose(distance[heard, 1, 0], np.hypot(30.0, [40.0, 45.0, 50.0]) - 5.0)
+    assert np.isinf(distance[~heard]).all()
+    ship = Obstacle(**{k: tuple(map(tuple, v)) if k == "track" else v for k, v in specs[0].items()})
+    assert ship.radius == 5.0 and ship.safe_distance == 25.0
+    np.testing.assert_allclose(ship.centre_at(17.0), [0.0, 47.0])
+    _, none, far, _ = heard_traffic({"ships": []}, time, positions, first=0)
+    assert none.shape == (7, 0, 2) and far.shape == (7, 2, 0)

@@ -74,6 +74,9 @@ def assess_encounters(log: SimLog, criteria: EncounterCriteria | None = None) ->
             rel = centres - log.positions[:, i]
             dcpa, tcpa = closest_point_of_approach(rel, ship_velocity - own_velocity[:, i])
             seg, _ = segment_min_distance(rel[:-1], rel[1:]) if log.n_steps > 1 else (np.hypot(*rel.T), None)
+            # Where the ship's centre is not known (an AIS ship before its first report and
+            # after its last, musv.bridges.ship_slots.heard_traffic) there is no approach.
+            seg = np.where(np.isnan(seg), np.inf, seg)
             closest_step = int(np.argmin(seg))
             closest = float(seg[closest_step])
             at_risk = np.flatnonzero((dcpa < domain) & (tcpa >= 0.0) & (tcpa <= criteria.risk_horizon))

@@ -175,3 +175,57 @@ class ShipSlots:
                 "track": [list(row) for row in seen.track]})
         return {"slots": self.n_slots, "ships": ships}
 
+
+
+def heard_traffic(ais: Mapping[str, Any], time: np.ndarray, positions: np.ndarray,
+                  first: int) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """A session's AIS ships as a log's traffic, so that its chart, metrics and report show them.
+
+    Each ship that was avoided becomes a moving circle of its hull's radius
+    and its safe domain, sailing the track of its reports (a ``track``
+    obstacle, as ``[[traffic]]`` with a timed track), and a traffic record
+    naming that obstacle; the encounters are then assessed as an offline
+    run's (:func:`musv.encounters.assess_encounters`).
+
+    Only the time the ship was heard is known: outside its first and last
+    report its centre is NaN and its distance from every vessel infinite, so
+    that no closest approach, encounter or clearance is drawn from where it
+    was not.
+
+    Args:
+        ais: ``meta["live"]["ais"]`` (:meth:`ShipSlots.record`).
+        time: (T,) [s] the session log's sample times.
+        positions: (T, N, 2) [m] the vessels' positions at them.
+        first: the number of obstacles the log has before the ships.
+
+    Returns:
+        ``(specs, centres, distance, traffic)``: the ships' obstacle fields,
+        ``(T, S, 2)`` centres, ``(T, N, S)`` distances from each vessel to each
+        hull's circle [m], and their traffic records (obstacles ``first`` on).
+    """
+    specs: list[dict[str, Any]] = []
+    traffic: list[dict[str, Any]] = []
+    centres, distance = [], []
+    for ship in ais.get("ships", ()):
+        track = np.asarray(ship["track"], dtype=float).reshape(-1, 3)
+        heard = (time >= track[0, 0]) & (time <= track[-1, 0]) if len(track) else np.zeros(time.shape, bool)
+        if not heard.any():
+            continue  # avoided between two samples of the log: nothing to draw or assess
+        hull, domain = float(ship["hull_radius_m"]), float(ship["safe_domain_m"])
+        at = np.column_stack([np.interp(time, track[:, 0], track[:, 1]),
+                              np.interp(time, track[:, 0], track[:, 2])])
+        at[~heard] = np.nan
+        gap = np.hypot(positions[..., 0] - at[:, None, 0], positions[..., 1] - at[:, None, 1]) - hull
+        gap[~heard] = np.inf
+        obstacle = Obstacle(centre=(float(track[0, 1]), float(track[0, 2])), radius=hull,
+                            influence_radius=max(domain - hull, 0.0),
+                            track=tuple((float(t), float(x), float(y)) for t, x, y in track))
+        specs.append(dataclasses.asdict(obstacle))
+        centres.append(at)
+        distance.append(gap)
+        traffic.append({"name": ship["name"], "obstacle": first + len(traffic), "length": ship["length_m"],
+                        "beam": ship["beam_m"], "domain": domain, "hull_radius": hull, "source": "ais",
+                        "key": ship["key"]})
+    n, steps = positions.shape[1], time.shape[0]
+    return (specs, np.stack(centres, axis=1) if centres else np.zeros((steps, 0, 2)),
+            np.stack(distance, axis=2) if distance else np.zeros((steps, n, 0)), traffic)

@@ -230,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _summary(outcome: Any, out: Path, scenario: Any, args: argparse.Namespace) -> None:
     """The session's metrics (and, with ``--report``, its figures and report), and what they say."""
+    from musv.encounters import encounter_text
     from musv.output.run_folder import ALL_FIGURES, write_run_folder
 
     log = outcome.log
@@ -243,6 +244,9 @@ def _summary(outcome: Any, out: Path, scenario: Any, args: argparse.Namespace) -
         print(f"  closest vessels       {m.min_inter_vessel_distance_m:.2f} m")
         print(f"  obstacle clearance    {m.min_obstacle_clearance_m:.2f} m")
         print(f"  formation RMS error   {m.formation_rms_error_m:.2f} m")
+        for e in m.traffic_encounters:  # the ships heard on AIS, as musv run gives [[traffic]]'s
+            if e["onset_s"] is not None or e["breaches"]:
+                print(f"  traffic               {encounter_text(e)}")
 
     # The session has written its log already (and rewrote it as it went).
     write_run_folder(log, scenario, out, log_saved=True, figures=ALL_FIGURES if args.report else (),

@@ -99,7 +99,8 @@ def _extent(log: SimLog) -> tuple[tuple[float, float], tuple[float, float]]:
             reach = float(o["radius"]) + float(o["influence_radius"])
             pts += [log.obstacle_centres[:, k] - reach, log.obstacle_centres[:, k] + reach]
     allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    # nan-: an AIS ship's centre is known only while it was heard (NaN before and after).
+    lo, hi = np.nanmin(allp, axis=0), np.nanmax(allp, axis=0)
     pad = 0.06 * max(float(np.max(hi - lo)), 1.0)
     return (float(lo[0] - pad), float(hi[0] + pad)), (float(lo[1] - pad), float(hi[1] + pad))
 

@@ -346,7 +346,9 @@ def draw_obstacle(ax: Axes, obstacle: dict, centres: np.ndarray, view: str = "ch
         # Dash-dot: the formation snapshots are the dotted lines.
         ax.plot(centres[:, 0], centres[:, 1], "-.", color="0.35", lw=0.9, zorder=0,
                 label=(f"{name}'s track" if name else "moving obstacle's track") if label else None)
-        ax.add_patch(Circle(tuple(centres[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
+        known = centres[np.isfinite(centres).all(axis=1)]  # an AIS ship: only while it was heard
+        if len(known):
+            ax.add_patch(Circle(tuple(known[0]), r, fill=False, color="0.35", lw=0.8, zorder=0))
     cx, cy = centres[at]
     ax.add_patch(Circle((cx, cy), r, color="0.35", alpha=0.6, zorder=0, label=body_label))
     if margin > 0:

@@ -46,7 +46,7 @@ import numpy as np
 
 from musv.bridges.mavlink import rover
 from musv.bridges.mavlink.geo import GeoOrigin
-from musv.bridges.ship_slots import ShipSlots
+from musv.bridges.ship_slots import ShipSlots, heard_traffic
 from musv.dynamics import voltage_for_speed
 from musv.exceptions import MusvError
 from musv.fleet import FleetState
@@ -1230,9 +1230,19 @@ class Bridge:
             v_max=s.v_max(), slot_offsets=s.slot_offsets(), dt=self.period,
             completed=bool(self._rec.last["arrived"].all()), interrupted=interrupted,
             traffic=traffic_records(s), meta={"live": info})
+        ais = info.get("ais")
 
         def build() -> SimLog:
-            return SimLog(**fixed, **snapshot.arrays())
+            arrays = snapshot.arrays()
+            if not ais:
+                return SimLog(**fixed, **arrays)
+            # The ships heard on AIS join the log's obstacles and traffic as they sailed.
+            specs, centres, distance, ships = heard_traffic(ais, arrays["time"], arrays["positions"],
+                                                            len(s.obstacles))
+            arrays["obstacle_centres"] = np.concatenate([arrays["obstacle_centres"], centres], axis=1)
+            arrays["obstacle_distance"] = np.concatenate([arrays["obstacle_distance"], distance], axis=2)
+            return SimLog(**{**fixed, "obstacle_specs": fixed["obstacle_specs"] + tuple(specs),
+                             "traffic": fixed["traffic"] + tuple(ships)}, **arrays)
         return build
 
 
