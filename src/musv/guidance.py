@@ -64,6 +64,11 @@ class GuidanceMemory:
         free: (N, 2) [m/s] what the last step asked of each vessel without its
             avoidance (the free plan, :mod:`musv.nsb.stack`), which a set-based
             avoidance tests before it lets go; NaN (the default) before a first step.
+
+    A memory from :meth:`Guidance.step` holds its arrays packed in one
+    (:func:`musv.engine.step.pack_memory`), which the next step reads as it
+    is; each field is read out of it when first asked for. One built here is
+    packed the first time a step reads it.
     """
 
     instance: np.ndarray
@@ -135,7 +140,7 @@ class _PackedMemory:
 for _name in ("instance", "onset", "heading", "free"):
     setattr(GuidanceMemory, _name, _Unpacked(lambda packed, name: memory_fields(packed)))
     getattr(GuidanceMemory, _name).__set_name__(GuidanceMemory, _name)
-GuidanceMemory._packed = _PackedMemory()
+GuidanceMemory._packed = _PackedMemory()  # not a field: dataclass never sees it
 
 
 @dataclass(frozen=True)
@@ -163,6 +168,10 @@ class GuidanceOutput:
             keeps it safe; 1 INFEASIBLE_SAFEST, no safe velocity, the safest
             one taken; 2 PASSED, not filtered, as with the filter off).
 
+    From :meth:`Guidance.step` without ``levels``, the arrays but ``heading``
+    and ``speed`` are read out of one packed array when first asked for
+    (:func:`musv.engine.step.plan_field`), and kept.
+
     There is no per-vessel "arrived" flag, on purpose. Arrival is judged against
     ``scenario.simulation.arrival_tolerance``, a setting of the run rather than
     of the guidance, and a vessel that has arrived stays arrived. The guidance
@@ -187,7 +196,6 @@ class GuidanceOutput:
     leg: int = 0
     left_out: np.ndarray | None = None
     filter_status: np.ndarray | None = None
-
 
 
 def _no_levels(packed: np.ndarray, name: str) -> dict[str, np.ndarray]:
