@@ -11,13 +11,17 @@ minute moved less than 2 m and came no closer). These are the figures issue
 16 (avoidance a boat can follow) starts from.
 
 Run: ``python benchmarks/conduct.py [--activation paper|set-based]
-[--heading-rate-limit off|model] [--safety-filter] [--only TEXT] [--passes]``. ``--activation``
+[--heading-rate-limit off|model] [--safety-filter [--filter-separation-factor F]]
+[--only TEXT] [--switches] [--passes]``. ``--activation``
 sets the collision avoidance's activation of every run (by default each
 scenario's own: the paper's files and the gallery use the paper's);
 ``--heading-rate-limit`` sets ``[simulation] heading_rate_limit`` of every
 run (by default each scenario's own: off); ``--safety-filter`` switches on
 ``[guidance.safety_filter]`` in every run (its defaults: the collision
-avoidance's vessel safe distance, 5 s horizon); ``--only`` keeps the runs whose
+avoidance's vessel safe distance, 5 s horizon), ``--filter-separation-factor F``
+its separation times F; ``--switches`` lists, under a run, the switches
+of every avoidance level that switched more than twice (when, on or off,
+and how far apart or clear); ``--only`` keeps the runs whose
 label holds TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
 obstacle (radius 10 m, influence 2 m) at (100, y) for y = 8, 3 and 0 m, under
 both activations and both methods, kinematic (1 s) and Dolphin-I (0.1 s):
@@ -38,7 +42,8 @@ from dataclasses import replace
 import numpy as np
 from formation_readings import runs
 
-from musv.metrics import compute_metrics, hold_text
+from musv.log import SimLog
+from musv.metrics import avoidance_levels, compute_metrics, hold_text
 from musv.scenario import Scenario, parse_scenario
 from musv.simulate import simulate
 
@@ -60,13 +65,17 @@ def with_heading_limit(scenario: Scenario, limit: str | None) -> Scenario:
     return replace(scenario, simulation=replace(scenario.simulation, heading_rate_limit=limit))
 
 
-def with_safety_filter(scenario: Scenario, enabled: bool) -> Scenario:
-    """``scenario`` with its ``[guidance.safety_filter]`` switched on (unchanged when not ``enabled``)."""
+def with_safety_filter(scenario: Scenario, enabled: bool, separation_factor: float = 1.0) -> Scenario:
+    """``scenario`` with its ``[guidance.safety_filter]`` switched on (unchanged when not ``enabled``).
+
+    ``separation_factor`` scales the filter's separation (by default the
+    collision avoidance's vessel safe distance).
+    """
     if not enabled:
         return scenario
-    guidance = scenario.guidance
-    return replace(scenario, guidance=replace(guidance, safety_filter=replace(guidance.safety_filter,
-                                                                              enabled=True)))
+    guidance, f = scenario.guidance, scenario.guidance.safety_filter
+    return replace(scenario, guidance=replace(guidance, safety_filter=replace(
+        f, enabled=True, separation=f.separation * separation_factor)))
 
 
 def passing(offset: float, method: str, model: str, dt: float, activation: str) -> Scenario:
@@ -139,13 +148,46 @@ def pentagon() -> None:
                           f"{'; '.join(cells)} | {' '.join(map(str, m.avoidance_switches))}", flush=True)
 
 
+def switch_lines(log: SimLog, most: int = 2) -> list[str]:
+    """Each avoidance level of a vessel that switched more than ``most`` times: when, and how far.
+
+    Each switch's time, ``+`` on or ``-`` off, and the distance then: between
+    the two vessels' centres for a vessel's level (``avoid_usv_J``), else the
+    vessel's clearance to the nearest obstacle boundary. The first 12.
+    """
+    lines = []
+    levels = np.flatnonzero(avoidance_levels(log))
+    for i, name in enumerate(log.vessel_names):
+        for a in levels:
+            on = log.active[:, i, a]
+            ks = np.flatnonzero(on[1:] != on[:-1]) + 1
+            if len(ks) <= most:
+                continue
+            label = log.labels[a]
+            if label.startswith("avoid_usv_"):
+                j = int(label.removeprefix("avoid_usv_")) - 1
+                gaps = np.hypot(*(log.positions[ks, i] - log.positions[ks, j]).T)
+                what = "apart"
+            else:
+                gaps = log.obstacle_distance[ks, i].min(axis=1)
+                what = "clear"
+            cells = " ".join(f"{log.time[k]:.1f}{'+' if on[k] else '-'}@{g:.3f}"
+                             for k, g in zip(ks[:12], gaps[:12], strict=True))
+            lines.append(f"    {name} {label}: {len(ks)} switches (t [s], on/off @ m {what}): {cells}")
+    return lines
+
+
 def main() -> None:
     """One line per run, then its holds."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--activation", choices=("paper", "set-based"))
     parser.add_argument("--heading-rate-limit", choices=("off", "model"))
     parser.add_argument("--safety-filter", action="store_true")
+    parser.add_argument("--filter-separation-factor", type=float, default=1.0,
+                        help="with --safety-filter: its separation times this (1: the vessel safe distance)")
     parser.add_argument("--only", default="")
+    parser.add_argument("--switches", action="store_true",
+                        help="also list the switches of every level that switched more than twice")
     parser.add_argument("--passes", action="store_true")
     parser.add_argument("--pentagon", action="store_true")
     args = parser.parse_args()
@@ -161,8 +203,9 @@ def main() -> None:
         if args.only not in label:
             continue
         scenario = with_heading_limit(with_activation(scenario, args.activation), args.heading_rate_limit)
-        scenario = with_safety_filter(scenario, args.safety_filter)
-        m = compute_metrics(simulate(scenario))
+        scenario = with_safety_filter(scenario, args.safety_filter, args.filter_separation_factor)
+        log = simulate(scenario)
+        m = compute_metrics(log)
         rudder = " ".join(f"{r:.1f}" for r in m.rudder_reversals_per_100s) or "-"
         arrived = f"{m.sailing_time_s:.0f}" if m.completed else "no"
         closest = f"{m.min_inter_vessel_distance_m:.2f}, {m.min_obstacle_clearance_m:.2f}"
@@ -172,6 +215,8 @@ def main() -> None:
         print(" | ".join([label, scenario.guidance.task_set, *cells]), flush=True)
         for hold in m.holds:
             print(f"    {hold_text(hold)}")
+        for line in switch_lines(log) if args.switches else ():
+            print(line)
 
 
 if __name__ == "__main__":
