@@ -11,7 +11,8 @@ minute moved less than 2 m and came no closer). These are the figures issue
 16 (avoidance a boat can follow) starts from.
 
 Run: ``python benchmarks/conduct.py [--activation paper|set-based]
-[--heading-rate-limit off|model] [--safety-filter [--filter-separation-factor F]]
+[--release-margin M] [--heading-rate-limit off|model]
+[--safety-filter [--filter-separation-factor F]]
 [--only TEXT] [--switches] [--passes]``. ``--activation``
 sets the collision avoidance's activation of every run (by default each
 scenario's own: the paper's files and the gallery use the paper's);
@@ -19,7 +20,8 @@ scenario's own: the paper's files and the gallery use the paper's);
 run (by default each scenario's own: off); ``--safety-filter`` switches on
 ``[guidance.safety_filter]`` in every run (its defaults: the collision
 avoidance's vessel safe distance, 5 s horizon), ``--filter-separation-factor F``
-its separation times F; ``--switches`` lists, under a run, the switches
+its separation times F; ``--release-margin M`` sets the set-based
+activation's release margin (m); ``--switches`` lists, under a run, the switches
 of every avoidance level that switched more than twice (when, on or off,
 and how far apart or clear); ``--only`` keeps the runs whose
 label holds TEXT; ``--passes`` runs instead one vessel from (0, 0) to (200, 0) m past an
@@ -48,12 +50,18 @@ from musv.scenario import Scenario, parse_scenario
 from musv.simulate import simulate
 
 
-def with_activation(scenario: Scenario, activation: str | None) -> Scenario:
-    """``scenario`` with its collision avoidance's ``activation`` set (unchanged for ``None``)."""
+def with_activation(scenario: Scenario, activation: str | None,
+                    release_margin: float | None = None) -> Scenario:
+    """``scenario`` with its collision avoidance's ``activation`` set (unchanged for ``None``).
+
+    ``release_margin`` [m], if given, sets the set-based activation's ``release_margin_m``.
+    """
     params = scenario.guidance.params
     if activation is None or "collision_avoidance" not in params:
         return scenario
     avoid = replace(params["collision_avoidance"], activation=activation)
+    if release_margin is not None:
+        avoid = replace(avoid, release_margin_m=release_margin)
     return replace(scenario, guidance=replace(scenario.guidance,
                                               params={**params, "collision_avoidance": avoid}))
 
@@ -183,6 +191,8 @@ def main() -> None:
     parser.add_argument("--activation", choices=("paper", "set-based"))
     parser.add_argument("--heading-rate-limit", choices=("off", "model"))
     parser.add_argument("--safety-filter", action="store_true")
+    parser.add_argument("--release-margin", type=float, default=None,
+                        help="with --activation set-based: its release_margin_m [m] (default: the file's)")
     parser.add_argument("--filter-separation-factor", type=float, default=1.0,
                         help="with --safety-filter: its separation times this (1: the vessel safe distance)")
     parser.add_argument("--only", default="")
@@ -202,7 +212,8 @@ def main() -> None:
     for label, scenario in runs():
         if args.only not in label:
             continue
-        scenario = with_heading_limit(with_activation(scenario, args.activation), args.heading_rate_limit)
+        scenario = with_heading_limit(with_activation(scenario, args.activation, args.release_margin),
+                                      args.heading_rate_limit)
         scenario = with_safety_filter(scenario, args.safety_filter, args.filter_separation_factor)
         log = simulate(scenario)
         m = compute_metrics(log)
