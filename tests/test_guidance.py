@@ -265,3 +265,25 @@ def test_a_step_returns_every_field_and_arrays_no_later_step_writes():
     # and unused memory slots read -1 / NaN, as initial_memory's do
     _, again = g.step(fleet, g.initial_memory(fleet))
     assert np.all(again.instance == -1) and np.all(np.isnan(again.onset))
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 12), k=st.integers(0, 40), seed=st.integers(0, 2**31 - 1))
+def test_a_memory_packs_and_unpacks_to_its_own_arrays(n: int, k: int, seed: int) -> None:
+    # The packed memory the compiled step reads holds each field exactly: instance numbers
+    # (-1 for an empty slot) as floats, NaN onsets and free plans as they are.
+    from musv.engine.step import memory_fields, pack_memory
+
+    rng = np.random.default_rng(seed)
+    instance = rng.integers(-1, 3 * n + 40, size=(n, k))
+    onset = np.where(rng.random((n, k)) < 0.3, np.nan, rng.normal(size=(n, k)) * 10.0)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    free = np.where(rng.random((n, 2)) < 0.2, np.nan, rng.normal(size=(n, 2)))
+    packed = pack_memory(heading, free, instance, onset)
+    assert packed.shape == (n, 3 + 2 * k) and packed.flags.c_contiguous
+    back = memory_fields(packed)
+    assert back["instance"].dtype == np.int64 and np.array_equal(back["instance"], instance)
+    assert np.array_equal(back["onset"], onset, equal_nan=True)
+    assert np.array_equal(back["heading"], heading) and np.array_equal(back["free"], free, equal_nan=True)
+    memory = GuidanceMemory(instance=instance, onset=onset, heading=heading, free=free)
+    assert np.array_equal(memory._packed, packed, equal_nan=True)
