@@ -73,11 +73,12 @@ class FleetState:
 def _own(values: FloatArray, n: int, name: str) -> np.ndarray:
     """A float array of ``n`` of its own: ``values``, copied (broadcast if one for all).
 
+    For what is not already a float array of ``n``, which :class:`FleetState`
+    copies itself.
+
     Raises:
         ValueError: ``values`` is neither one value nor one per vessel.
     """
-    if type(values) is np.ndarray and values.dtype is _FLOAT and values.shape == (n,):
-        return values.copy()  # the common case, a third cheaper than np.array
     a = np.asarray(values, dtype=float)
     if a.shape not in ((), (1,), (n,)):
         # Said here, not as NumPy's broadcasting error: the positions give N.
@@ -86,5 +87,5 @@ def _own(values: FloatArray, n: int, name: str) -> np.ndarray:
     return np.array(np.broadcast_to(a, (n,)))
 
 
-#: NumPy's float64, compared by identity in :func:`_own`.
+#: NumPy's float64, compared by identity in :class:`FleetState` (the common case, copied as it is).
 _FLOAT = np.dtype(np.float64)

@@ -136,10 +136,19 @@ class _PackedMemory:
         return packed
 
 
-# Installed once the dataclasses are made, so that dataclass does not take them for defaults.
-for _name in ("instance", "onset", "heading", "free"):
-    setattr(GuidanceMemory, _name, _Unpacked(lambda packed, name: memory_fields(packed)))
-    getattr(GuidanceMemory, _name).__set_name__(GuidanceMemory, _name)
+def _install(cls: type, names: Any, read: Any) -> None:
+    """An :class:`_Unpacked` of ``read`` for each field of ``names`` on ``cls``.
+
+    Installed once the dataclass is made, so that dataclass does not take
+    them for defaults (``setattr`` then calls no ``__set_name__``: done here).
+    """
+    for name in names:
+        unpacked = _Unpacked(read)
+        unpacked.__set_name__(cls, name)
+        setattr(cls, name, unpacked)
+
+
+_install(GuidanceMemory, ("instance", "onset", "heading", "free"), lambda packed, name: memory_fields(packed))
 GuidanceMemory._packed = _PackedMemory()  # not a field: dataclass never sees it
 
 
@@ -205,12 +214,8 @@ def _no_levels(packed: np.ndarray, name: str) -> dict[str, np.ndarray]:
             "active": np.zeros((n, 0), dtype=bool), "scale": np.zeros((n, 0))}
 
 
-for _name in PLAN_FIELDS:
-    setattr(GuidanceOutput, _name, _Unpacked(lambda packed, name: {name: plan_field(packed, name)}))
-    getattr(GuidanceOutput, _name).__set_name__(GuidanceOutput, _name)
-for _name in ("task_velocity", "contribution", "active", "scale"):
-    setattr(GuidanceOutput, _name, _Unpacked(_no_levels))
-    getattr(GuidanceOutput, _name).__set_name__(GuidanceOutput, _name)
+_install(GuidanceOutput, PLAN_FIELDS, lambda packed, name: {name: plan_field(packed, name)})
+_install(GuidanceOutput, ("task_velocity", "contribution", "active", "scale"), _no_levels)
 
 
 def leg_tasks(scenario: Scenario) -> tuple[tuple[Task, ...], ...]:
@@ -346,7 +351,8 @@ class Guidance:
 
     def _shape_problem(self, fleet: FleetState, memory: GuidanceMemory) -> str:
         """What :meth:`step` says when ``fleet`` or ``memory`` is not of this guidance's shapes."""
-        n, slots = len(self.v_max), (len(self.v_max), self._batches[0].slots)
+        slots = self._shapes[2]  # (N, K)
+        n = slots[0]
         problem = _state_problem(fleet, n)
         if problem is not None:
             return problem

@@ -176,7 +176,6 @@ class ShipSlots:
         return {"slots": self.n_slots, "ships": ships}
 
 
-
 def heard_traffic(ais: Mapping[str, Any], time: np.ndarray, positions: np.ndarray,
                   first: int) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """A session's AIS ships as a log's traffic, so that its chart, metrics and report show them.
@@ -212,14 +211,13 @@ def heard_traffic(ais: Mapping[str, Any], time: np.ndarray, positions: np.ndarra
         if not heard.any():
             continue  # avoided between two samples of the log: nothing to draw or assess
         hull, domain = float(ship["hull_radius_m"]), float(ship["safe_domain_m"])
-        at = np.column_stack([np.interp(time, track[:, 0], track[:, 1]),
-                              np.interp(time, track[:, 0], track[:, 2])])
-        at[~heard] = np.nan
-        gap = np.hypot(positions[..., 0] - at[:, None, 0], positions[..., 1] - at[:, None, 1]) - hull
-        gap[~heard] = np.inf
         obstacle = Obstacle(centre=(float(track[0, 1]), float(track[0, 2])), radius=hull,
                             influence_radius=max(domain - hull, 0.0),
                             track=tuple((float(t), float(x), float(y)) for t, x, y in track))
+        at = obstacle.centre_at(time).T  # (T, 2): the track's interpolation, at every sample at once
+        at[~heard] = np.nan
+        gap = np.hypot(positions[..., 0] - at[:, None, 0], positions[..., 1] - at[:, None, 1]) - hull
+        gap[~heard] = np.inf
         specs.append(dataclasses.asdict(obstacle))
         centres.append(at)
         distance.append(gap)
